@@ -1,0 +1,25 @@
+"""One way to load a service's parameters: its shipped config.toml, then overrides."""
+
+import importlib.resources
+import tomllib
+from pathlib import Path
+
+
+def load_params(package: str, overrides: dict | None = None, path: str | Path | None = None) -> dict:
+    """Defaults from `services/<package>/config.toml` [params], then a file, then overrides.
+
+    A key that the defaults do not know is refused: a typo must not pass silently.
+    """
+    text = importlib.resources.files(f"services.{package}").joinpath("config.toml").read_text()
+    params = dict(tomllib.loads(text).get("params", {}))
+    layers = []
+    if path is not None:
+        layers.append((str(path), tomllib.loads(Path(path).read_text()).get("params", {})))
+    if overrides:
+        layers.append(("overrides", overrides))
+    for origin, layer in layers:
+        unknown = sorted(set(layer) - set(params))
+        if unknown:
+            raise KeyError(f"{origin}: unknown parameter(s) for {package}: {', '.join(unknown)}")
+        params.update(layer)
+    return params
