@@ -1,0 +1,1 @@
+"""Deployment: systemd units from the topology, the Zenoh router, sd_notify, the Rerun monitor."""

@@ -1,0 +1,95 @@
+"""The committed units are the generator's output, and systemd itself accepts them."""
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from services.deploy import systemd
+
+REPO = Path(__file__).resolve().parents[1]
+COMMITTED = REPO / "deploy" / "systemd"
+ANALYZE = shutil.which("systemd-analyze") or "/usr/bin/systemd-analyze"
+
+
+def settings(text: str) -> list[tuple[str, str]]:
+    pairs = []
+    for line in text.splitlines():
+        if "=" in line and not line.startswith("#"):
+            key, value = line.split("=", 1)
+            pairs.append((key, value))
+    return pairs
+
+
+def test_regenerating_gives_the_committed_units(tmp_path):
+    assert systemd.main([str(tmp_path)]) == 0
+    fresh = sorted(p.name for p in tmp_path.iterdir())
+    committed = sorted(p.name for p in COMMITTED.iterdir() if p.suffix in (".service", ".target"))
+    assert fresh == committed
+    for name in fresh:
+        assert (tmp_path / name).read_text() == (COMMITTED / name).read_text(), name
+
+
+def test_one_unit_per_robot_service_and_a_target():
+    topology = systemd.load_topology()
+    units = systemd.render_units(topology)
+    expected = {f"carmi-{s}.service" for s in topology["service"] if s != "referee"}
+    assert set(units) == expected | {"carmi-router.service", "carmi.target"}
+    wants = dict(settings(units["carmi.target"]))["Wants"].split()
+    assert sorted(wants) == sorted(expected | {"carmi-router.service"})
+
+
+def test_every_service_is_notify_with_watchdog_restart_and_user():
+    for name, text in systemd.render_units(systemd.load_topology()).items():
+        if name.endswith(".target"):
+            continue
+        got = dict(settings(text))
+        assert got["Type"] == "notify", name
+        assert got["WatchdogSec"] == "5", name
+        assert got["Restart"] == "on-failure", name
+        assert (got["User"], got["DynamicUser"]) == ("carmi", "no"), name
+        assert got["ProtectSystem"] == "strict" and got["NoNewPrivileges"] == "yes", name
+        assert got["ExecStart"].startswith("/opt/carmi/venv/bin/python -m services."), name
+
+
+def test_only_the_ultrasonic_unit_sees_the_serial_port():
+    units = systemd.render_units(systemd.load_topology())
+    sonar = settings(units["carmi-ultrasonic.service"])
+    assert ("SupplementaryGroups", "dialout") in sonar
+    assert ("DeviceAllow", "char-ttyACM rw") in sonar
+    assert ("DevicePolicy", "closed") in sonar
+    kinect = dict(settings(units["carmi-kinect.service"]))
+    assert kinect["PrivateDevices"] == "yes" and "SupplementaryGroups" not in kinect
+    assert "--config /etc/carmi/kinect.toml --zenoh /etc/carmi/zenoh.json5" in kinect["ExecStart"]
+
+
+def test_percent_is_escaped():
+    assert systemd.escape("50% duty") == "50%% duty"
+
+
+@pytest.mark.skipif(not os.access(ANALYZE, os.X_OK), reason="systemd-analyze not installed")
+def test_systemd_analyze_verify_accepts_every_unit(tmp_path):
+    # verify insists that ExecStart's binary exists: point it at an executable stub.
+    stub = tmp_path / "venv" / "python"
+    stub.parent.mkdir()
+    stub.write_text("#!/bin/sh\nexit 0\n")
+    stub.chmod(0o755)
+    out = tmp_path / "units"
+    systemd.write_units(out, systemd.render_units(systemd.load_topology(), python=str(stub)))
+    paths = sorted(str(p) for p in out.iterdir())
+    done = subprocess.run(
+        [ANALYZE, "verify", "--man=no", *paths], capture_output=True, text=True, timeout=60
+    )
+    # verify exits 0 on unknown keys and bad values, but says so on stderr.
+    assert (done.returncode, done.stderr) == (0, "")
+
+
+@pytest.mark.skipif(not os.access(ANALYZE, os.X_OK), reason="systemd-analyze not installed")
+def test_systemd_analyze_verify_catches_a_bad_unit(tmp_path):
+    # The check above can fail: a typo in a key is reported.
+    bad = tmp_path / "carmi-bad.service"
+    bad.write_text("[Service]\nType=notify\nExecStart=/bin/true\nWatchdogSecs=5\n")
+    done = subprocess.run([ANALYZE, "verify", "--man=no", str(bad)], capture_output=True, text=True)
+    assert "WatchdogSecs" in done.stderr
