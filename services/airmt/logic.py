@@ -1,0 +1,232 @@
+"""AIRMT: IR camera frame -> LED blobs -> vest cluster -> marker centroid (paper eq 1-3).
+
+Pure logic: no Zenoh, no I/O (the optional real camera is opened by `open_camera`, which
+the shell calls; nothing here needs hardware).
+
+Pixel coordinates are continuous (INTERFACES.md): the centre of column i is u = i + 0.5,
+so the centre OpenCV reports for a blob (in pixel indices) is shifted by +0.5.
+
+Strays. The frame can hold bright spots that are not vest LEDs: sun patches (big, or not
+round, or dimmer than an LED's saturated core) and reflections (single spots away from the
+vest). The first kind is refused blob by blob (`blob_filter`); the second by keeping only
+the vest's cluster: blobs linked by single linkage within a radius that scales with the
+blob size, since both the LED spacing and the blob size shrink with distance
+(`largest_cluster`), then refusing cluster members far from the cluster's median
+(`reject_outliers`). Every refused blob counts in `rejected`.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from services.common.params import load_params
+
+
+def midpoint_origin(width: float, height: float) -> np.ndarray:
+    """Eq 1: the midpoint-adjusted origin O = (W/2, H/2) of a W x H view."""
+    return np.array([width / 2.0, height / 2.0])
+
+
+def to_midpoint_frame(points, origin) -> np.ndarray:
+    """Eq 2: raw pixels (k, 2) -> midpoint frame p' = p - O (x grows right, y grows down)."""
+    return np.asarray(points, dtype=float).reshape(-1, 2) - np.asarray(origin, dtype=float)
+
+
+def marker_centroid(points) -> np.ndarray | None:
+    """Eq 3: m = (1/n) sum p'_i over the n >= 1 vest blobs; None when n = 0."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(points) == 0:
+        return None
+    return points.mean(axis=0)
+
+
+def find_components(image: np.ndarray, threshold: int):
+    """Connected bright regions: (stats (k, 5) [x, y, w, h, area], centres (k, 2) continuous)."""
+    _, binary = cv2.threshold(image, threshold, 255, cv2.THRESH_BINARY)
+    _, _, stats, centres = cv2.connectedComponentsWithStats(binary, connectivity=8)
+    return stats[1:], centres[1:] + 0.5
+
+
+def bbox_peaks(image: np.ndarray, stats: np.ndarray) -> np.ndarray:
+    """Brightest grey level inside each component's bounding box."""
+    return np.array([int(image[y : y + h, x : x + w].max()) for x, y, w, h, _ in stats], dtype=int)
+
+
+def blob_filter(stats, peaks, min_area, max_area, min_fill, max_aspect, min_peak) -> np.ndarray:
+    """Mask of components that look like one LED: size, roundness and a saturated core."""
+    stats = np.asarray(stats).reshape(-1, 5)
+    w, h, area = stats[:, 2], stats[:, 3], stats[:, 4]
+    fill = area / np.maximum(w * h, 1)
+    aspect = np.maximum(w, h) / np.maximum(np.minimum(w, h), 1)
+    return (
+        (area <= max_area)
+        & (fill >= min_fill)
+        & (aspect <= max_aspect)
+        & (np.asarray(peaks).reshape(-1) >= min_peak)
+    )
+
+
+def blob_radius(area) -> np.ndarray:
+    """Equivalent radius (px) of a blob of `area` px: r = sqrt(area / pi)."""
+    return np.sqrt(np.asarray(area, dtype=float) / np.pi)
+
+
+def cluster_radius(radii, k: float, min_px: float) -> float:
+    """Linking radius (px): k times the median blob radius, never below min_px."""
+    radii = np.asarray(radii, dtype=float)
+    if radii.size == 0:
+        return float(min_px)
+    return float(max(min_px, k * np.median(radii)))
+
+
+def link_groups(centres, radius: float) -> np.ndarray:
+    """Single-linkage group label per point: points closer than `radius` share a label."""
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    n = len(centres)
+    adjacent = np.linalg.norm(centres[:, None] - centres[None], axis=2) <= radius
+    labels = np.arange(n)
+    for _ in range(n):
+        new = np.where(adjacent, labels[None, :], n).min(axis=1)
+        if np.array_equal(new, labels):
+            break
+        labels = new
+    return labels
+
+
+def largest_cluster(centres, radius: float, prefer=None) -> np.ndarray:
+    """Indices of the biggest group; a tie goes to the group nearest `prefer` (raw px)."""
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    if len(centres) == 0:
+        return np.zeros(0, dtype=int)
+    labels = link_groups(centres, radius)
+    groups = np.unique(labels)
+    sizes = np.array([np.count_nonzero(labels == g) for g in groups])
+    candidates = groups[sizes == sizes.max()]
+    if prefer is not None and len(candidates) > 1:
+        gaps = [np.linalg.norm(centres[labels == g].mean(axis=0) - prefer) for g in candidates]
+        candidates = candidates[[int(np.argmin(gaps))]]
+    return np.flatnonzero(labels == candidates[0])
+
+
+def reject_outliers(centres, k: float, min_px: float) -> np.ndarray:
+    """Mask of points within max(min_px, k * median distance) of the median centre."""
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    if len(centres) == 0:
+        return np.zeros(0, dtype=bool)
+    gaps = np.linalg.norm(centres - np.median(centres, axis=0), axis=1)
+    return gaps <= max(min_px, k * float(np.median(gaps)))
+
+
+def select_vest(image: np.ndarray, p: dict, prefer=None) -> tuple[np.ndarray, np.ndarray, int]:
+    """(centres (k, 2) raw px, radii (k,), rejected) of the vest's blobs in `image`."""
+    stats, centres = find_components(image, p["threshold"])
+    real = stats[:, 4] >= p["min_area"]  # specks of sensor noise are not blobs at all
+    stats, centres = stats[real], centres[real]
+    peaks = bbox_peaks(image, stats)
+    ok = blob_filter(
+        stats, peaks, p["min_area"], p["max_area"], p["min_fill"], p["max_aspect"], p["min_peak"]
+    )
+    stats, centres = stats[ok], centres[ok]
+    radii = blob_radius(stats[:, 4])
+    link = cluster_radius(radii, p["cluster_k"], p["cluster_min_px"])
+    keep = largest_cluster(centres, link, prefer)
+    keep = keep[reject_outliers(centres[keep], p["outlier_k"], p["outlier_min_px"])]
+    rejected = int(np.count_nonzero(real)) - len(keep)
+    return centres[keep], radii[keep], rejected
+
+
+def roi_box(centre, half, width: int, height: int) -> tuple[int, int, int, int]:
+    """Window (x0, y0, x1, y1), half-size `half` (x, y px) around `centre`, clipped."""
+    x0 = int(max(0, np.floor(centre[0] - half[0])))
+    y0 = int(max(0, np.floor(centre[1] - half[1])))
+    x1 = int(min(width, np.ceil(centre[0] + half[0])))
+    y1 = int(min(height, np.ceil(centre[1] + half[1])))
+    return x0, y0, x1, y1
+
+
+def roi_half_size(centres, radii, margin: float, min_half: float) -> np.ndarray:
+    """Half-size (x, y) of the next ROI: the cluster's extent plus blob size plus a margin."""
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    extent = np.abs(centres - centres.mean(axis=0)).max(axis=0) + float(np.max(radii))
+    return np.maximum(extent + margin, min_half)
+
+
+def marker_body(centres, rejected: int, width: int, height: int) -> dict:
+    """The `airmt/marker` body for the vest blob centres found (raw px)."""
+    points = to_midpoint_frame(centres, midpoint_origin(width, height))
+    centroid = marker_centroid(points)
+    return {
+        "visible": centroid is not None,
+        "blobs": np.asarray(centres, dtype=float).reshape(-1, 2).tolist(),
+        "points": points.tolist(),
+        "centroid": None if centroid is None else centroid.tolist(),
+        "count": len(points),
+        "rejected": int(rejected),
+        "width": int(width),
+        "height": int(height),
+    }
+
+
+def open_camera(device: str, factory=None):
+    """Open a real IR camera: `device` "0" -> index 0, anything else a path or URL."""
+    factory = cv2.VideoCapture if factory is None else factory
+    device = str(device)
+    capture = factory(int(device) if device.isdigit() else device)
+    if not capture.isOpened():
+        raise RuntimeError(f"airmt: cannot open camera {device!r}")
+    return capture
+
+
+def read_ir_frame(capture, width: int, height: int) -> np.ndarray | None:
+    """One frame from `capture` as uint8 (height, width) grey, or None when it gave none."""
+    ok, frame = capture.read()
+    if not ok or frame is None:
+        return None
+    if frame.ndim == 3:
+        frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+    if frame.shape != (height, width):
+        frame = cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
+    return np.ascontiguousarray(frame, dtype=np.uint8)
+
+
+class Logic:
+    """`airmt/frame` -> `airmt/marker`, tracking an ROI around the last cluster."""
+
+    name = "airmt"
+
+    def __init__(self, params: dict | None = None):
+        self._base = dict(params or {})
+        self.reset()
+
+    def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
+        self.p = load_params(self.name, {**self._base, **(overrides or {})})
+        self._last = None  # (centre raw px, half-size) of the last cluster, for the ROI
+
+    def detect(self, image: np.ndarray) -> tuple[np.ndarray, int]:
+        """Vest blob centres (raw px) and rejected count: ROI first, full frame as fall back."""
+        height, width = image.shape
+        if self.p["roi"] and self._last is not None:
+            x0, y0, x1, y1 = roi_box(*self._last, width, height)
+            centres, radii, rejected = select_vest(image[y0:y1, x0:x1], self.p)
+            if len(centres):
+                return self._remember(centres + [x0, y0], radii), rejected
+        prefer = None if self._last is None else self._last[0]
+        centres, radii, rejected = select_vest(image, self.p, prefer)
+        return self._remember(centres, radii), rejected
+
+    def _remember(self, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        if len(centres) == 0:
+            self._last = None
+        else:
+            half = roi_half_size(centres, radii, self.p["roi_margin_px"], self.p["roi_min_half_px"])
+            self._last = (centres.mean(axis=0), half)
+        return centres
+
+    def step(self, inputs: dict, t: float) -> dict:
+        frame = inputs.get("airmt/frame")
+        if frame is None:
+            return {}
+        image = np.asarray(frame["image"], dtype=np.uint8)
+        centres, rejected = self.detect(image)
+        return {"airmt/marker": marker_body(centres, rejected, image.shape[1], image.shape[0])}

@@ -1,0 +1,98 @@
+"""Kinect: depth frame (uint16 mm) -> column means (eq 13) -> depth repulsion D' (eq 14).
+
+Also `normalise_bodies`, the body-frame helper the locker uses (midpoint-frame pixel,
+range and bearing of each tracked body).
+
+Speed: the means are a masked sum done by hand (the sum of each column and the count of
+its nonzero pixels), not `np.ma`, so a 512 x 424 frame takes well under a millisecond.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from services.airmt.logic import midpoint_origin, to_midpoint_frame
+from services.common.optics import pixel_to_bearing
+from services.common.params import load_params
+
+
+def depth_column_means(depth_mm: np.ndarray, top: int, bottom: int, far_m: float) -> np.ndarray:
+    """Eq 13: D_i = mean of column i over rows [top, H - bottom), 0 (invalid) left out, in m.
+
+    A column without one valid pixel reads as the far limit `far_m` (choice).
+    """
+    rows = depth_mm[top : depth_mm.shape[0] - bottom]
+    total = rows.sum(axis=0, dtype=np.int64)
+    count = np.count_nonzero(rows, axis=0)
+    means = np.full(total.shape, float(far_m))
+    seen = count > 0
+    means[seen] = total[seen] / count[seen] / 1000.0
+    return means
+
+
+def cell_edges(columns: int, cells: int) -> np.ndarray:
+    """First column of each of `cells` near-equal groups of `columns` columns."""
+    return (np.arange(cells) * columns) // cells
+
+
+def average_cells(values: np.ndarray, cells: int) -> np.ndarray:
+    """Average neighbouring entries of `values` into `cells` cells (identity when equal)."""
+    values = np.asarray(values, dtype=float)
+    if cells == len(values):
+        return values
+    edges = cell_edges(len(values), cells)
+    return np.add.reduceat(values, edges) / np.diff(np.append(edges, len(values)))
+
+
+def depth_repulsion(means_m: np.ndarray, d_min_m: float) -> np.ndarray:
+    """Eq 14: D'_i = -c_D / D_i^2 with c_D = d_min^2; D is held at >= d_min so D' >= -1."""
+    c_d = d_min_m**2
+    return -c_d / np.maximum(np.asarray(means_m, dtype=float), d_min_m) ** 2
+
+
+def body_range(position) -> float:
+    """Range (m) of a camera-frame position [x_right, y_up, z_forward]: its norm."""
+    return float(np.linalg.norm(np.asarray(position, dtype=float)))
+
+
+def normalise_bodies(bodies, width: int, height: int, hfov: float) -> list[dict]:
+    """Each body with `offset` (midpoint-frame pixel, eq 2), `range_m` and `bearing` (+ left)."""
+    origin = midpoint_origin(width, height)
+    out = []
+    for body in bodies or []:
+        u, v = (float(x) for x in body["pixel"])
+        out.append(
+            {
+                "id": int(body["id"]),
+                "pixel": [u, v],
+                "offset": to_midpoint_frame([u, v], origin)[0].tolist(),
+                "range_m": body_range(body["position"]),
+                "bearing": pixel_to_bearing(u, width, hfov),
+            }
+        )
+    return out
+
+
+class Logic:
+    """`kinect/depth` -> `kinect/depth_array`."""
+
+    name = "kinect"
+
+    def __init__(self, params: dict | None = None):
+        self._base = dict(params or {})
+        self.reset()
+
+    def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
+        self.p = load_params(self.name, {**self._base, **(overrides or {})})
+
+    def depth_array(self, depth_mm: np.ndarray) -> dict:
+        p = self.p
+        means = depth_column_means(depth_mm, p["top_trim"], p["bottom_trim"], p["far_m"])
+        means = average_cells(means, p["cells"])
+        return {"means_m": means, "repulsion": depth_repulsion(means, p["d_min_m"])}
+
+    def step(self, inputs: dict, t: float) -> dict:
+        frame = inputs.get("kinect/depth")
+        if frame is None:
+            return {}
+        return {"kinect/depth_array": self.depth_array(np.asarray(frame["image"]))}
