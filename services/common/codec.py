@@ -1,0 +1,271 @@
+"""MessagePack codec for every carmi bus message, checked against `schemas/`.
+
+The schema files (a JSON Schema subset) are the source of truth. They are compiled once
+into small checking closures, because a generic validator walking every message would cost
+more than the services' own work. Arrays travel as `{"shape", "dtype", "data": bin}` and
+come out of `decode` as numpy arrays.
+"""
+
+import json
+import os
+from functools import cache
+from pathlib import Path
+
+import msgpack
+import numpy as np
+
+SCHEMA_DIR = Path(os.environ.get("CARMI_SCHEMAS", Path(__file__).resolve().parents[2] / "schemas"))
+HEADER_FIELDS = ("schema", "version", "stamp_ns", "tick", "seq", "sender")
+
+
+class MessageError(ValueError):
+    """A message that does not fit its schema: `field` is a dotted path."""
+
+    def __init__(self, field: str, reason: str):
+        super().__init__(f"{field}: {reason}")
+        self.field = field
+        self.reason = reason
+
+
+# ---------------------------------------------------------------- schema compilation
+
+_TYPES = {
+    "object": lambda v: isinstance(v, dict),
+    "array": lambda v: isinstance(v, list | tuple),
+    "string": lambda v: isinstance(v, str),
+    "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
+    "number": lambda v: isinstance(v, int | float) and not isinstance(v, bool),
+    "boolean": lambda v: isinstance(v, bool),
+    "null": lambda v: v is None,
+}
+
+
+def _load(name: str) -> dict:
+    return json.loads((SCHEMA_DIR / name).read_text())
+
+
+def _compile(s: dict):
+    """A function (value, path) -> value (possibly converted) that raises MessageError."""
+    if "$ref" in s:
+        if s["$ref"] == "ndarray.schema.json":
+            return _compile_ndarray(s)
+        return _compile({**_load(s["$ref"]), **{k: v for k, v in s.items() if k != "$ref"}})
+    if "anyOf" in s:
+        return _compile_any_of([_compile(x) for x in s["anyOf"]])
+    checks = []
+    if "type" in s:
+        checks.append(_check_type(s["type"]))
+    if "enum" in s:
+        checks.append(_check_enum(s["enum"]))
+    if "minimum" in s or "maximum" in s:
+        checks.append(_check_range(s.get("minimum"), s.get("maximum")))
+    if s.get("x-msgpack") == "bin":
+        checks.append(_check_bin)
+    if "properties" in s or "required" in s:
+        checks.append(_compile_object(s))
+    if "items" in s or "minItems" in s or "maxItems" in s:
+        checks.append(_compile_array(s))
+
+    def check(value, path):
+        for c in checks:
+            value = c(value, path)
+        return value
+
+    return check
+
+
+def _check_type(types):
+    types = [types] if isinstance(types, str) else types
+    tests = [_TYPES[t] for t in types]
+
+    def check(value, path):
+        if not any(t(value) for t in tests):
+            raise MessageError(path, f"expected {'/'.join(types)}, got {type(value).__name__}")
+        return value
+
+    return check
+
+
+def _check_enum(allowed):
+    def check(value, path):
+        if value not in allowed:
+            raise MessageError(path, f"{value!r} not one of {allowed}")
+        return value
+
+    return check
+
+
+def _check_range(lo, hi):
+    def check(value, path):
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            raise MessageError(path, f"{value} outside [{lo}, {hi}]")
+        return value
+
+    return check
+
+
+def _check_bin(value, path):
+    if not isinstance(value, bytes | bytearray | memoryview):
+        raise MessageError(path, "expected bin")
+    return value
+
+
+def _compile_any_of(options):
+    def check(value, path):
+        reasons = []
+        for option in options:
+            try:
+                return option(value, path)
+            except MessageError as e:
+                reasons.append(e.reason)
+        raise MessageError(path, " and ".join(reasons))
+
+    return check
+
+
+def _compile_object(s):
+    props = {name: _compile(sub) for name, sub in s.get("properties", {}).items()}
+    required = s.get("required", [])
+    closed = s.get("additionalProperties", True) is False
+
+    def check(value, path):
+        for name in required:
+            if name not in value:
+                raise MessageError(f"{path}.{name}" if path else name, "missing")
+        if closed:
+            extra = set(value) - props.keys()
+            if extra:
+                name = sorted(map(str, extra))[0]
+                raise MessageError(f"{path}.{name}" if path else name, "unknown field")
+        for name, sub in props.items():
+            if name in value:
+                value[name] = sub(value[name], f"{path}.{name}" if path else name)
+        return value
+
+    return check
+
+
+def _compile_array(s):
+    item = _compile(s["items"]) if "items" in s else None
+    lo, hi = s.get("minItems"), s.get("maxItems")
+
+    def check(value, path):
+        if (lo is not None and len(value) < lo) or (hi is not None and len(value) > hi):
+            raise MessageError(path, f"length {len(value)} outside [{lo}, {hi}]")
+        if item is not None:
+            value = [item(v, f"{path}[{i}]") for i, v in enumerate(value)]
+        return value
+
+    return check
+
+
+def _compile_ndarray(s):
+    dtypes = set(_load("ndarray.schema.json")["properties"]["dtype"]["enum"])
+    want_dtype, want_shape, want_ndim = s.get("x-dtype"), s.get("x-shape"), s.get("x-ndim")
+
+    def check(value, path):
+        if isinstance(value, np.ndarray):
+            value = pack_array(value)
+        if not isinstance(value, dict) or set(value) != {"shape", "dtype", "data"}:
+            raise MessageError(path, "expected an array {shape, dtype, data}")
+        dtype, shape, data = value["dtype"], value["shape"], value["data"]
+        if dtype not in dtypes or (want_dtype and dtype != want_dtype):
+            raise MessageError(f"{path}.dtype", f"{dtype!r} where {want_dtype or dtypes} expected")
+        if not isinstance(shape, list) or not all(isinstance(n, int) and n >= 0 for n in shape):
+            raise MessageError(f"{path}.shape", "expected a list of sizes")
+        if (want_shape and shape != want_shape) or (want_ndim and len(shape) != want_ndim):
+            raise MessageError(f"{path}.shape", f"{shape} does not fit {want_shape or want_ndim}")
+        if not isinstance(data, bytes):
+            raise MessageError(f"{path}.data", "expected bin")
+        expected = int(np.prod(shape)) * np.dtype(dtype).itemsize
+        if len(data) != expected:
+            raise MessageError(f"{path}.data", f"{len(data)} bytes where {expected} expected")
+        return np.frombuffer(data, dtype=np.dtype(dtype).newbyteorder("<")).reshape(shape)
+
+    return check
+
+
+@cache
+def validator(schema: str):
+    """The compiled check of one schema (by name, e.g. 'kinect.depth')."""
+    return _compile(_load(f"{schema}.schema.json"))
+
+
+@cache
+def schema_version(schema: str) -> int:
+    return _load(f"{schema}.schema.json").get("x-version", 1)
+
+
+@cache
+def schema_names() -> tuple[str, ...]:
+    return tuple(sorted(
+        p.name.removesuffix(".schema.json")
+        for p in SCHEMA_DIR.glob("*.schema.json")
+        if p.name not in ("header.schema.json", "ndarray.schema.json")
+    ))
+
+
+# ---------------------------------------------------------------- encode / decode
+
+
+def pack_array(a: np.ndarray) -> dict:
+    a = np.ascontiguousarray(a)
+    if a.dtype.byteorder == ">":
+        a = a.astype(a.dtype.newbyteorder("<"))
+    return {"shape": list(a.shape), "dtype": a.dtype.name, "data": a.tobytes()}
+
+
+def _default(obj):
+    if isinstance(obj, np.ndarray):
+        return pack_array(obj)
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"cannot encode {type(obj).__name__}")
+
+
+def make_header(schema: str, *, stamp_ns: int, tick: int, seq: int, sender: str) -> dict:
+    return {
+        "schema": schema,
+        "version": schema_version(schema),
+        "stamp_ns": int(stamp_ns),
+        "tick": int(tick),
+        "seq": int(seq),
+        "sender": sender,
+    }
+
+
+def encode(schema: str, body: dict, *, stamp_ns: int, tick: int, seq: int, sender: str) -> bytes:
+    """One message as MessagePack bytes: the header first, then the body's fields."""
+    msg = {"header": make_header(schema, stamp_ns=stamp_ns, tick=tick, seq=seq, sender=sender)}
+    msg.update(body)
+    return msgpack.packb(msg, default=_default, use_bin_type=True)
+
+
+def encode_message(msg: dict) -> bytes:
+    """Re-encode a decoded message (header included)."""
+    return msgpack.packb(msg, default=_default, use_bin_type=True)
+
+
+def decode(payload: bytes, schema: str | None = None) -> dict:
+    """Bytes -> checked message (arrays as numpy). Raises MessageError naming the field.
+
+    With `schema` given, the header must name that schema; otherwise the header's own
+    schema is used (for monitors that listen to everything).
+    """
+    try:
+        msg = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except Exception as e:  # msgpack raises several unrelated types on garbage
+        raise MessageError("<payload>", f"not MessagePack: {e}") from None
+    if not isinstance(msg, dict):
+        raise MessageError("<payload>", "not a map")
+    header = msg.get("header")
+    if not isinstance(header, dict):
+        raise MessageError("header", "missing")
+    name = header.get("schema")
+    if schema is not None and name != schema:
+        raise MessageError("header.schema", f"{name!r} where {schema!r} expected")
+    if name not in schema_names():
+        raise MessageError("header.schema", f"unknown schema {name!r}")
+    if header.get("version") != schema_version(name):
+        raise MessageError("header.version", f"{header.get('version')!r} where {schema_version(name)} expected")
+    return validator(name)(msg, "")

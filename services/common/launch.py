@@ -1,0 +1,142 @@
+"""Start services: one from `python -m services.<name>`, or all of them (`carmi up`)."""
+
+import argparse
+import importlib
+import logging
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+
+from services.common import bus
+from services.common.runtime import ServiceShell
+from services.common.topology import SERVICE_ORDER
+
+log = logging.getLogger("carmi")
+
+
+def make_logic(name: str, params: dict | None = None):
+    """The pure logic object of a service (its `logic.Logic` class)."""
+    return importlib.import_module(f"services.{name}.logic").Logic(params)
+
+
+def start_shell(session, name: str, args: argparse.Namespace | None = None, **kw) -> ServiceShell:
+    """A service's shell on a session. The referee and ultrasonic have their own."""
+    module = importlib.import_module(f"services.{name}")
+    factory = getattr(module, "make_shell", None)
+    if factory is not None:
+        return factory(session, args, **kw)
+    return ServiceShell(session, name, make_logic(name), **kw)
+
+
+def install_stop_handlers() -> threading.Event:
+    """SIGINT and SIGTERM set the returned event: the caller closes cleanly and exits 0."""
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def service_parser(name: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=f"python -m services.{name}", description=f"carmi {name} service")
+    bus.add_session_args(p)
+    p.add_argument("--realtime", action="store_true", help="free-running: newest input with age check")
+    p.add_argument("--max-ticks", type=int, default=None, help="exit after this many steps")
+    p.add_argument("--log-level", default="INFO")
+    return p
+
+
+def configure_logging(level: str) -> None:
+    logging.basicConfig(
+        level=getattr(logging, level.upper(), logging.INFO),
+        format="%(asctime)s %(name)s %(levelname)s %(message)s",
+    )
+
+
+def service_main(name: str, argv: list[str] | None = None) -> int:
+    """Entry point of one service process; exit status 0 on SIGINT/SIGTERM or max ticks."""
+    args = service_parser(name).parse_args(argv)
+    configure_logging(args.log_level)
+    stop = install_stop_handlers()
+    with bus.open_session(bus.config_from_args(args)) as session:
+        shell = start_shell(
+            session, name, args, robot=args.robot, realtime=args.realtime, max_ticks=args.max_ticks
+        )
+        log.info("%s: up", name)
+        notify("READY=1")
+        while not stop.is_set() and not shell.done.is_set():
+            stop.wait(0.5)
+            notify("WATCHDOG=1")
+        notify("STOPPING=1")
+        shell.close()
+    log.info("%s: stopped", name)
+    return 0
+
+
+def notify(state: str) -> None:
+    """sd_notify over NOTIFY_SOCKET (systemd), a no-op when not started by systemd."""
+    path = os.environ.get("NOTIFY_SOCKET")
+    if not path:
+        return
+    if path.startswith("@"):
+        path = "\0" + path[1:]
+    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as s:
+        s.connect(path)
+        s.sendall(state.encode())
+
+
+# ---------------------------------------------------------------- all services
+
+
+def free_ports(n: int) -> list[int]:
+    """n loopback TCP ports free right now (the kernel picks them)."""
+    socks = [socket.socket() for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def mesh_endpoints(ports: list[int], i: int) -> tuple[list[str], list[str]]:
+    """Process i listens on its own port and connects to every earlier one: a full mesh."""
+    listen = [f"tcp/127.0.0.1:{ports[i]}"]
+    connect = [f"tcp/127.0.0.1:{p}" for p in ports[:i]]
+    return listen, connect
+
+
+def spawn_processes(
+    names: list[str], ports: list[int], robot: str = "carmi", extra: list[str] = ()
+) -> list[subprocess.Popen]:
+    """Each service its own process, peers on loopback in a full mesh on `ports`."""
+    procs = []
+    for i, name in enumerate(names):
+        listen, connect = mesh_endpoints(ports, i)
+        argv = [sys.executable, "-m", f"services.{name}", "--robot", robot, *extra]
+        argv += [a for ep in listen for a in ("--listen", ep)]
+        argv += [a for ep in connect for a in ("--connect", ep)]
+        procs.append(subprocess.Popen(argv))
+    return procs
+
+
+def stop_processes(procs: list[subprocess.Popen], timeout: float = 10.0) -> list[int]:
+    """SIGTERM each process (by its pid), wait, and return the exit codes."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    codes = []
+    for p in procs:
+        try:
+            codes.append(p.wait(timeout))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            codes.append(p.wait())
+    return codes
+
+
+def run_all_in_process(session, robot: str = "carmi", names=SERVICE_ORDER) -> list[ServiceShell]:
+    return [start_shell(session, n, None, robot=robot) for n in names]

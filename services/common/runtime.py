@@ -1,0 +1,187 @@
+"""The service runtime: the thin shell every service's pure logic runs in.
+
+The shell subscribes to the service's inputs (from the topology), decodes and checks each
+message (a bad one is dropped with one log line and counted per key), joins the inputs,
+calls `Logic.step`, and publishes the outputs with a header. Two joins:
+
+- lock-step: the logic runs when it holds every input stamped with the same tick; the
+  outputs carry that tick and stamp, so a run is the same whatever the process layout;
+- real time: the logic runs on each new message of the first input, with the newest of
+  the others; an input older than the service's `stale_s` is handed over as None.
+
+Each instance declares a liveliness token `carmi/<robot>/<service>/alive`, a queryable
+`.../reset` (new trial: seed and overrides), and `.../status` (counters).
+"""
+
+import logging
+import queue
+import threading
+import time
+from collections import defaultdict
+
+import msgpack
+import zenoh
+
+from services.common import codec
+from services.common.bus import key
+from services.common.topology import ServiceSpec, Topology, load_topology
+
+log = logging.getLogger("carmi")
+_STOP = object()
+
+
+class ServiceShell:
+    """Runs one Logic on a Zenoh session until closed or `max_ticks` steps were made."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        name: str,
+        logic,
+        *,
+        robot: str = "carmi",
+        realtime: bool = False,
+        max_ticks: int | None = None,
+        topology: Topology | None = None,
+        instance: str | None = None,
+    ):
+        self.topology = topology or load_topology()
+        self.spec: ServiceSpec = self.topology.services[name]
+        self.session, self.name, self.logic, self.robot = session, name, logic, robot
+        self.realtime, self.max_ticks = realtime, max_ticks
+        self.sender = instance or name
+        self.dropped: dict[str, int] = defaultdict(int)
+        self.received: dict[str, int] = defaultdict(int)
+        self.steps = 0
+        self.done = threading.Event()
+        self._queue: queue.Queue = queue.Queue()
+        self._pending: dict[int, dict] = {}
+        self._latest: dict[str, tuple[dict, float]] = {}
+        self._seq = 0
+        self._publishers = {t: session.declare_publisher(key(robot, t)) for t in self.spec.outputs}
+        self._subscribers = [
+            session.declare_subscriber(key(robot, t), self._receiver(t)) for t in self.spec.inputs
+        ]
+        self._queryables = [
+            session.declare_queryable(key(robot, f"{name}/reset"), self._on_reset),
+            session.declare_queryable(key(robot, f"{name}/status"), self._on_status),
+        ]
+        self._token = session.liveliness().declare_token(key(robot, f"{name}/alive"))
+        self._worker = threading.Thread(target=self._work, name=f"carmi-{name}", daemon=True)
+        self._worker.start()
+
+    # ------------------------------------------------------------ receiving
+
+    def _receiver(self, topic: str):
+        schema = self.topology.schema_of(topic)
+        key_expr = key(self.robot, topic)
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                msg = codec.decode(sample.payload.to_bytes(), schema)
+            except codec.MessageError as e:
+                self.dropped[topic] += 1
+                log.warning("%s: dropped %s: field %s: %s", self.name, key_expr, e.field, e.reason)
+                return
+            self.received[topic] += 1
+            self._queue.put((topic, msg, time.monotonic()))
+
+        return on_sample
+
+    def _on_reset(self, query: zenoh.Query) -> None:
+        request = msgpack.unpackb(query.payload.to_bytes()) if query.payload else {}
+        finished = threading.Event()
+        self._queue.put(("__reset__", request, finished))
+        finished.wait(30.0)
+        query.reply(query.key_expr, msgpack.packb({"ok": finished.is_set(), "service": self.name}))
+
+    def _on_status(self, query: zenoh.Query) -> None:
+        query.reply(query.key_expr, msgpack.packb(self.status()))
+
+    def status(self) -> dict:
+        return {
+            "service": self.name,
+            "sender": self.sender,
+            "steps": self.steps,
+            "received": dict(self.received),
+            "dropped": dict(self.dropped),
+        }
+
+    # ------------------------------------------------------------ working
+
+    def _work(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is _STOP:
+                return
+            topic, msg, extra = item
+            if topic == "__reset__":
+                self._reset(msg)
+                extra.set()
+            elif self.realtime:
+                self._take_newest(topic, msg, extra)
+            else:
+                self._join_tick(topic, msg)
+            if self.max_ticks is not None and self.steps >= self.max_ticks:
+                self.done.set()
+
+    def _reset(self, request: dict) -> None:
+        self._pending.clear()
+        self._latest.clear()
+        overrides = (request.get("overrides") or {}).get(self.name)
+        self.logic.reset(seed=int(request.get("seed", 0)), overrides=overrides)
+
+    def _join_tick(self, topic: str, msg: dict) -> None:
+        tick = msg["header"]["tick"]
+        inputs = self._pending.setdefault(tick, {})
+        inputs[topic] = msg
+        if len(inputs) < len(self.spec.inputs):
+            return
+        for old in [k for k in self._pending if k <= tick]:
+            del self._pending[old]
+        self._step(inputs, msg["header"]["stamp_ns"], tick)
+
+    def _take_newest(self, topic: str, msg: dict, arrived: float) -> None:
+        self._latest[topic] = (msg, arrived)
+        if topic != self.spec.inputs[0]:
+            return
+        now = time.monotonic()
+        inputs = {
+            t: (m if now - at <= self.spec.stale_s else None)
+            for t, (m, at) in self._latest.items()
+        }
+        for t in self.spec.inputs:
+            inputs.setdefault(t, None)
+        self._step(inputs, msg["header"]["stamp_ns"], -1)
+
+    def _step(self, inputs: dict, stamp_ns: int, tick: int) -> None:
+        try:
+            outputs = self.logic.step(inputs, stamp_ns / 1e9)
+        except Exception:
+            log.exception("%s: logic failed at tick %s", self.name, tick)
+            return
+        self.steps += 1
+        for topic in self.spec.outputs:
+            if topic in outputs:
+                self.publish(topic, outputs[topic], stamp_ns=stamp_ns, tick=tick)
+
+    def publish(self, topic: str, body: dict, *, stamp_ns: int, tick: int) -> None:
+        payload = codec.encode(
+            self.topology.schema_of(topic),
+            body,
+            stamp_ns=stamp_ns,
+            tick=tick,
+            seq=self._seq,
+            sender=self.sender,
+        )
+        self._seq += 1
+        self._publishers[topic].put(payload)
+
+    # ------------------------------------------------------------ closing
+
+    def close(self) -> None:
+        self._queue.put(_STOP)
+        self._worker.join(5.0)
+        for entity in (*self._subscribers, *self._queryables, *self._publishers.values()):
+            entity.undeclare()
+        self._token.undeclare()

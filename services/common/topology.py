@@ -1,0 +1,73 @@
+"""The topology file (services/topology.toml): which service subscribes and publishes what."""
+
+import importlib.resources
+import tomllib
+from dataclasses import dataclass
+from functools import cache
+
+SERVICE_ORDER = ("airmt", "kinect", "ultrasonic", "locker", "decider", "statemachine")
+
+
+@dataclass(frozen=True)
+class ServiceSpec:
+    name: str
+    description: str
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    stale_s: float
+
+
+@dataclass(frozen=True)
+class Topology:
+    keys: dict[str, str]  # topic -> schema name
+    services: dict[str, ServiceSpec]
+
+    def schema_of(self, topic: str) -> str:
+        return self.keys[topic]
+
+    def publishers_of(self, topic: str) -> list[str]:
+        return [s.name for s in self.services.values() if topic in s.outputs]
+
+    def subscribers_of(self, topic: str) -> list[str]:
+        return [s.name for s in self.services.values() if topic in s.inputs]
+
+    def edges(self) -> list[tuple[str, str, str]]:
+        """(publisher, topic, subscriber) for every wire of the graph."""
+        return [
+            (pub, topic, sub)
+            for topic in self.keys
+            for pub in self.publishers_of(topic)
+            for sub in self.subscribers_of(topic)
+        ]
+
+
+def parse_topology(text: str) -> Topology:
+    raw = tomllib.loads(text)
+    keys = dict(raw["keys"])
+    services = {}
+    for name, spec in raw["service"].items():
+        for topic in (*spec["inputs"], *spec["outputs"]):
+            if topic not in keys:
+                raise ValueError(f"topology: service {name}: key {topic!r} has no schema in [keys]")
+        services[name] = ServiceSpec(
+            name=name,
+            description=spec.get("description", ""),
+            inputs=tuple(spec["inputs"]),
+            outputs=tuple(spec["outputs"]),
+            stale_s=float(spec.get("stale_s", 0.3)),
+        )
+    return Topology(keys=keys, services=services)
+
+
+@cache
+def load_topology() -> Topology:
+    return parse_topology(importlib.resources.files("services").joinpath("topology.toml").read_text())
+
+
+def mermaid(topology: Topology | None = None) -> str:
+    """The service graph as a Mermaid flowchart (for the README)."""
+    topology = topology or load_topology()
+    lines = ["flowchart LR"]
+    for pub, topic, sub in topology.edges():
+        lines.append(f"  {pub} -- {topic} --> {sub}")
+    return "\n".join(lines)

@@ -1,0 +1,3 @@
+import os
+
+os.environ.setdefault("RERUN_ANALYTICS", "false")  # no analytics from any test

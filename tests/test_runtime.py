@@ -1,0 +1,134 @@
+"""The service shell: joins, drops and counts bad messages, reset, status, liveliness."""
+
+import time
+
+import msgpack
+import pytest
+
+from services.common import bus, codec
+from services.common.runtime import ServiceShell
+from services.common.topology import parse_topology
+from tests.busutil import Collector, loopback_pair, wait_subscribers, wait_until
+
+TOPOLOGY = parse_topology(
+    """
+[keys]
+"a/in" = "cmd.drive"
+"b/in" = "state.turntable"
+"x/out" = "cmd.turntable"
+[service.adder]
+inputs = ["a/in", "b/in"]
+outputs = ["x/out"]
+stale_s = 0.5
+"""
+)
+
+
+class Adder:
+    """Test logic: out.angle = a.v + b.angle; counts resets."""
+
+    def __init__(self):
+        self.resets = []
+
+    def reset(self, seed=0, overrides=None):
+        self.resets.append((seed, overrides))
+
+    def step(self, inputs, t):
+        a, b = inputs["a/in"], inputs["b/in"]
+        if a is None or b is None:
+            return {"x/out": {"angle": -1.0, "rate": t}}
+        return {"x/out": {"angle": a["v"] + b["angle"], "rate": t}}
+
+
+@pytest.fixture
+def sessions():
+    a, b = loopback_pair()
+    yield a, b
+    b.close()
+    a.close()
+
+
+def put(session, topic, schema, body, tick):
+    session.put(
+        bus.key("carmi", topic),
+        codec.encode(schema, body, stamp_ns=tick * 100_000_000, tick=tick, seq=max(tick, 0), sender="test"),
+    )
+
+
+def test_lockstep_join_waits_for_every_input_of_a_tick(sessions):
+    svc_session, test_session = sessions
+    logic = Adder()
+    shell = ServiceShell(svc_session, "adder", logic, topology=TOPOLOGY)
+    out = Collector(test_session, "carmi/carmi/x/out", "cmd.turntable")
+    assert wait_subscribers(test_session, "carmi/carmi/a/in")
+    assert wait_subscribers(test_session, "carmi/carmi/b/in")
+    put(test_session, "a/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=0)
+    put(test_session, "a/in", "cmd.drive", {"v": 2.0, "w": 0.0}, tick=1)
+    put(test_session, "b/in", "state.turntable", {"angle": 0.5, "rate": 0.0}, tick=1)
+    put(test_session, "b/in", "state.turntable", {"angle": 0.25, "rate": 0.0}, tick=0)
+    first = out.get()
+    assert (first["header"]["tick"], first["angle"], first["rate"]) == (1, 2.5, 0.1)
+    assert out.items.empty() or out.get(0.5) is None  # tick 0 came late: it is dropped
+    shell.close()
+
+
+def test_malformed_payload_is_dropped_counted_and_service_keeps_working(sessions, caplog):
+    svc_session, test_session = sessions
+    shell = ServiceShell(svc_session, "adder", Adder(), topology=TOPOLOGY)
+    out = Collector(test_session, "carmi/carmi/x/out", "cmd.turntable")
+    assert wait_subscribers(test_session, "carmi/carmi/a/in")
+    assert wait_subscribers(test_session, "carmi/carmi/b/in")
+    test_session.put("carmi/carmi/a/in", b"\xc1garbage")
+    put(test_session, "a/in", "cmd.drive", {"v": "fast", "w": 0.0}, tick=0)
+    put(test_session, "b/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=0)  # wrong schema
+    assert wait_until(lambda: sum(shell.dropped.values()) == 3)
+    assert shell.dropped == {"a/in": 2, "b/in": 1}
+    lines = [r.getMessage() for r in caplog.records if "dropped" in r.getMessage()]
+    assert len(lines) == 3 and "carmi/carmi/a/in" in lines[1] and "field v" in lines[1]
+    put(test_session, "a/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=2)
+    put(test_session, "b/in", "state.turntable", {"angle": 1.0, "rate": 0.0}, tick=2)
+    assert out.get()["angle"] == 2.0
+    status = msgpack.unpackb(test_session.get("carmi/carmi/adder/status").recv().ok.payload.to_bytes())
+    assert status["dropped"] == {"a/in": 2, "b/in": 1} and status["steps"] == 1
+    shell.close()
+
+
+def test_reset_query_reaches_logic_and_clears_pending(sessions):
+    svc_session, test_session = sessions
+    logic = Adder()
+    shell = ServiceShell(svc_session, "adder", logic, topology=TOPOLOGY)
+    assert wait_subscribers(test_session, "carmi/carmi/a/in")
+    assert wait_subscribers(test_session, "carmi/carmi/b/in")
+    put(test_session, "a/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=5)
+    request = {"seed": 12, "trial": 2, "overrides": {"adder": {"mode": "x"}}}
+    reply = test_session.get("carmi/carmi/adder/reset", payload=msgpack.packb(request)).recv()
+    assert msgpack.unpackb(reply.ok.payload.to_bytes())["ok"] is True
+    assert logic.resets == [(12, {"mode": "x"})]
+    assert shell._pending == {}
+    shell.close()
+
+
+def test_liveliness_token_is_declared(sessions):
+    svc_session, test_session = sessions
+    shell = ServiceShell(svc_session, "adder", Adder(), topology=TOPOLOGY)
+    def alive():
+        replies = test_session.liveliness().get("carmi/carmi/*/alive")
+        return [str(r.ok.key_expr) for r in replies] == ["carmi/carmi/adder/alive"]
+
+    assert wait_until(alive)
+    shell.close()
+
+
+def test_realtime_mode_hands_stale_inputs_as_none(sessions):
+    svc_session, test_session = sessions
+    shell = ServiceShell(svc_session, "adder", Adder(), topology=TOPOLOGY, realtime=True)
+    out = Collector(test_session, "carmi/carmi/x/out", "cmd.turntable")
+    assert wait_subscribers(test_session, "carmi/carmi/a/in")
+    assert wait_subscribers(test_session, "carmi/carmi/b/in")
+    put(test_session, "b/in", "state.turntable", {"angle": 0.5, "rate": 0.0}, tick=-1)
+    put(test_session, "a/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=-1)
+    assert out.get()["angle"] == 1.5
+    time.sleep(0.6)  # older than stale_s = 0.5
+    put(test_session, "a/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=-1)
+    assert out.get()["angle"] == -1.0
+    shell.close()
