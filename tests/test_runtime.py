@@ -51,7 +51,7 @@ def sessions():
 def put(session, topic, schema, body, tick):
     session.put(
         bus.key("carmi", topic),
-        codec.encode(schema, body, stamp_ns=tick * 100_000_000, tick=tick, seq=max(tick, 0), sender="test"),
+        codec.encode(schema, body, stamp_ns=max(tick, 0) * 100_000_000, tick=tick, seq=max(tick, 0), sender="test"),
     )
 
 
