@@ -66,9 +66,8 @@ def test_lockstep_join_waits_for_every_input_of_a_tick(sessions):
     put(test_session, "a/in", "cmd.drive", {"v": 2.0, "w": 0.0}, tick=1)
     put(test_session, "b/in", "state.turntable", {"angle": 0.5, "rate": 0.0}, tick=1)
     put(test_session, "b/in", "state.turntable", {"angle": 0.25, "rate": 0.0}, tick=0)
-    first = out.get()
-    assert (first["header"]["tick"], first["angle"], first["rate"]) == (1, 2.5, 0.1)
-    assert out.items.empty() or out.get(0.5) is None  # tick 0 came late: it is dropped
+    got = sorted((m["header"]["tick"], m["angle"], m["rate"]) for m in (out.get(), out.get()))
+    assert got == [(0, 1.25, 0.0), (1, 2.5, 0.1)]
     shell.close()
 
 
@@ -84,7 +83,8 @@ def test_malformed_payload_is_dropped_counted_and_service_keeps_working(sessions
     assert wait_until(lambda: sum(shell.dropped.values()) == 3)
     assert shell.dropped == {"a/in": 2, "b/in": 1}
     lines = [r.getMessage() for r in caplog.records if "dropped" in r.getMessage()]
-    assert len(lines) == 3 and "carmi/carmi/a/in" in lines[1] and "field v" in lines[1]
+    assert len(lines) == 3
+    assert any("carmi/carmi/a/in" in line and "field v: expected number" in line for line in lines)
     put(test_session, "a/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=2)
     put(test_session, "b/in", "state.turntable", {"angle": 1.0, "rate": 0.0}, tick=2)
     assert out.get()["angle"] == 2.0
@@ -126,6 +126,7 @@ def test_realtime_mode_hands_stale_inputs_as_none(sessions):
     assert wait_subscribers(test_session, "carmi/carmi/a/in")
     assert wait_subscribers(test_session, "carmi/carmi/b/in")
     put(test_session, "b/in", "state.turntable", {"angle": 0.5, "rate": 0.0}, tick=-1)
+    assert wait_until(lambda: shell.received["b/in"] == 1)
     put(test_session, "a/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=-1)
     assert out.get()["angle"] == 1.5
     time.sleep(0.6)  # older than stale_s = 0.5

@@ -53,6 +53,7 @@ class ServiceShell:
         self.dropped: dict[str, int] = defaultdict(int)
         self.received: dict[str, int] = defaultdict(int)
         self.steps = 0
+        self.join_window = 64  # ticks kept waiting for a late input
         self.done = threading.Event()
         self._queue: queue.Queue = queue.Queue()
         self._pending: dict[int, dict] = {}
@@ -137,7 +138,10 @@ class ServiceShell:
         inputs[topic] = msg
         if len(inputs) < len(self.spec.inputs):
             return
-        for old in [k for k in self._pending if k <= tick]:
+        # Keys are delivered on separate threads, so ticks may complete out of order;
+        # each completes once, and a tick far behind the newest can no longer complete.
+        del self._pending[tick]
+        for old in [k for k in self._pending if k < tick - self.join_window]:
             del self._pending[old]
         self._step(inputs, msg["header"]["stamp_ns"], tick)
 
