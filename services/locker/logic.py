@@ -1,0 +1,149 @@
+"""Subject locking: the IR marker mapped into the depth view, the nearest body (eq 4-8).
+
+Beyond the paper (MODEL.md section 1): a gate (no lock when the nearest body is farther
+than `gate_px` from the mapped marker: how = "gated"), a hold (while the marker is hidden,
+the same tracking id stays locked for up to `hold_s` after the last marker lock: how =
+"hold"; a body with a new id needs the marker again) and the `angular` mapping mode.
+
+Precedence: a visible marker always decides (marker, gated or none); the hold applies only
+while the marker is hidden (or its message missing).
+
+Angular mode: marker pixel -> IR bearing and elevation (pinhole) -> plus the IR camera's
+mounting yaw and pitch -> depth pixel. It ignores the few cm of parallax between the two
+cameras (about 1 deg at 2 m), so it is right at every distance up to that.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from services.common.optics import focal_px
+from services.common.params import load_params
+from services.kinect.logic import normalise_bodies
+from services.locker.calibration import calibration_offset, load_calibration
+
+
+def marker_in_depth_view(m, m_0, s) -> np.ndarray:
+    """Eq 6: m_k = s * (m - m_0), element-wise (IR midpoint frame -> depth midpoint frame)."""
+    return np.asarray(s, dtype=float) * calibration_offset(m, m_0)
+
+
+def marker_in_depth_view_angular(m, ir_size, ir_fov, depth_size, depth_fov, yaw, pitch):
+    """Angular mapping of a midpoint-frame IR pixel into the depth view's midpoint frame."""
+    m = np.asarray(m, dtype=float)
+    ir_f = np.array([focal_px(ir_size[0], ir_fov[0]), focal_px(ir_size[1], ir_fov[1])])
+    k_f = np.array([focal_px(depth_size[0], depth_fov[0]), focal_px(depth_size[1], depth_fov[1])])
+    angles = np.arctan(-m / ir_f) + np.array([yaw, pitch])  # bearing (+ left), elevation (+ up)
+    return -k_f * np.tan(angles)
+
+
+def body_distances(body_offsets, m_k) -> np.ndarray:
+    """Eq 7: d_j = ||b_j - m_k|| for each body's midpoint-frame pixel b_j."""
+    offsets = np.asarray(body_offsets, dtype=float).reshape(-1, 2)
+    return np.linalg.norm(offsets - np.asarray(m_k, dtype=float), axis=1)
+
+
+def locked_subject(distances) -> int | None:
+    """Eq 8: j* = argmin_j d_j (the first on a tie); None without bodies."""
+    distances = np.asarray(distances, dtype=float)
+    return None if distances.size == 0 else int(np.argmin(distances))
+
+
+def target_cell(u: float, width: float, cells: int) -> int:
+    """Decider cell p of continuous depth column u: floor(u * n / W_k), clipped to [0, n-1]."""
+    return int(min(max(math.floor(u * cells / width), 0), cells - 1))
+
+
+def subject_body(body: dict | None, how: str, marker_visible: bool, distance, cells, width):
+    """The `locker/subject` body for `body` (a normalised body) or no lock."""
+    locked = body is not None
+    return {
+        "locked": locked,
+        "id": body["id"] if locked else None,
+        "pixel": list(body["pixel"]) if locked else None,
+        "offset": list(body["offset"]) if locked else None,
+        "bearing": float(body["bearing"]) if locked else None,
+        "range_m": float(body["range_m"]) if locked else None,
+        "distance_px": None if distance is None else float(distance),
+        "how": how,
+        "marker_visible": bool(marker_visible),
+        "cell": target_cell(body["pixel"][0], width, cells) if locked else None,
+    }
+
+
+def default_scale(p: dict) -> list[float]:
+    """s when neither a calibration nor `scale` is given: the ratio of the view sizes."""
+    return [p["depth_width"] / p["ir_width"], p["depth_height"] / p["ir_height"]]
+
+
+class Logic:
+    """`airmt/marker` + `kinect/bodies` -> `locker/subject`."""
+
+    name = "locker"
+
+    def __init__(self, params: dict | None = None):
+        self._base = dict(params or {})
+        self.reset()
+
+    def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
+        p = self.p = load_params(self.name, {**self._base, **(overrides or {})})
+        if p["mapping"] not in ("linear", "angular"):
+            raise ValueError(f"locker: mapping must be linear or angular, not {p['mapping']!r}")
+        if p["calibration"]:
+            p.update(load_calibration(p["calibration"]))
+        self.m0 = np.asarray(p["m0"], dtype=float)
+        self.scale = np.asarray(p["scale"] or default_scale(p), dtype=float)
+        self.ir_size = (p["ir_width"], p["ir_height"])
+        self.ir_fov = (math.radians(p["ir_hfov_deg"]), math.radians(p["ir_vfov_deg"]))
+        self.depth_size = (p["depth_width"], p["depth_height"])
+        self.depth_fov = (math.radians(p["depth_hfov_deg"]), math.radians(p["depth_vfov_deg"]))
+        self.yaw, self.pitch = math.radians(p["ir_yaw_deg"]), math.radians(p["ir_pitch_deg"])
+        self.held_id = None  # tracking id of the last marker lock
+        self.held_t = -math.inf  # time of the last marker lock, s
+
+    def map_marker(self, centroid) -> np.ndarray:
+        """Marker centroid (IR midpoint frame) -> m_k (depth midpoint frame) by the mode."""
+        if self.p["mapping"] == "linear":
+            return marker_in_depth_view(centroid, self.m0, self.scale)
+        geometry = (self.ir_size, self.ir_fov, self.depth_size, self.depth_fov)
+        return marker_in_depth_view_angular(centroid, *geometry, self.yaw, self.pitch)
+
+    def _out(self, body, how, visible, distance=None) -> dict:
+        return subject_body(body, how, visible, distance, self.p["cells"], self.p["depth_width"])
+
+    def lock_by_marker(self, centroid, bodies: list[dict], t: float) -> dict:
+        """Eq 6-8 with the gate; a marker lock restarts the hold."""
+        self.held_id = None
+        distances = body_distances([b["offset"] for b in bodies], self.map_marker(centroid))
+        j = locked_subject(distances)
+        if j is None:
+            return self._out(None, "none", True)
+        distance = distances[j]
+        if distance > self.p["gate_px"]:
+            return self._out(None, "gated", True, distance)
+        self.held_id, self.held_t = bodies[j]["id"], t
+        return self._out(bodies[j], "marker", True, distance)
+
+    def lock_by_hold(self, bodies: list[dict], t: float) -> dict:
+        """Marker hidden: the same tracking id, for up to hold_s after the last marker lock."""
+        same = [b for b in bodies if b["id"] == self.held_id]
+        if self.held_id is None or not same or t - self.held_t > self.p["hold_s"]:
+            self.held_id = None
+            return self._out(None, "none", False)
+        return self._out(same[0], "hold", False)
+
+    def step(self, inputs: dict, t: float) -> dict:
+        p = self.p
+        marker = inputs.get("airmt/marker")
+        message = inputs.get("kinect/bodies")
+        bodies = normalise_bodies(
+            [] if message is None else message["bodies"],
+            p["depth_width"],
+            p["depth_height"],
+            self.depth_fov[0],
+        )
+        if marker is not None and marker["visible"] and marker["centroid"] is not None:
+            return {"locker/subject": self.lock_by_marker(marker["centroid"], bodies, t)}
+        return {"locker/subject": self.lock_by_hold(bodies, t)}
