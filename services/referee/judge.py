@@ -1,0 +1,253 @@
+"""Judging: each tick's outcome, each trial's result, the run's summary (pure, no I/O).
+
+The result document is exactly the JSON of /work/shared/design/SCENARIOS.md.
+
+A per-tick record (built by the referee's engine) is a dict with:
+``t`` (s), ``robot`` [x, y, yaw], ``head`` (rad), ``subject`` [x, y], ``people`` {id: [x, y]},
+``head_state``, ``base_state``, ``L``, ``R``, ``verdict`` (decider's current, may be None),
+``decision`` (None or {"left", "right", "verdict"} when the state machine took a path
+decision this tick), ``locked_is_subject`` (True / False / None = nothing locked),
+``subject_visible`` (bool), ``collision`` (list of names touched), ``clearance_m``,
+``range_m`` (camera to subject), ``line_of_sight`` (bool), and optionally
+``subject_moving`` (bool, default False: while she still walks a trial cannot succeed).
+"""
+
+from __future__ import annotations
+
+import math
+
+FOLLOW_ZONE_M = (2.0, 3.0)
+DIGITS = 3  # rounding of every float in the result
+OUTCOMES = ("success", "collision", "timeout", "error")
+
+
+def rounded(value: float | None, digits: int = DIGITS) -> float | None:
+    """A float fit for JSON: rounded, None for None, NaN or infinity."""
+    if value is None:
+        return None
+    value = float(value)
+    if not math.isfinite(value):
+        return None
+    return round(value, digits)
+
+
+# ---------------------------------------------------------------- per tick
+
+
+def in_follow_zone(range_m: float | None, zone: tuple[float, float] = FOLLOW_ZONE_M) -> bool:
+    """True when the camera-to-subject range lies in the follow zone (ends included)."""
+    return range_m is not None and zone[0] <= range_m <= zone[1]
+
+
+def trial_outcome(
+    record: dict, time_limit_s: float, follow_zone: tuple[float, float] = FOLLOW_ZONE_M
+) -> str | None:
+    """The outcome this tick settles, or None while the trial goes on.
+
+    A touch wins over everything (a robot idling in the zone after bumping a decoy failed).
+    """
+    if record.get("collision"):
+        return "collision"
+    settled = (
+        record.get("base_state") == "idle"
+        and in_follow_zone(record.get("range_m"), follow_zone)
+        and bool(record.get("line_of_sight"))
+        and not record.get("subject_moving", False)
+    )
+    if settled:
+        return "success"
+    if record["t"] >= time_limit_s:
+        return "timeout"
+    return None
+
+
+# ---------------------------------------------------------------- per trial
+
+
+def travelled(records: list[dict]) -> float:
+    """Path length (m) of the robot's body centre over the records."""
+    total = 0.0
+    for a, b in zip(records, records[1:], strict=False):
+        total += math.hypot(b["robot"][0] - a["robot"][0], b["robot"][1] - a["robot"][1])
+    return total
+
+
+def decisions(records: list[dict]) -> list[dict]:
+    """Every path decision taken, with its time and both tendencies."""
+    out = []
+    for rec in records:
+        dec = rec.get("decision")
+        if dec:
+            out.append(
+                {
+                    "t": rounded(rec["t"]),
+                    "left": rounded(dec.get("left")),
+                    "right": rounded(dec.get("right")),
+                    "verdict": dec.get("verdict"),
+                }
+            )
+    return out
+
+
+def collision_events(records: list[dict]) -> int:
+    """Touches counted once each: a name counts when it starts being touched."""
+    count, before = 0, set()
+    for rec in records:
+        now = set(rec.get("collision") or ())
+        count += len(now - before)
+        before = now
+    return count
+
+
+def lock_counts(records: list[dict]) -> dict:
+    """Depth frames with the subject visible: locked on her, on someone else, on nobody."""
+    counts = {"frames": 0, "correct": 0, "wrong": 0, "none": 0}
+    for rec in records:
+        if not rec.get("subject_visible"):
+            continue
+        counts["frames"] += 1
+        locked = rec.get("locked_is_subject")
+        key = "none" if locked is None else ("correct" if locked else "wrong")
+        counts[key] += 1
+    return counts
+
+
+def min_clearance(records: list[dict]) -> float | None:
+    """Smallest clearance (m) between the robot's body and anything, over the trial."""
+    values = [r["clearance_m"] for r in records if r.get("clearance_m") is not None]
+    return min(values) if values else None
+
+
+def alternate_summary(result: dict | None) -> dict | None:
+    """The three fields of a trial's ``alternate`` object, from the alternate's own result."""
+    if result is None:
+        return None
+    return {
+        "outcome": result["outcome"],
+        "distance_m": rounded(result["distance_m"]),
+        "elapsed_s": rounded(result["elapsed_s"]),
+    }
+
+
+def trial_result(
+    records: list[dict],
+    trial: int,
+    seed: int,
+    outcome: str,
+    alternate: dict | None,
+    oracle_m: float | None,
+    wall_s: float,
+    message: str | None = None,
+) -> dict:
+    """One trial object of the result document.
+
+    ``alternate`` is None, or the alternate run's trial result (or its summary).
+    ``message`` (only for an ``error`` outcome) says what broke; it is left out otherwise.
+    """
+    verdicts = decisions(records)
+    last = records[-1] if records else {}
+    result = {
+        "trial": trial,
+        "seed": seed,
+        "outcome": outcome,
+        "first_verdict": verdicts[0]["verdict"] if verdicts else None,
+        "verdicts": verdicts,
+        "distance_m": rounded(travelled(records)),
+        "elapsed_s": rounded(last.get("t", 0.0)),
+        "collisions": collision_events(records),
+        "min_clearance_m": rounded(min_clearance(records)),
+        "final_range_m": rounded(last.get("range_m")),
+        "line_of_sight": bool(last.get("line_of_sight", False)),
+        "lock": lock_counts(records),
+        "alternate": alternate_summary(alternate),
+        "oracle_m": rounded(oracle_m),
+        "wall_s": rounded(wall_s),
+    }
+    if message is not None:
+        result["message"] = message
+    return result
+
+
+# ---------------------------------------------------------------- per scenario and run
+
+
+def expect_met(scenario, trial_results: list[dict]) -> bool:
+    """True when every trial shows the expected first verdict and outcome (where set)."""
+    for res in trial_results:
+        want_side = scenario.expect_first_verdict
+        if want_side is not None and res["first_verdict"] != want_side:
+            return False
+        if scenario.expect_outcome is not None and res["outcome"] != scenario.expect_outcome:
+            return False
+    return True
+
+
+def scenario_result(scenario, trial_results: list[dict]) -> dict:
+    """One scenario object of the result document."""
+    return {
+        "name": scenario.name,
+        "file": str(scenario.file),
+        "expect_met": expect_met(scenario, trial_results),
+        "trials": trial_results,
+    }
+
+
+def improvement_pct(distance_m: float, alternate_m: float) -> float:
+    """Table 2 of the paper: 100 * (chosen - alternate) / alternate (negative = shorter)."""
+    return 100.0 * (distance_m - alternate_m) / alternate_m
+
+
+def compared(trials: list[dict]) -> list[tuple[float, float]]:
+    """(chosen, alternate) distances of trials where both routes reached the subject."""
+    pairs = []
+    for res in trials:
+        alt = res.get("alternate")
+        if alt is None or res["outcome"] != "success" or alt["outcome"] != "success":
+            continue
+        if res["distance_m"] is None or not alt["distance_m"]:
+            continue
+        pairs.append((res["distance_m"], alt["distance_m"]))
+    return pairs
+
+
+def mean(values: list[float]) -> float | None:
+    """Arithmetic mean, None for no values."""
+    return sum(values) / len(values) if values else None
+
+
+def oracle_ratios(trials: list[dict]) -> list[float]:
+    """distance / oracle over successful trials with a positive, finite oracle."""
+    return [
+        res["distance_m"] / res["oracle_m"]
+        for res in trials
+        if res["outcome"] == "success" and res.get("oracle_m") and res["distance_m"] is not None
+    ]
+
+
+def summary(scenario_results: list[dict], sim_s: float, wall_s: float) -> dict:
+    """The summary object: outcome counts, route choice figures, times."""
+    trials = [t for sc in scenario_results for t in sc["trials"]]
+    counts = {k: sum(t["outcome"] == k for t in trials) for k in OUTCOMES}
+    pairs = compared(trials)
+    shorter = [chosen <= alt for chosen, alt in pairs]
+    return {
+        "trials": len(trials),
+        **counts,
+        "shorter_side_rate": rounded(mean([float(s) for s in shorter])),
+        "mean_improvement_pct": rounded(mean([improvement_pct(c, a) for c, a in pairs])),
+        "mean_oracle_ratio": rounded(mean(oracle_ratios(trials))),
+        "sim_s": rounded(sim_s),
+        "wall_s": rounded(wall_s),
+    }
+
+
+def result_document(
+    scenarios: list[dict], sim_s: float | None = None, wall_s: float | None = None
+) -> dict:
+    """The whole JSON result; times default to the sums over the trials."""
+    trials = [t for sc in scenarios for t in sc["trials"]]
+    if sim_s is None:
+        sim_s = sum(t["elapsed_s"] or 0.0 for t in trials)
+    if wall_s is None:
+        wall_s = sum(t["wall_s"] or 0.0 for t in trials)
+    return {"version": 1, "scenarios": scenarios, "summary": summary(scenarios, sim_s, wall_s)}
