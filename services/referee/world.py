@@ -288,11 +288,11 @@ class World:
     def step(self, v_cmd: float, w_cmd: float, head_target: float, head_rate: float, dt: float):
         """Advance dt seconds under the commands, within every limit of the profile."""
         dr, hd = self.profile["drive"], self.profile["head"]
-        v_max, w_max = dr["max_speed_mps"], math.radians(dr["max_turn_dps"])
+        v_max, w_max = dr["max_speed_mps"], dr["max_turn_radps"]
         v_goal = clamp(float(v_cmd), -v_max, v_max)
         w_goal = clamp(float(w_cmd), -w_max, w_max)
         self.v = limit_rate(self.v, v_goal, dr["max_accel_mps2"] * dt)
-        self.w = limit_rate(self.w, w_goal, math.radians(dr["max_turn_accel_dps2"]) * dt)
+        self.w = limit_rate(self.w, w_goal, dr["max_turn_accel_radps2"] * dt)
         self.x, self.y, yaw = diff_drive_arc(self.x, self.y, self.yaw, self.v, self.w, dt)
         self.yaw = wrap_angle(yaw)
         limit = math.radians(hd["limit_deg"])
