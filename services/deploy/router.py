@@ -1,0 +1,51 @@
+"""`carmi router --config FILE`: a Zenoh router from a config file, until SIGINT or SIGTERM.
+
+The same file suits the official zenohd (deploy/zenoh/router.json5). `--listen` and
+`--cfg KEY:JSON5` layer overrides on it, as zenoh's own examples do; scouting is forced
+off whatever the file says.
+"""
+
+import argparse
+import signal
+import sys
+import threading
+
+import zenoh
+
+from services.deploy import sdnotify
+from services.deploy.zconfig import listen_endpoints, session_config
+
+
+def build_config(path: str, listen=(), cfg=()) -> zenoh.Config:
+    """The file as zenohd would read it, in router mode, with the overrides on top."""
+    return session_config(path, mode="router", listen=listen, cfg=cfg)
+
+
+def serve(config: zenoh.Config, stop: threading.Event, watchdog: sdnotify.Watchdog) -> None:
+    """Hold the router open until `stop` is set, keeping systemd's watchdog fed."""
+    with zenoh.open(config) as session:
+        endpoints = " ".join(listen_endpoints(config))
+        print(f"carmi router {session.zid()} listening on {endpoints}", flush=True)
+        sdnotify.ready()
+        tick = watchdog.interval_s if watchdog.enabled else 1.0
+        while not stop.wait(tick):
+            watchdog.maybe_ping()
+        sdnotify.stopping()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="carmi router", description=__doc__.splitlines()[0])
+    parser.add_argument("--config", required=True, help="router config (json5)")
+    parser.add_argument("--listen", action="append", default=[], help="endpoint, replaces file's")
+    parser.add_argument("--cfg", action="append", default=[], help="KEY:JSON5 override")
+    args = parser.parse_args(argv)
+    config = build_config(args.config, args.listen, args.cfg)
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    serve(config, stop, sdnotify.Watchdog())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
