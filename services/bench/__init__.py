@@ -1,0 +1,1 @@
+"""Benchmarks (`carmi bench ...`): each prints one JSON object on stdout."""

@@ -1,0 +1,204 @@
+"""`carmi bench stages`: time each navigation stage's Logic.step on synthetic inputs.
+
+Prints {"stages": {"kinect.depth_array": {"median_ms", "p99_ms", "n"}, "airmt.marker": ...,
+"ultrasonic.perimeter": ..., "locker.subject": ..., "decider.verdict": ...}}.
+
+The synthetic inputs are made here with plain numpy and OpenCV (no referee needed): a
+depth frame of a room with a back wall, the floor and a few boxes, with noise growing with
+distance and a few invalid pixels; an IR frame with a vest cluster, background noise and a
+stray spot. The same builders serve the tests that check the decider's weights.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import cv2
+import numpy as np
+
+from services.airmt.logic import Logic as Airmt
+from services.decider.logic import Logic as Decider
+from services.kinect.logic import Logic as Kinect
+from services.locker.logic import Logic as Locker
+from services.ultrasonic.logic import Logic as Ultrasonic
+
+DEPTH_SIZE = (512, 424)
+DEPTH_FOV = (math.radians(70.6), math.radians(60.0))
+
+
+def ray_slopes(width: int, height: int, hfov: float, vfov: float):
+    """Per-pixel x/z (+ right) and y/z (+ up) slopes of the pinhole rays, shapes (1, W), (H, 1)."""
+    fx, fy = (width / 2) / math.tan(hfov / 2), (height / 2) / math.tan(vfov / 2)
+    a = ((np.arange(width) + 0.5) - width / 2) / fx
+    b = (height / 2 - (np.arange(height) + 0.5)) / fy
+    return a[None, :], b[:, None]
+
+
+def synthetic_depth(
+    rng: np.random.Generator,
+    boxes=(),
+    wall_m: float = 4.0,
+    wall_height_m: float = 2.5,
+    camera_height_m: float = 0.9,
+    noise: float = 0.0015,
+    invalid: float = 0.01,
+    limits=(0.5, 4.5),
+) -> np.ndarray:
+    """Depth frame (uint16 mm, 424 x 512) of a wall facing the camera, the floor and boxes.
+
+    `boxes`: (x_left, x_right, z, top) m in the camera frame (x right, z forward): a front
+    face at forward distance z from the floor to `top`. Noise: sigma = noise * z^2 m.
+    """
+    a, b = ray_slopes(*DEPTH_SIZE, *DEPTH_FOV)
+    shape = (DEPTH_SIZE[1], DEPTH_SIZE[0])
+    y_wall = camera_height_m + b * wall_m
+    depth = np.where((y_wall >= 0) & (y_wall <= wall_height_m), wall_m, np.inf) * np.ones(shape)
+    with np.errstate(divide="ignore"):
+        floor = np.where(b < 0, camera_height_m / -b, np.inf) * np.ones(shape)
+    depth = np.minimum(depth, floor)
+    for x0, x1, z, top in boxes:
+        y = camera_height_m + b * z
+        face = (a * z >= x0) & (a * z <= x1) & (y >= 0) & (y <= top)
+        depth = np.where(face & (z < depth), z, depth)
+    depth = (
+        depth + rng.normal(0.0, 1.0, shape) * noise * np.where(np.isfinite(depth), depth, 0) ** 2
+    )
+    valid = (depth >= limits[0]) & (depth <= limits[1]) & (rng.random(shape) >= invalid)
+    return np.where(valid, np.round(depth * 1000), 0).astype(np.uint16)
+
+
+def synthetic_ir(
+    rng: np.random.Generator,
+    centre=(330.0, 250.0),
+    leds: int = 8,
+    spacing_px: float = 22.0,
+    radius_px: float = 3.0,
+    strays=((580.0, 60.0),),
+    size=(640, 480),
+) -> np.ndarray:
+    """IR frame (uint8 480 x 640): noisy dark background, a 2-row vest cluster, stray spots."""
+    image = rng.integers(0, 40, (size[1], size[0]), dtype=np.uint8)
+    columns = (leds + 1) // 2
+    spots = [
+        (
+            centre[0] + (i % columns - (columns - 1) / 2) * spacing_px,
+            centre[1] + (i // columns - 0.5) * spacing_px,
+        )
+        for i in range(leds)
+    ]
+    for u, v in [*spots, *strays]:
+        draw_blob(image, u, v, radius_px)
+    return image
+
+
+def draw_blob(image: np.ndarray, u: float, v: float, radius: float) -> None:
+    """A saturated disc with a soft rim at continuous pixel (u, v), drawn as a small patch."""
+    r = int(math.ceil(radius * 2))
+    y0, y1 = max(0, int(v) - r), min(image.shape[0], int(v) + r + 1)
+    x0, x1 = max(0, int(u) - r), min(image.shape[1], int(u) + r + 1)
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    gap = np.hypot(xx + 0.5 - u, yy + 0.5 - v)
+    level = np.clip(255 * (1.5 - gap / radius), 0, 255)
+    patch = image[y0:y1, x0:x1]
+    image[y0:y1, x0:x1] = np.maximum(patch, level.astype(np.uint8))
+
+
+def room_scene(rng: np.random.Generator, clutter: str | None = None) -> np.ndarray:
+    """A pathfinding moment: a 1 m high block 1.2 m ahead, the back wall at 4 m, and
+    optional scatter (three 0.8 m boxes at 1.6-2.2 m) on the `clutter` side."""
+    boxes = [(-0.5, 0.5, 1.2, 1.0)]
+    side = {"left": -1.0, "right": 1.0}.get(clutter)
+    if side is not None:
+        for offset, z in ((0.7, 1.6), (1.0, 2.0), (1.3, 2.2)):
+            x = side * offset
+            boxes.append((min(x, x + side * 0.35), max(x, x + side * 0.35), z, 0.8))
+    return synthetic_depth(rng, boxes)
+
+
+def timing(samples_ns) -> dict:
+    """{"median_ms", "p99_ms", "n"} of per-call times in nanoseconds."""
+    ms = np.asarray(samples_ns, dtype=float) / 1e6
+    return {"median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)), "n": len(ms)}
+
+
+def time_steps(logic, inputs_list, n: int) -> dict:
+    """Time `logic.step` n times, cycling through `inputs_list`."""
+    samples = []
+    for k in range(n):
+        inputs = inputs_list[k % len(inputs_list)]
+        start = time.perf_counter_ns()
+        logic.step(inputs, k * 0.1)
+        samples.append(time.perf_counter_ns() - start)
+    return timing(samples)
+
+
+def stage_inputs(rng: np.random.Generator, frames: int = 8) -> dict:
+    """Per-stage lists of realistic inputs, `frames` of each."""
+    clutters = [None, "left", "right"]
+    depth = [{"kinect/depth": {"image": room_scene(rng, clutters[k % 3])}} for k in range(frames)]
+    ir = [
+        {"airmt/frame": {"image": synthetic_ir(rng, centre=(330.0 + 2 * k, 250.0 - k))}}
+        for k in range(frames)
+    ]
+    raw = [
+        {
+            "ultrasonic/raw": {"ranges_mm": rng.integers(0, 4000, 8).tolist(), "board_ms": k},
+            "state/turntable": {"angle": float(rng.uniform(-1.0, 1.0)), "rate": 0.0},
+        }
+        for k in range(frames)
+    ]
+    return {"depth": depth, "ir": ir, "raw": raw}
+
+
+def bodies_message(rng: np.random.Generator) -> dict:
+    """Three bodies side by side at about 3 m."""
+    bodies = []
+    for j, x in enumerate((-0.6, 0.0, 0.6)):
+        z = 3.0 + float(rng.uniform(-0.2, 0.2))
+        u = 256 - (256 / math.tan(DEPTH_FOV[0] / 2)) * (-x / z)
+        bodies.append({"id": j + 1, "pixel": [u, 180.0], "position": [x, 0.0, z]})
+    return {"bodies": bodies}
+
+
+def bench_stages(n: int = 2000, seed: int = 0) -> dict:
+    """Median and p99 of each stage's Logic.step over n calls."""
+    rng = np.random.default_rng(seed)
+    cv2.setRNGSeed(seed)
+    inputs = stage_inputs(rng)
+    kinect, airmt, ultrasonic = Kinect(), Airmt(), Ultrasonic()
+    arrays = [kinect.step(x, 0.0)["kinect/depth_array"] for x in inputs["depth"]]
+    markers = [airmt.step(x, 0.0)["airmt/marker"] for x in inputs["ir"]]
+    ranges = [ultrasonic.step(x, 0.0)["ultrasonic/ranges"] for x in inputs["raw"]]
+    lock_inputs = [{"airmt/marker": m, "kinect/bodies": bodies_message(rng)} for m in markers]
+    locker = Locker()
+    subjects = [locker.step(x, 0.0)["locker/subject"] for x in lock_inputs]
+    decide_inputs = [
+        {"kinect/depth_array": a, "ultrasonic/ranges": r, "locker/subject": s}
+        for a, r, s in zip(arrays, ranges, subjects, strict=True)
+    ]
+    stages = {
+        "kinect.depth_array": time_steps(Kinect(), inputs["depth"], n),
+        "airmt.marker": time_steps(Airmt(), inputs["ir"], n),
+        "ultrasonic.perimeter": time_steps(Ultrasonic(), inputs["raw"], n),
+        "locker.subject": time_steps(Locker(), lock_inputs, n),
+        "decider.verdict": time_steps(Decider(), decide_inputs, n),
+    }
+    return {"stages": stages}
+
+
+def main(argv=None) -> int:
+    """Print bench_stages() as JSON (options: --n N --seed S)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="carmi bench stages")
+    parser.add_argument("--n", type=int, default=2000)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    print(json.dumps(bench_stages(args.n, args.seed)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
