@@ -1,0 +1,172 @@
+"""State machine service logic: both loops each tick, then the safety stops (no I/O)."""
+
+import math
+
+import numpy as np
+
+from services.common.params import load_params
+
+from . import loops, sensing
+from .loops import BASE_TABLE, HEAD_TABLE, Ctx, Memory
+from .tables import Machine
+
+ALWAYS_NEEDED = ("locker/subject", "ultrasonic/ranges", "state/turntable")
+
+
+def needed_inputs(base: str, seen: bool) -> tuple[str, ...]:
+    """Inputs without which the base must not move in this state."""
+    needed = ALWAYS_NEEDED
+    if base in ("maneuver", "reset") or not seen:
+        needed += ("state/odometry",)
+    if base == "pathfinding":
+        needed += ("decider/verdict",)
+    return needed
+
+
+def stale_reason(inputs: dict, needed: tuple[str, ...]) -> str | None:
+    missing = [k for k in needed if inputs.get(k) is None]
+    return f"stale: {', '.join(missing)}" if missing else None
+
+
+def motion_stop_reason(v: float, ranges_m, stop_m: float) -> str | None:
+    """A reason when anything is inside stop_m in the direction of motion, else None."""
+    if v == 0.0:
+        return None
+    n = len(ranges_m)
+    ahead = sensing.front_indices(n) if v > 0 else sensing.back_indices(n)
+    nearest = sensing.nearest_in(ranges_m, ahead)
+    if nearest < stop_m:
+        where = "front" if v > 0 else "back"
+        return f"{where} {nearest:.2f} m < stop_m {stop_m:.2f} m"
+    return None
+
+
+def subject_seen(subject: dict | None) -> bool:
+    return bool(subject and subject.get("locked") and subject.get("bearing") is not None)
+
+
+class Logic:
+    name = "statemachine"
+
+    def __init__(self, params: dict | None = None):
+        self.base_params = load_params("statemachine", params)
+        self.reset()
+
+    def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
+        """A new trial: fresh loops and memory; overrides may force the first verdict."""
+        overrides = dict(overrides or {})
+        force = overrides.pop("force_first_verdict", None) or None
+        if force not in (None, "left", "right"):
+            raise ValueError(f"force_first_verdict must be left, right or null, not {force!r}")
+        self.p = load_params("statemachine", {**self.base_params, **overrides})
+        self.mem = Memory(force_first=force or (self.p["force_first_verdict"] or None))
+        self.head = Machine("head", HEAD_TABLE, "scan")
+        self.base = Machine("base", BASE_TABLE, "halted")
+
+    def step(self, inputs: dict, t: float) -> dict:
+        ctx = self.context(inputs, t)
+        transitions = []
+        head = self.head.fire("seen" if ctx.seen else "unseen", ctx)
+        if head.changed:
+            transitions.append(self.record("head", head, ctx))
+        ctx.note = ""
+        base = self.base.fire("sense" if self.head.state == "locked" else "lost", ctx)
+        if base.changed:
+            transitions.append(self.record("base", base, ctx))
+        safety = self.apply_safety(ctx, inputs)
+        self.remember(ctx)
+        return self.outputs(ctx, transitions, safety)
+
+    # ------------------------------------------------------------ the tick's context
+
+    def context(self, inputs: dict, t: float) -> Ctx:
+        m = self.mem
+        ctx = Ctx(t=t, p=self.p, mem=m, subject=inputs.get("locker/subject"))
+        ctx.verdict = inputs.get("decider/verdict")
+        self.read_ranges(ctx, inputs.get("ultrasonic/ranges"))
+        turntable = inputs.get("state/turntable")
+        ctx.head = float(turntable["angle"]) if turntable else m.head_target
+        self.read_odometry(ctx, inputs.get("state/odometry"))
+        ctx.seen = subject_seen(ctx.subject)
+        self.locate_subject(ctx)
+        return ctx
+
+    @staticmethod
+    def read_ranges(ctx: Ctx, ranges: dict | None) -> None:
+        if ranges is None:
+            return
+        ctx.ranges = np.asarray(ranges["ranges_m"], dtype=float)
+        ctx.bearings = np.asarray(ranges["bearings"], dtype=float)
+
+    def read_odometry(self, ctx: Ctx, odom: dict | None) -> None:
+        if odom is None:
+            return
+        ctx.pose = (float(odom["x"]), float(odom["y"]), float(odom["yaw"]))
+        last = self.mem.last_pose
+        if last is not None:
+            ctx.moved = math.dist(ctx.pose[:2], last[:2])
+            ctx.turned = sensing.wrap(ctx.pose[2] - last[2])
+
+    def locate_subject(self, ctx: Ctx) -> None:
+        """Subject direction and range: from the locker when seen, else by dead reckoning."""
+        m = self.mem
+        if ctx.seen:
+            ctx.theta = sensing.subject_body_bearing(ctx.head, float(ctx.subject["bearing"]))
+            r = ctx.subject.get("range_m")
+            ctx.range_m = float(r) if r is not None else None
+            m.last_seen_t = ctx.t
+            if ctx.range_m is not None and ctx.pose is not None:
+                m.subject_xy = sensing.subject_world(
+                    ctx.pose, ctx.head, float(ctx.subject["bearing"]), ctx.range_m
+                )
+        elif m.subject_xy is not None and ctx.pose is not None:
+            ctx.range_m, ctx.theta = sensing.polar_from(ctx.pose, m.subject_xy)
+        else:
+            ctx.theta = m.theta
+        if ctx.theta is not None:
+            m.theta = ctx.theta
+
+    # ------------------------------------------------------------ after the loops
+
+    def apply_safety(self, ctx: Ctx, inputs: dict) -> str | None:
+        """Zero velocity on stale inputs; zero linear speed when something is in the way.
+
+        Turning in place stays allowed on the second: the body is a disc, a turn cannot hit.
+        """
+        reason = stale_reason(inputs, needed_inputs(self.base.state, ctx.seen))
+        if reason:
+            ctx.v, ctx.w = 0.0, 0.0
+            return reason
+        reason = motion_stop_reason(ctx.v, ctx.ranges, self.p["stop_m"])
+        if reason:
+            ctx.v = 0.0
+        return reason
+
+    def remember(self, ctx: Ctx) -> None:
+        m = self.mem
+        m.last_w, m.head_target = ctx.w, ctx.head_target
+        if ctx.pose is not None:
+            m.last_pose = ctx.pose
+
+    @staticmethod
+    def record(loop: str, fired, ctx: Ctx) -> dict:
+        reason = fired.reason + (f": {ctx.note}" if ctx.note else "")
+        if ctx.range_m is not None and ctx.theta is not None:
+            reason += f" (range {ctx.range_m:.2f} m, subject at {math.degrees(ctx.theta):.0f} deg)"
+        return {"loop": loop, "from": fired.before, "to": fired.after, "reason": reason}
+
+    def outputs(self, ctx: Ctx, transitions: list, safety: str | None) -> dict:
+        side = loops.SIDE_NAME.get(self.mem.side) if self.mem.side is not None else None
+        state = {
+            "head": self.head.state,
+            "base": self.base.state,
+            "side": side,
+            "transitions": transitions,
+            "decision": ctx.decision,
+            "safety": safety,
+        }
+        return {
+            "statemachine/state": state,
+            "cmd/drive": {"v": float(ctx.v), "w": float(ctx.w)},
+            "cmd/turntable": {"angle": float(ctx.head_target), "rate": float(ctx.head_rate)},
+        }

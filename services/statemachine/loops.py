@@ -1,0 +1,486 @@
+"""The two concurrent loops of the paper's Figure 6 as transition tables.
+
+Loop 1 (head) gets one event per tick: `seen` when the locker holds the subject this tick,
+`unseen` otherwise. Loop 2 (base) gets `lost` while loop 1 scans (it halts) and `sense`
+while loop 1 is locked. Guards are named functions of the tick's context; actions write
+the tick's commands (`ctx.v`, `ctx.w`, `ctx.head_target`, `ctx.head_rate`) and the memory
+that outlives a tick (`ctx.mem`). Exactly one row fires per loop per tick, so every tick
+has commands.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import control, sensing
+from .tables import Transition
+
+LEFT, RIGHT = 1, -1
+SIDE_NAME = {LEFT: "left", RIGHT: "right"}
+SIDE_OF = {"left": LEFT, "right": RIGHT}
+
+
+@dataclass
+class Memory:
+    """What the loops remember between ticks; a new trial starts from a fresh one."""
+
+    last_seen_t: float | None = None
+    subject_xy: tuple[float, float] | None = None  # odometry frame, from the last sighting
+    theta: float | None = None  # last subject direction in the body frame
+    scan_dir: int = LEFT
+    last_pose: tuple[float, float, float] | None = None
+    last_w: float = 0.0
+    head_target: float = 0.0
+    # pathfinding and maneuver
+    side: int | None = None  # committed side for the current encounter
+    decisions: int = 0
+    force_first: str | None = None
+    pathfinding_pose: tuple[float, float] | None = None
+    phase: str = ""
+    maneuver_t0: float = 0.0
+    travel: float = 0.0
+    step_start: tuple[float, float] | None = None
+    heading_ref: float = 0.0
+    sweep: float = 0.0
+    extended: bool = False
+    # local-minimum escape
+    aborts: int = 0
+    waypoint: tuple[float, float] | None = None
+    last_aborted_side: int | None = None
+    returning: bool = False
+    return_t0: float = 0.0
+
+
+@dataclass
+class Ctx:
+    """One tick: the inputs as numbers, the parameters, the memory, and the commands."""
+
+    t: float
+    p: dict
+    mem: Memory
+    subject: dict | None = None
+    verdict: dict | None = None
+    ranges: np.ndarray = field(default_factory=lambda: np.full(8, np.nan))
+    bearings: np.ndarray = field(default_factory=lambda: np.arange(8) * (np.pi / 4))
+    head: float = 0.0
+    pose: tuple[float, float, float] | None = None
+    seen: bool = False
+    theta: float | None = None  # subject direction, body frame (seen or dead-reckoned)
+    range_m: float | None = None
+    moved: float = 0.0  # odometry distance since the last tick
+    turned: float = 0.0  # odometry yaw change since the last tick
+    v: float = 0.0
+    w: float = 0.0
+    head_target: float = 0.0
+    head_rate: float = 0.0
+    scan_w: float = 0.0
+    decision: dict | None = None
+    note: str = ""
+
+
+# ---------------------------------------------------------------- loop 1 guards and actions
+
+
+def lost_too_long(ctx: Ctx) -> bool:
+    """The subject has been unseen for longer than `lost_s`."""
+    last = ctx.mem.last_seen_t
+    return last is None or ctx.t - last > ctx.p["lost_s"]
+
+
+def track(ctx: Ctx) -> None:
+    """Head rate proportional to the subject's bearing; the body's turn fed forward."""
+    bearing = float(ctx.subject["bearing"])
+    ctx.head_target, ctx.head_rate = control.head_command(ctx.head, bearing, ctx.mem.last_w, ctx.p)
+
+
+def hold_estimate(ctx: Ctx) -> None:
+    """Subject briefly unseen: point the head where dead reckoning says she is."""
+    if ctx.theta is None:
+        ctx.head_target, ctx.head_rate = ctx.mem.head_target, ctx.p["head_rate_min"]
+        return
+    bearing = sensing.wrap(ctx.theta - ctx.head)
+    ctx.head_target, ctx.head_rate = control.head_command(ctx.head, bearing, ctx.mem.last_w, ctx.p)
+
+
+def sweep(ctx: Ctx) -> None:
+    ctx.head_target, ctx.head_rate, ctx.scan_w = control.scan_command(
+        ctx.head, ctx.mem.scan_dir, ctx.p
+    )
+
+
+def start_scan(ctx: Ctx) -> None:
+    """Sweep first toward the side the subject was last seen on."""
+    if ctx.mem.theta is not None:
+        ctx.mem.scan_dir = LEFT if ctx.mem.theta >= 0 else RIGHT
+    ctx.mem.subject_xy = None
+    sweep(ctx)
+
+
+def subject_seen(ctx: Ctx) -> bool:
+    return ctx.seen
+
+
+HEAD_TABLE = (
+    Transition("scan", "seen", "locked", None, track),
+    Transition("scan", "unseen", "scan", None, sweep),
+    Transition("locked", "seen", "locked", None, track),
+    Transition("locked", "unseen", "scan", lost_too_long, start_scan),
+    Transition("locked", "unseen", "locked", None, hold_estimate),
+)
+
+
+# ---------------------------------------------------------------- loop 2 guards
+
+
+def front_range(ctx: Ctx) -> float:
+    return sensing.echo(ctx.ranges, sensing.FRONT)
+
+
+def in_zone(ctx: Ctx) -> bool:
+    """Subject seen this tick (line of sight) and well inside the follow zone."""
+    p, r = ctx.p, ctx.range_m
+    inner = (p["follow_min_m"] + p["zone_margin_m"], p["follow_max_m"] - p["zone_margin_m"])
+    return ctx.seen and r is not None and inner[0] <= r <= inner[1]
+
+
+def out_of_zone(ctx: Ctx) -> bool:
+    """Subject outside the follow zone (or no range at all)."""
+    r = ctx.range_m
+    return r is None or not ctx.p["follow_min_m"] <= r <= ctx.p["follow_max_m"]
+
+
+def diverged(ctx: Ctx) -> bool:
+    """Body and head (on the subject) more than `reset_angle_rad` apart."""
+    return ctx.theta is not None and abs(ctx.theta) > ctx.p["reset_angle_rad"]
+
+
+def aligned(ctx: Ctx) -> bool:
+    return ctx.theta is not None and abs(ctx.theta) <= ctx.p["align_tol_rad"]
+
+
+def blocked_ahead(ctx: Ctx) -> bool:
+    """About to drive forward and an obstruction (not the subject) is closer than obstacle_m."""
+    p, r = ctx.p, ctx.range_m
+    if r is None or ctx.theta is None or abs(ctx.theta) >= p["drive_align_rad"]:
+        return False
+    if control.approach_speed(r, p) <= 0.0:
+        return False
+    front = front_range(ctx)
+    diag = min(sensing.echo(ctx.ranges, 1), sensing.echo(ctx.ranges, -1))
+    return front < min(p["obstacle_m"], r - p["subject_clear_m"]) or diag < p["obstacle_diag_m"]
+
+
+def side_chosen(ctx: Ctx) -> bool:
+    return ctx.mem.side is not None
+
+
+def maneuver_spent(ctx: Ctx, factor: float) -> bool:
+    p, m = ctx.p, ctx.mem
+    return (
+        ctx.t - m.maneuver_t0 > factor * p["maneuver_budget_s"]
+        or m.travel > factor * p["maneuver_budget_m"]
+    )
+
+
+def abort_needed(ctx: Ctx) -> bool:
+    """A normal maneuver gives up: heading away from the subject, or over its budget."""
+    return not ctx.mem.extended and (diverged(ctx) or maneuver_spent(ctx, 1.0))
+
+
+def escape_due(ctx: Ctx) -> bool:
+    """A second abort with a waypoint remembered from the first: go back and escape."""
+    return abort_needed(ctx) and ctx.mem.waypoint is not None
+
+
+def extended_spent(ctx: Ctx) -> bool:
+    """The extended (escape) maneuver ran past its longer budget."""
+    return ctx.mem.extended and maneuver_spent(ctx, ctx.p["extended_factor"])
+
+
+def toward_subject_clear(ctx: Ctx) -> bool:
+    """The sensors in the subject's direction read beyond the clear distance."""
+    if ctx.theta is None or ctx.range_m is None:
+        return False
+    p = ctx.p
+    near = sensing.sensors_near(ctx.bearings, ctx.theta, p["clear_window_rad"])
+    need = sensing.way_clear_threshold(p["clear_m"], ctx.range_m, p["subject_clear_m"])
+    return sensing.nearest_in(ctx.ranges, near) > need
+
+
+def way_clear(ctx: Ctx) -> bool:
+    """At a standpoint (or far enough along a wall) and the way to the subject is clear."""
+    m = ctx.mem
+    ready = m.phase == "evaluate" or (m.phase == "wall" and m.travel >= ctx.p["wall_min_travel_m"])
+    return ready and toward_subject_clear(ctx)
+
+
+def returning(ctx: Ctx) -> bool:
+    return ctx.mem.returning
+
+
+def back_at_waypoint(ctx: Ctx) -> bool:
+    """Driving back and there (or driven back long enough: escape from where it is)."""
+    m = ctx.mem
+    if not m.returning:
+        return False
+    if ctx.t - m.return_t0 > ctx.p["retreat_budget_s"]:
+        return True
+    return ctx.pose is not None and (
+        math.dist(ctx.pose[:2], m.waypoint or ctx.pose[:2]) <= ctx.p["waypoint_tol_m"]
+    )
+
+
+# ---------------------------------------------------------------- loop 2 actions
+
+
+def halt(ctx: Ctx) -> None:
+    """Loop 1 scans: no translation; the body turns only to carry the sweeping head on."""
+    m = ctx.mem
+    m.side, m.phase, m.extended, m.returning = None, "", False, False
+    ctx.v, ctx.w = 0.0, ctx.scan_w
+
+
+def hold_still(ctx: Ctx) -> None:
+    """Idle: align the body with the head, then stand still."""
+    settled = ctx.theta is None or abs(ctx.theta) < ctx.p["align_tol_rad"] / 2
+    ctx.v, ctx.w = 0.0, 0.0 if settled else _realign_w(ctx)
+
+
+def arrive(ctx: Ctx) -> None:
+    """Reached the follow zone: the encounter and any trap memory are over."""
+    m = ctx.mem
+    m.side, m.phase, m.extended, m.aborts, m.waypoint = None, "", False, 0, None
+    hold_still(ctx)
+
+
+def _realign_w(ctx: Ctx) -> float:
+    return control.turn_rate(ctx.theta, ctx.p) if ctx.theta is not None else 0.0
+
+
+def drive_approach(ctx: Ctx) -> None:
+    """Align the body to the subject; forward when too far, back when too near."""
+    p = ctx.p
+    ctx.w = _realign_w(ctx)
+    if ctx.range_m is None or ctx.theta is None:
+        ctx.v = 0.0
+        return
+    v = control.approach_speed(ctx.range_m, p) * control.alignment_factor(ctx.theta, p)
+    if v > 0.0:
+        v = min(v, control.obstacle_speed_cap(front_range(ctx), p))
+    ctx.v = v
+
+
+def realign(ctx: Ctx) -> None:
+    """Reset: turn the body in place toward the head (still on the subject)."""
+    ctx.v, ctx.w = 0.0, _realign_w(ctx)
+
+
+def record_decision(ctx: Ctx, taken: int, why: str) -> None:
+    v = ctx.verdict or {}
+    ctx.mem.decisions += 1
+    ctx.decision = {
+        "left": float(v.get("left") or 0.0),
+        "right": float(v.get("right") or 0.0),
+        "verdict": SIDE_NAME[taken],
+        "decider": v.get("verdict"),
+        "why": why,
+    }
+
+
+def decide(ctx: Ctx) -> None:
+    """Pathfinding: stop, take this tick's verdict (or a forced first one), commit to it."""
+    m = ctx.mem
+    ctx.v, ctx.w = 0.0, 0.0
+    if ctx.pose is not None:
+        m.pathfinding_pose = ctx.pose[:2]
+    if m.side is not None:
+        ctx.note = f"kept {SIDE_NAME[m.side]} (committed)"
+        return
+    if ctx.verdict is None:
+        ctx.note = "waiting for a verdict"
+        return
+    said = ctx.verdict.get("verdict")
+    if m.decisions == 0 and m.force_first in SIDE_OF:
+        taken, why = SIDE_OF[m.force_first], "forced"
+    elif said in SIDE_OF:
+        taken, why = SIDE_OF[said], "decider"
+    else:  # the decider had no subject: go round on the subject's side
+        taken, why = (LEFT if (ctx.theta or 0.0) >= 0 else RIGHT), "subject side"
+    m.side = taken
+    record_decision(ctx, taken, why)
+    ctx.note = f"took {SIDE_NAME[taken]} ({why})"
+
+
+def decide_escape(ctx: Ctx) -> None:
+    """Back at the waypoint: extended pathfinding on the other side, no abort condition."""
+    m = ctx.mem
+    taken = -(m.last_aborted_side or LEFT)
+    m.side, m.extended, m.returning, m.waypoint, m.aborts = taken, True, False, None, 0
+    record_decision(ctx, taken, "escape")
+    ctx.v, ctx.w = 0.0, 0.0
+    ctx.note = f"escape: extended {SIDE_NAME[taken]}"
+
+
+def start_maneuver(ctx: Ctx) -> None:
+    m = ctx.mem
+    m.phase, m.sweep, m.travel, m.maneuver_t0 = "turn", 0.0, 0.0, ctx.t
+    wander(ctx)
+
+
+def end_maneuver(ctx: Ctx) -> None:
+    ctx.mem.phase, ctx.mem.extended = "", False
+    drive_approach(ctx)
+
+
+def abort(ctx: Ctx) -> None:
+    """First abort: remember where this pathfinding began, then realign and try again."""
+    m = ctx.mem
+    m.aborts += 1
+    m.waypoint = m.pathfinding_pose or (ctx.pose[:2] if ctx.pose else None)
+    m.last_aborted_side, m.side, m.phase = m.side, None, ""
+    ctx.note = "abort 1: waypoint set"
+    realign(ctx)
+
+
+def start_return(ctx: Ctx) -> None:
+    """Second abort: drive back to the waypoint before an extended pathfinding."""
+    m = ctx.mem
+    m.aborts += 1
+    m.last_aborted_side, m.side, m.phase = m.side, None, ""
+    m.returning, m.return_t0 = True, ctx.t
+    ctx.note = "abort 2: back to the waypoint"
+    drive_to_waypoint(ctx)
+
+
+def give_up(ctx: Ctx) -> None:
+    """The extended maneuver ran out too: forget the trap and start over."""
+    m = ctx.mem
+    m.side, m.phase, m.extended, m.aborts, m.waypoint = None, "", False, 0, None
+    realign(ctx)
+
+
+def drive_to_waypoint(ctx: Ctx) -> None:
+    if ctx.pose is None or ctx.mem.waypoint is None:
+        ctx.v, ctx.w = 0.0, 0.0
+        return
+    dist, bearing = sensing.polar_from(ctx.pose, ctx.mem.waypoint)
+    ctx.v, ctx.w = control.goto_command(dist, bearing, ctx.p)
+    ctx.v = min(ctx.v, control.obstacle_speed_cap(front_range(ctx), ctx.p))
+
+
+# ---------------------------------------------------------------- the maneuver (WSA, wall)
+
+
+def front_clear_for_step(ctx: Ctx) -> bool:
+    p = ctx.p
+    return front_range(ctx) > p["standpoint_step_m"] + p["step_margin_m"]
+
+
+def wander(ctx: Ctx) -> None:
+    """One tick of the maneuver: its phase decides what to do (see docs/statemachine.md)."""
+    m = ctx.mem
+    m.travel += ctx.moved
+    PHASES[m.phase](ctx)
+
+
+def phase_seek(ctx: Ctx) -> None:
+    """Standpoint: turn toward the subject as far as the front stays clear."""
+    m = ctx.mem
+    ctx.v = 0.0
+    if not front_clear_for_step(ctx):
+        m.phase, m.sweep = "turn", 0.0
+        ctx.w = m.side * ctx.p["maneuver_w"]
+    elif ctx.theta is None or aligned(ctx):
+        begin_step(ctx)
+    else:
+        ctx.w = control.turn_rate(ctx.theta, ctx.p)
+
+
+def phase_turn(ctx: Ctx) -> None:
+    """Turn toward the chosen side until the front stayed clear over `clear_sweep_rad`."""
+    m = ctx.mem
+    m.sweep = m.sweep + abs(ctx.turned) if front_clear_for_step(ctx) else 0.0
+    if m.sweep >= ctx.p["clear_sweep_rad"]:
+        if m.extended:
+            m.phase = "wall"
+            phase_wall(ctx)
+        else:
+            begin_step(ctx)
+        return
+    ctx.v, ctx.w = 0.0, m.side * ctx.p["maneuver_w"]
+
+
+def begin_step(ctx: Ctx) -> None:
+    m = ctx.mem
+    m.phase = "step"
+    m.step_start = ctx.pose[:2] if ctx.pose else None
+    m.heading_ref = ctx.pose[2] if ctx.pose else 0.0
+    phase_step(ctx)
+
+
+def phase_step(ctx: Ctx) -> None:
+    """Drive one standpoint step straight on; an obstruction ends it early."""
+    m, p = ctx.mem, ctx.p
+    done = ctx.pose is None or m.step_start is None
+    if not done:
+        done = math.dist(ctx.pose[:2], m.step_start) >= p["standpoint_step_m"]
+    if front_range(ctx) < p["obstacle_m"]:
+        m.phase, m.sweep = "turn", 0.0
+        ctx.v, ctx.w = 0.0, m.side * p["maneuver_w"]
+        return
+    if done:
+        m.phase = "evaluate"
+        ctx.v, ctx.w = 0.0, 0.0
+        return
+    heading_error = sensing.wrap(m.heading_ref - ctx.pose[2])
+    ctx.v = min(p["maneuver_v"], control.obstacle_speed_cap(front_range(ctx), p))
+    ctx.w = control.turn_rate(heading_error, p)
+
+
+def phase_evaluate(ctx: Ctx) -> None:
+    """Standpoint reached and the way is not clear yet: look for the next one."""
+    ctx.mem.phase = "seek"
+    phase_seek(ctx)
+
+
+def phase_wall(ctx: Ctx) -> None:
+    """Extended maneuver: follow the obstruction's wall, kept on the far side of `side`."""
+    ctx.v, ctx.w = control.wall_follow(ctx.ranges, -ctx.mem.side, ctx.p)
+    ctx.v = min(ctx.v, control.obstacle_speed_cap(front_range(ctx), ctx.p))
+
+
+PHASES = {
+    "seek": phase_seek,
+    "turn": phase_turn,
+    "step": phase_step,
+    "evaluate": phase_evaluate,
+    "wall": phase_wall,
+}
+
+
+# ---------------------------------------------------------------- loop 2 table
+
+BASE_STATES = ("halted", "idle", "approach", "pathfinding", "maneuver", "reset")
+
+BASE_TABLE = tuple(Transition(s, "lost", "halted", None, halt) for s in BASE_STATES) + (
+    Transition("halted", "sense", "idle", in_zone, arrive),
+    Transition("halted", "sense", "approach", None, drive_approach),
+    Transition("idle", "sense", "approach", out_of_zone, drive_approach),
+    Transition("idle", "sense", "idle", None, hold_still),
+    Transition("approach", "sense", "reset", diverged, realign),
+    Transition("approach", "sense", "idle", in_zone, arrive),
+    Transition("approach", "sense", "pathfinding", blocked_ahead, decide),
+    Transition("approach", "sense", "approach", None, drive_approach),
+    Transition("pathfinding", "sense", "maneuver", side_chosen, start_maneuver),
+    Transition("pathfinding", "sense", "pathfinding", None, decide),
+    Transition("maneuver", "sense", "reset", escape_due, start_return),
+    Transition("maneuver", "sense", "reset", abort_needed, abort),
+    Transition("maneuver", "sense", "reset", extended_spent, give_up),
+    Transition("maneuver", "sense", "approach", way_clear, end_maneuver),
+    Transition("maneuver", "sense", "maneuver", None, wander),
+    Transition("reset", "sense", "pathfinding", back_at_waypoint, decide_escape),
+    Transition("reset", "sense", "reset", returning, drive_to_waypoint),
+    Transition("reset", "sense", "approach", aligned, drive_approach),
+    Transition("reset", "sense", "reset", None, realign),
+)
