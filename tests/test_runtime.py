@@ -51,7 +51,14 @@ def sessions():
 def put(session, topic, schema, body, tick):
     session.put(
         bus.key("carmi", topic),
-        codec.encode(schema, body, stamp_ns=max(tick, 0) * 100_000_000, tick=tick, seq=max(tick, 0), sender="test"),
+        codec.encode(
+            schema,
+            body,
+            stamp_ns=max(tick, 0) * 100_000_000,
+            tick=tick,
+            seq=max(tick, 0),
+            sender="test",
+        ),
     )
 
 
@@ -88,7 +95,9 @@ def test_malformed_payload_is_dropped_counted_and_service_keeps_working(sessions
     put(test_session, "a/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=2)
     put(test_session, "b/in", "state.turntable", {"angle": 1.0, "rate": 0.0}, tick=2)
     assert out.get()["angle"] == 2.0
-    status = msgpack.unpackb(test_session.get("carmi/carmi/adder/status").recv().ok.payload.to_bytes())
+    status = msgpack.unpackb(
+        test_session.get("carmi/carmi/adder/status").recv().ok.payload.to_bytes()
+    )
     assert status["dropped"] == {"a/in": 2, "b/in": 1} and status["steps"] == 1
     shell.close()
 
@@ -111,6 +120,7 @@ def test_reset_query_reaches_logic_and_clears_pending(sessions):
 def test_liveliness_token_is_declared(sessions):
     svc_session, test_session = sessions
     shell = ServiceShell(svc_session, "adder", Adder(), topology=TOPOLOGY)
+
     def alive():
         replies = test_session.liveliness().get("carmi/carmi/*/alive")
         return [str(r.ok.key_expr) for r in replies] == ["carmi/carmi/adder/alive"]

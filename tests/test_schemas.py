@@ -13,7 +13,9 @@ DOC = json.loads(vectors.VECTORS_FILE.read_text())
 
 def from_json(value):
     if isinstance(value, dict) and set(value) == {"shape", "dtype", "data_hex"}:
-        return np.frombuffer(bytes.fromhex(value["data_hex"]), value["dtype"]).reshape(value["shape"])
+        return np.frombuffer(bytes.fromhex(value["data_hex"]), value["dtype"]).reshape(
+            value["shape"]
+        )
     if isinstance(value, dict):
         return {k: from_json(v) for k, v in value.items()}
     if isinstance(value, list):

@@ -198,11 +198,13 @@ def schema_version(schema: str) -> int:
 
 @cache
 def schema_names() -> tuple[str, ...]:
-    return tuple(sorted(
-        p.name.removesuffix(".schema.json")
-        for p in SCHEMA_DIR.glob("*.schema.json")
-        if p.name not in ("header.schema.json", "ndarray.schema.json")
-    ))
+    return tuple(
+        sorted(
+            p.name.removesuffix(".schema.json")
+            for p in SCHEMA_DIR.glob("*.schema.json")
+            if p.name not in ("header.schema.json", "ndarray.schema.json")
+        )
+    )
 
 
 # ---------------------------------------------------------------- encode / decode
@@ -267,5 +269,7 @@ def decode(payload: bytes, schema: str | None = None) -> dict:
     if name not in schema_names():
         raise MessageError("header.schema", f"unknown schema {name!r}")
     if header.get("version") != schema_version(name):
-        raise MessageError("header.version", f"{header.get('version')!r} where {schema_version(name)} expected")
+        raise MessageError(
+            "header.version", f"{header.get('version')!r} where {schema_version(name)} expected"
+        )
     return validator(name)(msg, "")

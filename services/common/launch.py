@@ -40,9 +40,13 @@ def install_stop_handlers() -> threading.Event:
 
 
 def service_parser(name: str) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=f"python -m services.{name}", description=f"carmi {name} service")
+    p = argparse.ArgumentParser(
+        prog=f"python -m services.{name}", description=f"carmi {name} service"
+    )
     bus.add_session_args(p)
-    p.add_argument("--realtime", action="store_true", help="free-running: newest input with age check")
+    p.add_argument(
+        "--realtime", action="store_true", help="free-running: newest input with age check"
+    )
     p.add_argument("--max-ticks", type=int, default=None, help="exit after this many steps")
     p.add_argument("--log-level", default="INFO")
     return p

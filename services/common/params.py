@@ -5,7 +5,9 @@ import tomllib
 from pathlib import Path
 
 
-def load_params(package: str, overrides: dict | None = None, path: str | Path | None = None) -> dict:
+def load_params(
+    package: str, overrides: dict | None = None, path: str | Path | None = None
+) -> dict:
     """Defaults from `services/<package>/config.toml` [params], then a file, then overrides.
 
     A key that the defaults do not know is refused: a typo must not pass silently.

@@ -151,8 +151,7 @@ class ServiceShell:
             return
         now = time.monotonic()
         inputs = {
-            t: (m if now - at <= self.spec.stale_s else None)
-            for t, (m, at) in self._latest.items()
+            t: (m if now - at <= self.spec.stale_s else None) for t, (m, at) in self._latest.items()
         }
         for t in self.spec.inputs:
             inputs.setdefault(t, None)

@@ -61,7 +61,9 @@ def parse_topology(text: str) -> Topology:
 
 @cache
 def load_topology() -> Topology:
-    return parse_topology(importlib.resources.files("services").joinpath("topology.toml").read_text())
+    return parse_topology(
+        importlib.resources.files("services").joinpath("topology.toml").read_text()
+    )
 
 
 def mermaid(topology: Topology | None = None) -> str:

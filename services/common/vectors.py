@@ -75,7 +75,12 @@ def samples() -> dict[str, dict]:
             "base": "pathfinding",
             "side": "left",
             "transitions": [
-                {"loop": "base", "from": "approach", "to": "pathfinding", "reason": "obstacle at 0.70 m"}
+                {
+                    "loop": "base",
+                    "from": "approach",
+                    "to": "pathfinding",
+                    "reason": "obstacle at 0.70 m",
+                }
             ],
             "decision": {"left": -126.899, "right": -110.434, "verdict": "right"},
             "safety": None,
@@ -96,7 +101,12 @@ def refused() -> list[dict]:
         ("unknown field", "cmd.drive", {**good, "x": 1}, "x"),
         ("enum", "locker.subject", {**samples()["locker.subject"], "how": "guess"}, "how"),
         ("array length", "ultrasonic.raw", {"ranges_mm": [1, 2, 3], "board_ms": 0}, "ranges_mm"),
-        ("array bytes", "kinect.depth", {"image": {"shape": [2, 2], "dtype": "uint16", "data": b"\0" * 6}}, "image.data"),
+        (
+            "array bytes",
+            "kinect.depth",
+            {"image": {"shape": [2, 2], "dtype": "uint16", "data": b"\0" * 6}},
+            "image.data",
+        ),
         ("array dtype", "kinect.depth", {"image": np.zeros((2, 2), np.float32)}, "image.dtype"),
     ]
     out = []
@@ -104,14 +114,25 @@ def refused() -> list[dict]:
         payload = codec.encode(schema, body, **_h(schema))
         out.append({"name": name, "schema": schema, "hex": payload.hex(), "field": field})
     wrong = codec.encode("cmd.drive", good, **_h("cmd.drive"))
-    out.append({"name": "not msgpack", "schema": "cmd.drive", "hex": "c1" + wrong.hex(), "field": "<payload>"})
+    out.append(
+        {
+            "name": "not msgpack",
+            "schema": "cmd.drive",
+            "hex": "c1" + wrong.hex(),
+            "field": "<payload>",
+        }
+    )
     return out
 
 
 def to_json(value):
     """A decoded value in the vectors' JSON form."""
     if isinstance(value, np.ndarray):
-        return {"shape": list(value.shape), "dtype": value.dtype.name, "data_hex": value.tobytes().hex()}
+        return {
+            "shape": list(value.shape),
+            "dtype": value.dtype.name,
+            "data_hex": value.tobytes().hex(),
+        }
     if isinstance(value, dict):
         return {k: to_json(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
@@ -123,7 +144,13 @@ def build() -> dict:
     valid = []
     for schema, body in samples().items():
         payload = codec.encode(schema, body, **_h(schema))
-        valid.append({"schema": schema, "hex": payload.hex(), "value": to_json(codec.decode(payload, schema))})
+        valid.append(
+            {
+                "schema": schema,
+                "hex": payload.hex(),
+                "value": to_json(codec.decode(payload, schema)),
+            }
+        )
     return {"valid": valid, "refused": refused()}
 
 

@@ -1,0 +1,34 @@
+"""`carmi bench bus|render|stages|pipeline`: each prints one JSON object (BENCHMARKS.md)."""
+
+import importlib
+import json
+
+BENCHES = {
+    "bus": ("services.bench.bus", "a message through 1 and 4 service shells vs a raw Zenoh hop"),
+    "render": (
+        "services.referee.bench_render",
+        "each simulated sensor's render time, 50 obstacles",
+    ),
+    "stages": ("services.bench.stages", "each service's logic step on realistic inputs"),
+    "pipeline": (
+        "services.bench.pipeline",
+        "sensor frame -> drive command through every service process",
+    ),
+}
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("bench", help="benchmarks that print JSON")
+    bsub = p.add_subparsers(dest="bench", required=True)
+    for name, (_, help_text) in BENCHES.items():
+        b = bsub.add_parser(name, help=help_text)
+        b.add_argument("-n", type=int, default=None, help="samples (default: the benchmark's)")
+        b.set_defaults(func=bench_command)
+
+
+def bench_command(args) -> int:
+    module = importlib.import_module(BENCHES[args.bench][0])
+    fn = getattr(module, f"bench_{args.bench}")
+    result = fn() if args.n is None else fn(n=args.n)
+    print(json.dumps(result))
+    return 0

@@ -1,0 +1,58 @@
+"""`carmi up` and `carmi topology`."""
+
+import sys
+
+from services.common import bus
+from services.common.launch import (
+    configure_logging,
+    free_ports,
+    install_stop_handlers,
+    run_all_in_process,
+    spawn_processes,
+    stop_processes,
+)
+from services.common.topology import SERVICE_ORDER, load_topology, mermaid
+
+
+def add_parser(sub) -> None:
+    up = sub.add_parser("up", help="start every service (one process, or --processes)")
+    bus.add_session_args(up)
+    up.add_argument(
+        "--processes", action="store_true", help="each service its own process, peers on loopback"
+    )
+    up.add_argument("--log-level", default="INFO")
+    up.set_defaults(func=up_command)
+    topo = sub.add_parser("topology", help="print the service graph")
+    topo.add_argument("--format", choices=["mermaid", "table"], default="table")
+    topo.set_defaults(func=topology_command)
+
+
+def up_command(args) -> int:
+    configure_logging(args.log_level)
+    stop = install_stop_handlers()
+    if args.processes:
+        procs = spawn_processes(list(SERVICE_ORDER), free_ports(len(SERVICE_ORDER)), args.robot)
+        stop.wait()
+        codes = stop_processes(procs)
+        return 0 if all(c == 0 for c in codes) else 1
+    conf = bus.config_from_args(args)
+    if not (args.listen or args.connect or args.zenoh_config):
+        conf = bus.isolated_config()
+    with bus.open_session(conf) as session:
+        shells = run_all_in_process(session, args.robot)
+        print(f"carmi up: {', '.join(SERVICE_ORDER)} on one session", file=sys.stderr)
+        stop.wait()
+        for shell in shells:
+            shell.close()
+    return 0
+
+
+def topology_command(args) -> int:
+    topo = load_topology()
+    if args.format == "mermaid":
+        print(mermaid(topo))
+        return 0
+    for s in topo.services.values():
+        print(f"{s.name:13s} in: {', '.join(s.inputs)}")
+        print(f"{'':13s} out: {', '.join(s.outputs)}")
+    return 0

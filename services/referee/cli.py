@@ -1,0 +1,91 @@
+"""`carmi referee run|suite|generate`: the referee's commands (SCENARIOS.md)."""
+
+import json
+import sys
+from pathlib import Path
+
+from services.referee.scenario import ScenarioError, load_scenario
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("referee", help="run scripted scenarios against the services and judge them")
+    rsub = p.add_subparsers(dest="referee_cmd", required=True)
+    for name, target, help_text in (
+        ("run", "file", "run one scenario file"),
+        ("suite", "dir", "run every *.toml in a folder"),
+    ):
+        r = rsub.add_parser(name, help=help_text)
+        r.add_argument(target)
+        r.add_argument("--trials", type=int, help="trials per scenario (default: the file's)")
+        r.add_argument("--seed", type=int, help="base seed (default: the file's)")
+        r.add_argument("--json", metavar="OUT", help="write the JSON result here")
+        r.add_argument("--report", metavar="DIR", help="write Markdown, PNG and CSV here")
+        r.add_argument(
+            "--no-alternate", action="store_true", help="do not drive the alternate route"
+        )
+        r.add_argument("--processes", action="store_true", help="every service its own process")
+        r.add_argument(
+            "--decider-mode", choices=["paper", "always-left", "always-right", "target-only"]
+        )
+        r.add_argument("--robot", default="carmi")
+        r.add_argument("--timeout", type=float, default=10.0, help="service answer limit, s")
+        r.set_defaults(func=run_command)
+    g = rsub.add_parser("generate", help="write random rooms in the scenario format")
+    g.add_argument("outdir")
+    g.add_argument("--count", type=int, default=10)
+    g.add_argument("--seed", type=int, default=0)
+    g.set_defaults(func=generate_command)
+
+
+def scenario_files(args) -> list[Path]:
+    if args.referee_cmd == "run":
+        return [Path(args.file)]
+    files = sorted(Path(args.dir).glob("*.toml"))
+    if not files:
+        raise ScenarioError(args.dir, "<dir>", "no *.toml scenario files")
+    return files
+
+
+def run_command(args) -> int:
+    from services.referee import runner
+    from services.referee.engine import Engine
+    from services.referee.local import services_up
+
+    try:
+        scenarios = [load_scenario(f) for f in scenario_files(args)]
+    except ScenarioError as e:
+        print(f"carmi referee: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"carmi referee: {e}", file=sys.stderr)
+        return 2
+    options = runner.RunOptions(args.trials, args.seed, not args.no_alternate, args.decider_mode)
+    with services_up(args.processes, args.robot) as (session, codes):
+        engine = Engine(session, args.robot, args.timeout)
+        doc, runs = runner.run_suite(engine, scenarios, options, runner.print_progress)
+        engine.close()
+    write_outputs(doc, runs, args)
+    print(json.dumps(doc["summary"]))
+    if any(c != 0 for c in codes):
+        print(f"carmi referee: a service exited with {codes}", file=sys.stderr)
+        return 1
+    return 1 if doc["summary"]["error"] else 0
+
+
+def write_outputs(doc: dict, runs, args) -> None:
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
+    if args.report:
+        from services.referee.report import write_report
+
+        write_report(doc, runs, Path(args.report))
+        print(f"report: {Path(args.report).resolve()}", file=sys.stderr)
+
+
+def generate_command(args) -> int:
+    from services.referee.generate import generate_rooms
+
+    for path in generate_rooms(Path(args.outdir), args.count, args.seed):
+        print(path)
+    return 0

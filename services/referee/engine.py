@@ -1,0 +1,253 @@
+"""The referee's lock-step driver: it plays the simulator's part for the services on the bus.
+
+For each tick k it renders every sensor of the world, publishes them stamped k, waits until
+the services' answers for k are back (drive and turntable commands, the state machine's
+state, the verdict and the lock), records the tick for the judge, and only then steps the
+world. Ticks count up over the whole run (never reused), so a late message of one trial can
+never be mistaken for one of the next. Truth goes out under `referee/**` only.
+"""
+
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+
+import msgpack
+import numpy as np
+import zenoh
+
+from services.common import codec
+from services.common.bus import key
+from services.common.topology import SERVICE_ORDER, load_topology
+from services.referee import judge, sensors
+from services.referee.profile import load_profile
+from services.referee.world import World
+
+log = logging.getLogger("carmi.referee")
+SENSOR_TOPICS = (
+    "airmt/frame",
+    "kinect/depth",
+    "kinect/bodies",
+    "ultrasonic/raw",
+    "state/turntable",
+    "state/odometry",
+)
+
+
+class TrialError(RuntimeError):
+    """A trial that could not run: the message names the service and why."""
+
+
+@dataclass
+class TrialRun:
+    records: list[dict] = field(default_factory=list)
+    outcome: str = "error"
+    error: str | None = None
+    wall_s: float = 0.0
+
+
+class Engine:
+    """Drives trials against the services on `session` (in this process or others)."""
+
+    def __init__(
+        self, session: zenoh.Session, robot: str = "carmi", service_timeout_s: float = 10.0
+    ):
+        self.session, self.robot = session, robot
+        self.topology = load_topology()
+        self.spec = self.topology.services["referee"]
+        self.timeout = service_timeout_s
+        self.tick = 0
+        self._answers: dict[int, dict] = {}
+        self._seen: dict[str, int] = {}
+        self._cond = threading.Condition()
+        self._seq = 0
+        self._pubs = {t: session.declare_publisher(key(robot, t)) for t in self.spec.outputs}
+        self._truth = session.declare_publisher(key(robot, "referee/truth"))
+        self._event = session.declare_publisher(key(robot, "referee/event"))
+        self._subs = [
+            session.declare_subscriber(key(robot, t), self._receiver(t)) for t in self.spec.inputs
+        ]
+        watched = {t for s in SERVICE_ORDER for t in self.topology.services[s].outputs} - set(
+            self.spec.inputs
+        )
+        self._subs += [
+            session.declare_subscriber(key(robot, t), self._watcher(t)) for t in sorted(watched)
+        ]
+
+    # ------------------------------------------------------------ receiving
+
+    def _receiver(self, topic: str):
+        schema = self.topology.schema_of(topic)
+
+        def on_sample(sample):
+            try:
+                msg = codec.decode(sample.payload.to_bytes(), schema)
+            except codec.MessageError as e:
+                log.warning("referee: dropped %s: field %s: %s", topic, e.field, e.reason)
+                return
+            with self._cond:
+                self._answers.setdefault(msg["header"]["tick"], {})[topic] = msg
+                self._seen[topic] = max(self._seen.get(topic, -1), msg["header"]["tick"])
+                self._cond.notify_all()
+
+        return on_sample
+
+    def _watcher(self, topic: str):
+        def on_sample(sample):
+            tick = msgpack.unpackb(sample.payload.to_bytes())["header"]["tick"]
+            with self._cond:
+                self._seen[topic] = max(self._seen.get(topic, -1), tick)
+
+        return on_sample
+
+    def _wait_answers(self, tick: int) -> dict:
+        deadline = time.monotonic() + self.timeout
+        with self._cond:
+            while len(self._answers.get(tick, {})) < len(self.spec.inputs):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TrialError(self._who_is_late(tick))
+                self._cond.wait(left)
+            return self._answers.pop(tick)
+
+    def _who_is_late(self, tick: int) -> str:
+        """Name the first service, in pipeline order, whose output for `tick` never came."""
+        for name in SERVICE_ORDER:
+            for topic in self.topology.services[name].outputs:
+                if self._seen.get(topic, -1) < tick:
+                    return (
+                        f"service {name} did not answer tick {tick} ({topic})"
+                        f" within {self.timeout:g} s"
+                    )
+        return f"the referee's inputs for tick {tick} did not all arrive within {self.timeout:g} s"
+
+    # ------------------------------------------------------------ trials
+
+    def reset_services(self, seed: int, trial: int, overrides: dict) -> None:
+        request = msgpack.packb({"seed": seed, "trial": trial, "overrides": overrides})
+        replies = self.session.get(
+            key(self.robot, "*/reset"), payload=request, timeout=self.timeout
+        )
+        answered = set()
+        for reply in replies:
+            if reply.ok is not None and msgpack.unpackb(reply.ok.payload.to_bytes()).get("ok"):
+                answered.add(str(reply.ok.key_expr).split("/")[-2])
+        missing = [n for n in SERVICE_ORDER if n not in answered]
+        if missing:
+            raise TrialError(f"service {missing[0]} is not running (no reply to its reset)")
+
+    def run_trial(
+        self,
+        scenario,
+        seed: int,
+        trial: int = 0,
+        overrides: dict | None = None,
+        profile: dict | None = None,
+    ) -> TrialRun:
+        """One trial to its outcome; a broken run ends as 'error' with the reason."""
+        run, started = TrialRun(), time.perf_counter()
+        try:
+            self.reset_services(seed, trial, overrides or {})
+            self._loop(scenario, profile or load_profile(scenario.robot_profile), seed, run)
+        except TrialError as e:
+            run.outcome, run.error = "error", str(e)
+            log.error("referee: %s: trial %d: %s", scenario.name, trial, e)
+        run.wall_s = time.perf_counter() - started
+        return run
+
+    def _loop(self, scenario, profile: dict, seed: int, run: TrialRun) -> None:
+        world = World(scenario, profile, seed)
+        rng = np.random.default_rng(seed)
+        tracker = sensors.BodyTracker(profile)
+        dt = profile["control"]["tick_s"]
+        steps = int(round(scenario.time_limit_s / dt)) + 1
+        for _ in range(steps):
+            tick, stamp_ns = self.tick, int(round(world.t * 1e9))
+            self.tick += 1
+            bodies = tracker.frame(world)
+            self._publish_sensors(world, rng, bodies, tick, stamp_ns)
+            answers = self._wait_answers(tick)
+            record = self._record(world, tracker, bodies, answers)
+            run.records.append(record)
+            outcome = judge.trial_outcome(record, scenario.time_limit_s)
+            if outcome:
+                run.outcome = outcome
+                return
+            drive, head = answers["cmd/drive"], answers["cmd/turntable"]
+            world.step(drive["v"], drive["w"], head["angle"], head["rate"], dt)
+        run.outcome = "timeout"
+
+    def _publish_sensors(self, world, rng, bodies, tick: int, stamp_ns: int) -> None:
+        x, y, yaw, v, w = world.odometry()
+        bodies_msg = [{k: b[k] for k in ("id", "pixel", "position")} for b in bodies]
+        bodies_out = {"bodies": bodies_msg}
+        messages = {
+            "airmt/frame": {"image": sensors.render_ir(world, rng)},
+            "kinect/depth": {"image": sensors.render_depth(world, rng)},
+            "kinect/bodies": bodies_out,
+            "ultrasonic/raw": {
+                "ranges_mm": [int(r) for r in sensors.render_ultrasonic(world, rng)],
+                "board_ms": int(stamp_ns // 1_000_000),
+            },
+            "state/turntable": {"angle": float(world.head), "rate": 0.0},
+            "state/odometry": {"x": x, "y": y, "yaw": yaw, "v": v, "w": w},
+        }
+        for topic in SENSOR_TOPICS:
+            self._put(topic, messages[topic], tick, stamp_ns)
+        truth = world.truth()
+        truth["tick"] = tick
+        self._truth.put(msgpack.packb(truth))
+
+    def _put(self, topic: str, body: dict, tick: int, stamp_ns: int) -> None:
+        payload = codec.encode(
+            self.topology.schema_of(topic),
+            body,
+            stamp_ns=stamp_ns,
+            tick=tick,
+            seq=self._seq,
+            sender="referee",
+        )
+        self._seq += 1
+        self._pubs[topic].put(payload)
+
+    def _record(self, world, tracker, bodies, answers: dict) -> dict:
+        """One tick as the judge reads it (judge.py documents every field)."""
+        truth = world.truth()
+        subject = next(p for p in truth["persons"] if p["role"] == "subject")
+        state, verdict, lock = (
+            answers["statemachine/state"],
+            answers["decider/verdict"],
+            answers["locker/subject"],
+        )
+        eye = world.depth_camera_pose()[:3]
+        chest = world.subject_chest()
+        locked = lock["id"] if lock["locked"] else None
+        return {
+            "t": round(world.t, 6),
+            "robot": [world.x, world.y, world.yaw],
+            "head": world.head,
+            "subject": [subject["x"], subject["y"]],
+            "people": {p["id"]: [p["x"], p["y"]] for p in truth["persons"]},
+            "head_state": state["head"],
+            "base_state": state["base"],
+            "L": verdict["left"],
+            "R": verdict["right"],
+            "verdict": verdict["verdict"],
+            "decision": state["decision"],
+            "locked_is_subject": None
+            if locked is None
+            else tracker.person_of(locked) == subject["id"],
+            "subject_visible": any(tracker.person_of(b["id"]) == subject["id"] for b in bodies),
+            "collision": world.collisions(),
+            "clearance_m": world.clearance(),
+            "range_m": float(np.hypot(chest[0] - eye[0], chest[1] - eye[1])),
+            "line_of_sight": world.line_of_sight(eye, chest, ignore=(subject["id"],)),
+            "cmd": [answers["cmd/drive"]["v"], answers["cmd/drive"]["w"]],
+        }
+
+    def event(self, body: dict) -> None:
+        self._event.put(msgpack.packb(body))
+
+    def close(self) -> None:
+        for entity in (*self._subs, *self._pubs.values(), self._truth, self._event):
+            entity.undeclare()

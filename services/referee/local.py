@@ -1,0 +1,56 @@
+"""Bring the services up for a referee run: in this process, or each as its own process."""
+
+import contextlib
+import time
+
+from services.common import bus
+from services.common.launch import (
+    free_ports,
+    mesh_endpoints,
+    run_all_in_process,
+    spawn_processes,
+    stop_processes,
+)
+from services.common.topology import SERVICE_ORDER
+
+
+def wait_alive(session, robot: str, names, timeout: float = 30.0) -> list[str]:
+    """Wait for every service's liveliness token; return the ones still missing."""
+    deadline = time.monotonic() + timeout
+    missing = list(names)
+    while missing and time.monotonic() < deadline:
+        alive = {
+            str(r.ok.key_expr).split("/")[-2]
+            for r in session.liveliness().get(bus.key(robot, "*/alive"))
+            if r.ok
+        }
+        missing = [n for n in names if n not in alive]
+        if missing:
+            time.sleep(0.1)
+    return missing
+
+
+@contextlib.contextmanager
+def services_up(processes: bool, robot: str = "carmi", names=SERVICE_ORDER):
+    """A session on which every service answers; yields (session, exit_codes list)."""
+    codes: list[int] = []
+    if not processes:
+        with bus.open_session(bus.isolated_config()) as session:
+            shells = run_all_in_process(session, robot, names)
+            try:
+                yield session, codes
+            finally:
+                for shell in shells:
+                    shell.close()
+        return
+    ports = free_ports(len(names) + 1)
+    procs = spawn_processes(list(names), ports, robot)
+    try:
+        listen, connect = mesh_endpoints(ports, len(names))
+        with bus.open_session(listen=listen, connect=connect) as session:
+            missing = wait_alive(session, robot, names)
+            if missing:
+                raise RuntimeError(f"services did not come up: {', '.join(missing)}")
+            yield session, codes
+    finally:
+        codes.extend(stop_processes(procs))

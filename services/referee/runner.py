@@ -1,0 +1,104 @@
+"""Scenario and suite runs: trials, their alternates, the oracle, the result document."""
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from services.referee import judge
+from services.referee.engine import Engine
+from services.referee.oracle import oracle_length
+from services.referee.scenario import Scenario
+
+OTHER_SIDE = {"left": "right", "right": "left"}
+
+
+@dataclass
+class RunOptions:
+    trials: int | None = None  # None: the scenario's own count
+    seed: int | None = None  # None: the scenario's own seed
+    alternate: bool = True
+    decider_mode: str | None = None  # None: the decider's configured mode
+
+
+@dataclass
+class ScenarioRun:
+    """What a report needs besides the result document: the scenario and every tick."""
+
+    scenario: Scenario
+    result: dict
+    records: list[list[dict]] = field(default_factory=list)
+    alternates: list[list[dict] | None] = field(default_factory=list)
+
+
+def _overrides(options: RunOptions, force: str | None = None) -> dict:
+    overrides: dict = {"statemachine": {"force_first_verdict": force}}
+    if options.decider_mode:
+        overrides["decider"] = {"mode": options.decider_mode}
+    return overrides
+
+
+def run_scenario(
+    engine: Engine,
+    scenario: Scenario,
+    options: RunOptions,
+    progress: Callable[[str], None] | None = None,
+) -> ScenarioRun:
+    """Every trial of a scenario (and its alternate), judged as SCENARIOS.md says."""
+    trials = options.trials if options.trials is not None else scenario.trials
+    base_seed = options.seed if options.seed is not None else scenario.seed
+    oracle_m = oracle_length(scenario)
+    run = ScenarioRun(scenario, {})
+    results = []
+    for k in range(trials):
+        seed = base_seed + k
+        main = engine.run_trial(scenario, seed, k, _overrides(options))
+        first = judge.decisions(main.records)
+        alt_records, alternate = None, None
+        if options.alternate and first and main.outcome != "error":
+            forced = OTHER_SIDE[first[0]["verdict"]]
+            alt = engine.run_trial(scenario, seed, k, _overrides(options, forced))
+            alt_records = alt.records
+            alternate = judge.trial_result(
+                alt.records, k, seed, alt.outcome, None, oracle_m, alt.wall_s
+            )
+        result = judge.trial_result(
+            main.records, k, seed, main.outcome, alternate, oracle_m, main.wall_s, main.error
+        )
+        results.append(result)
+        run.records.append(main.records)
+        run.alternates.append(alt_records)
+        if progress:
+            progress(trial_line(scenario.name, result))
+    run.result = judge.scenario_result(scenario, results)
+    return run
+
+
+def trial_line(name: str, r: dict) -> str:
+    alt = r["alternate"]
+    alt_text = f" alt {alt['outcome']} {alt['distance_m']} m" if alt else ""
+    err = f" ({r['message']})" if r.get("message") else ""
+    return (
+        f"{name} trial {r['trial']} seed {r['seed']}: {r['outcome']}{err}, "
+        f"first verdict {r['first_verdict']}, {r['distance_m']} m in {r['elapsed_s']} s,"
+        f"{alt_text} oracle {r['oracle_m']} m, wall {r['wall_s']} s"
+    )
+
+
+def run_suite(engine: Engine, scenarios: list[Scenario], options: RunOptions, progress=None):
+    """Every scenario in turn: (result document, runs)."""
+    started = time.perf_counter()
+    runs = [run_scenario(engine, sc, options, progress) for sc in scenarios]
+    wall = time.perf_counter() - started
+    doc = judge.result_document([r.result for r in runs], sim_s=simulated_s(runs), wall_s=wall)
+    return doc, runs
+
+
+def simulated_s(runs: list[ScenarioRun]) -> float:
+    """Sim time of every trial run, alternates included (the wall time includes them too)."""
+    all_records = [r for run in runs for r in (*run.records, *run.alternates) if r]
+    return sum(records[-1]["t"] for records in all_records)
+
+
+def print_progress(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
