@@ -13,7 +13,8 @@ import msgpack
 import pytest
 import zenoh
 
-from services.deploy.zconfig import credentials, parse_cfg, session_config
+from services.common.bus import build_config
+from services.deploy.zconfig import credentials, listen_endpoints
 
 REPO = Path(__file__).resolve().parents[1]
 ROUTER_CONFIG = REPO / "deploy" / "zenoh" / "router.json5"
@@ -74,7 +75,7 @@ def router(tmp_path_factory):
 
 def client(endpoint: str, user: str, password: str) -> zenoh.Session:
     cfg = (*credentials(user, password), "connect/timeout_ms:1000")
-    return zenoh.open(session_config(mode="client", connect=[endpoint], cfg=cfg))
+    return zenoh.open(build_config(mode="client", connect=[endpoint], cfg=cfg))
 
 
 def deliveries(endpoint, publisher, subscriber, key, payload=b"x") -> list[tuple[str, bytes]]:
@@ -94,13 +95,9 @@ SERVICES = ("services", SERVICES_PW)
 MONITOR = ("monitor", MONITOR_PW)
 
 
-def test_parse_cfg_keeps_colons_in_the_value():
-    assert parse_cfg('connect/endpoints:["tcp/1.2.3.4:7447"]') == (
-        "connect/endpoints",
-        '["tcp/1.2.3.4:7447"]',
-    )
-    with pytest.raises(ValueError):
-        parse_cfg("no-colon")
+def test_listen_endpoints_of_a_file_and_of_the_default():
+    assert listen_endpoints(build_config(ROUTER_CONFIG)) == ["tcp/127.0.0.1:7447"]
+    assert listen_endpoints(zenoh.Config(), "router") == ["tcp/[::]:7447"]
 
 
 def test_services_command_reaches_services(router):

@@ -62,7 +62,24 @@ def test_only_the_ultrasonic_unit_sees_the_serial_port():
     assert ("DevicePolicy", "closed") in sonar
     kinect = dict(settings(units["carmi-kinect.service"]))
     assert kinect["PrivateDevices"] == "yes" and "SupplementaryGroups" not in kinect
-    assert "--config /etc/carmi/kinect.toml --zenoh /etc/carmi/zenoh.json5" in kinect["ExecStart"]
+    assert kinect["ExecStart"] == (
+        "/opt/carmi/venv/bin/python -m services.kinect --zenoh-config /etc/carmi/zenoh.json5"
+        " --robot ${CARMI_ROBOT} --realtime"
+    )
+
+
+def test_every_service_command_parses_with_the_service_parser():
+    # The units must not pass an option the service shells refuse.
+    from services.common.launch import service_parser
+
+    for name in systemd.robot_services(systemd.load_topology()):
+        argv = systemd.service_command(name, "python").split()[3:]
+        args = service_parser(name).parse_args([a.replace("${CARMI_ROBOT}", "r") for a in argv])
+        assert (args.zenoh_config, args.robot, args.realtime) == (
+            "/etc/carmi/zenoh.json5",
+            "r",
+            True,
+        )
 
 
 def test_percent_is_escaped():

@@ -2,7 +2,7 @@
 
 The same file suits the official zenohd (deploy/zenoh/router.json5). `--listen` and
 `--cfg KEY:JSON5` layer overrides on it, as zenoh's own examples do; scouting is forced
-off whatever the file says.
+off whatever the file says (services.common.bus.build_config).
 """
 
 import argparse
@@ -12,13 +12,14 @@ import threading
 
 import zenoh
 
+from services.common import bus
 from services.deploy import sdnotify
-from services.deploy.zconfig import listen_endpoints, session_config
+from services.deploy.zconfig import listen_endpoints
 
 
 def build_config(path: str, listen=(), cfg=()) -> zenoh.Config:
     """The file as zenohd would read it, in router mode, with the overrides on top."""
-    return session_config(path, mode="router", listen=listen, cfg=cfg)
+    return bus.build_config(path, mode="router", listen=listen, cfg=cfg)
 
 
 def serve(config: zenoh.Config, stop: threading.Event, watchdog: sdnotify.Watchdog) -> None:
@@ -33,18 +34,25 @@ def serve(config: zenoh.Config, stop: threading.Event, watchdog: sdnotify.Watchd
         sdnotify.stopping()
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="carmi router", description=__doc__.splitlines()[0])
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", required=True, help="router config (json5)")
     parser.add_argument("--listen", action="append", default=[], help="endpoint, replaces file's")
     parser.add_argument("--cfg", action="append", default=[], help="KEY:JSON5 override")
-    args = parser.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
     config = build_config(args.config, args.listen, args.cfg)
     stop = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
     serve(config, stop, sdnotify.Watchdog())
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="carmi router", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
 
 
 if __name__ == "__main__":
