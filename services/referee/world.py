@@ -4,9 +4,9 @@ Frames: world x, y on the floor, z up, yaw counter-clockwise from +x (REP 103). 
 body frame has x forward, y left; the head (turntable carrying both cameras) turns about
 the body's vertical axis, + left. The odometry frame is the robot's start pose.
 
-Geometry functions are numpy-vectorised: a ray function takes one origin ``o`` (2,), ray
-directions ``d`` (M, 2) (not necessarily unit: ``t`` is in units of ``|d|``) and K shapes,
-and returns (M, K) arrays with ``inf`` for a miss.
+Geometry functions are numpy-vectorised: a ray function takes an origin ``o`` (2,) or one
+per ray (M, 2), ray directions ``d`` (M, 2) (not necessarily unit: ``t`` is in units of
+``|d|``) and K shapes, and returns (M, K) arrays with ``inf`` for a miss.
 """
 
 from __future__ import annotations
@@ -124,9 +124,15 @@ def point_box_distance(points, center, size, yaw) -> np.ndarray:
     return np.linalg.norm(outside, axis=1)
 
 
+def _origins(o) -> np.ndarray:
+    """One origin (2,) as is; one per ray (M, 2) as (M, 1, 2) to broadcast against shapes."""
+    o = np.asarray(o, dtype=float)
+    return o[:, None, :] if o.ndim == 2 else o
+
+
 def ray_segment(o, d, a, b) -> np.ndarray:
     """Ray o + t d against segments a-b: t (M, E) of the hit, inf where none (t >= 0)."""
-    o = np.asarray(o, dtype=float)
+    o = _origins(o)
     d = np.atleast_2d(np.asarray(d, dtype=float))[:, None, :]
     a = np.atleast_2d(np.asarray(a, dtype=float))[None, :, :]
     e = np.atleast_2d(np.asarray(b, dtype=float))[None, :, :] - a
@@ -141,7 +147,7 @@ def ray_segment(o, d, a, b) -> np.ndarray:
 
 def ray_circle(o, d, centers, radii) -> tuple[np.ndarray, np.ndarray]:
     """Ray o + t d against circles: (t_in, t_out) (M, K); t_in clipped at 0; inf on a miss."""
-    o = np.asarray(o, dtype=float)
+    o = _origins(o)
     d = np.atleast_2d(np.asarray(d, dtype=float))[:, None, :]
     c = np.atleast_2d(np.asarray(centers, dtype=float))[None, :, :]
     r = np.asarray(radii, dtype=float).reshape(1, -1)
@@ -165,7 +171,7 @@ def _rotate_into(v, cs, sn):
 
 def ray_box(o, d, centers, halves, yaws) -> tuple[np.ndarray, np.ndarray]:
     """Ray o + t d against oriented boxes (slab test): (t_in, t_out) (M, K); inf on a miss."""
-    o = np.asarray(o, dtype=float)
+    o = _origins(o)
     d = np.atleast_2d(np.asarray(d, dtype=float))[:, None, :]
     c = np.atleast_2d(np.asarray(centers, dtype=float))[None, :, :]
     h = np.atleast_2d(np.asarray(halves, dtype=float))[None, :, :]

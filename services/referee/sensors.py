@@ -1,0 +1,383 @@
+"""Sensor rendering: each sensor as the hardware gives it, from the World at its time.
+
+All randomness comes from the ``numpy.random.Generator`` passed in, so one seed is one run.
+Noise is drawn from banks generated once with a fixed seed and indexed by that generator
+(a frame of 217k normals per tick would dominate the render time).
+
+Depth: the head only yaws, so each image column is a vertical plane through the camera.
+One 2-D ray per column meets every wall, box, cylinder and person (vectorised, columns x
+objects); the few nearest hits per column are painted far to near, each over the rows its
+height band covers. A hit paints its side face (forward depth at the entry point) and, when
+it lies wholly below (above) the camera, its top (bottom) face, whose depth along the row is
+where that row's ray meets the face's plane, clipped to the entry and exit points.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from services.common import optics
+from services.referee.world import (
+    World,
+    camera_frame_of,
+    person_pose_at,
+    project_pinhole,
+    ray_box,
+    ray_circle,
+    ray_segment,
+)
+
+DEPTH_LAYERS = 8  # nearest hits painted per depth column
+_NOISE_BANK_SIZE = 1 << 20
+_NOISE_SEED = 0x5EED
+
+
+@functools.lru_cache(maxsize=4)
+def _normal_bank(size: int = _NOISE_BANK_SIZE) -> np.ndarray:
+    return np.random.default_rng(_NOISE_SEED).standard_normal(size).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=8)
+def _dark_bank(level: int, amplitude: int, size: int) -> np.ndarray:
+    rng = np.random.default_rng(_NOISE_SEED + 1)
+    return (level + rng.integers(0, amplitude + 1, size)).clip(0, 255).astype(np.uint8)
+
+
+def bank_slice(bank: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """n consecutive values of a noise bank from a random start."""
+    start = int(rng.integers(0, bank.size - n + 1))
+    return bank[start : start + n]
+
+
+@functools.lru_cache(maxsize=8)
+def column_bearings(width: int, hfov: float) -> np.ndarray:
+    """Bearing (rad, + left) of each column's centre."""
+    f = optics.focal_px(width, hfov)
+    return np.arctan((width / 2.0 - (np.arange(width) + 0.5)) / f)
+
+
+@functools.lru_cache(maxsize=8)
+def row_slopes(height: int, vfov: float) -> np.ndarray:
+    """tan(elevation) of each row's centre (+ up), float32."""
+    f = optics.focal_px(height, vfov)
+    return ((height / 2.0 - (np.arange(height) + 0.5)) / f).astype(np.float32)
+
+
+def depth_pixel_of(world: World, xyz) -> tuple[float, float]:
+    """Continuous depth-image pixel (u, v) of a world point in front of the camera."""
+    return project_pinhole(camera_frame_of(world.depth_camera_pose(), xyz), world.profile["depth"])
+
+
+def ir_pixel_of(world: World, xyz) -> tuple[float, float]:
+    """Continuous IR-image pixel (u, v) of a world point in front of the camera."""
+    return project_pinhole(camera_frame_of(world.ir_camera_pose(), xyz), world.profile["ir"])
+
+
+# ---------------------------------------------------------------- the scene as prisms
+
+
+def _static_prisms(world: World) -> dict:
+    """Obstacles as arrays (cached on the world: they never move)."""
+    cache = getattr(world, "_prism_cache", None)
+    if cache is not None:
+        return cache
+    obs = world.scenario.obstacles
+    boxes = [o for o in obs if o.kind == "box"]
+    cyls = [o for o in obs if o.kind == "cylinder"]
+    cache = {
+        "box_c": np.array([o.center for o in boxes], dtype=float).reshape(-1, 2),
+        "box_h": np.array([(o.size[0] / 2, o.size[1] / 2) for o in boxes], dtype=float).reshape(
+            -1, 2
+        ),
+        "box_yaw": np.array([o.yaw for o in boxes], dtype=float),
+        "box_z": np.array([o.z for o in boxes], dtype=float).reshape(-1, 2),
+        "cyl_c": np.array([o.center for o in cyls], dtype=float).reshape(-1, 2),
+        "cyl_r": np.array([o.radius for o in cyls], dtype=float),
+        "cyl_z": np.array([o.z for o in cyls], dtype=float).reshape(-1, 2),
+    }
+    world._prism_cache = cache
+    return cache
+
+
+def _person_prisms(world: World):
+    """Centres (P, 2), radii (P,), z ranges (P, 2) of the people now."""
+    ps = world.scenario.persons
+    c = np.array([person_pose_at(p, world.t)[:2] for p in ps], dtype=float).reshape(-1, 2)
+    return (
+        c,
+        np.array([p.radius for p in ps]),
+        np.array([(0.0, p.height) for p in ps]).reshape(-1, 2),
+    )
+
+
+def prism_hits(world: World, o, d):
+    """Entry and exit t (M, K) of rays against every obstacle and person, and their z (K, 2)."""
+    s = _static_prisms(world)
+    pc, pr, pz = _person_prisms(world)
+    bi, bo = ray_box(o, d, s["box_c"], s["box_h"], s["box_yaw"])
+    ci, co = ray_circle(o, d, np.vstack([s["cyl_c"], pc]), np.concatenate([s["cyl_r"], pr]))
+    z = np.vstack([s["box_z"], s["cyl_z"], pz])
+    return np.hstack([bi, ci]), np.hstack([bo, co]), z
+
+
+# ---------------------------------------------------------------- depth
+
+
+def nearest_layers(t_in, t_out, zr, limit: float, k: int):
+    """The k nearest hits per column that lie before `limit` (M,): t_in, t_out, z_lo, z_hi.
+
+    Each output is (M, k), sorted far to near (misses, inf, first).
+    """
+    t_in = np.where(t_in < limit[:, None], t_in, np.inf)
+    if t_in.shape[1] > k:
+        idx = np.argpartition(t_in, k - 1, axis=1)[:, :k]
+    else:
+        idx = np.broadcast_to(np.arange(t_in.shape[1]), t_in.shape)
+    ti = np.take_along_axis(t_in, idx, 1)
+    order = np.argsort(-ti, axis=1)
+    idx = np.take_along_axis(idx, order, 1)
+    return (
+        np.take_along_axis(ti, order, 1),
+        np.take_along_axis(t_out, idx, 1),
+        zr[idx, 0],
+        zr[idx, 1],
+    )
+
+
+def paint_layer(img, slopes, h_cam: float, z_in, z_out, z_lo, z_hi) -> None:
+    """Paint one hit per column (z_* (W,), forward depths; inf = none) into img (H, W) in place.
+
+    Rows whose ray meets the hit's side face (height band at z_in) take z_in; a hit wholly
+    below the camera shows its top face out to z_out, wholly above it its bottom face.
+    """
+    hit = np.isfinite(z_in)
+    if not hit.any():
+        return
+    cols = np.nonzero(hit)[0]
+    zi, zo, lo, hi = z_in[cols], z_out[cols], z_lo[cols], z_hi[cols]
+    below, above = hi < h_cam, lo > h_cam
+    s_hi = np.where(below, (hi - h_cam) / zo, (hi - h_cam) / zi)
+    s_lo = np.where(above, (lo - h_cam) / zo, (lo - h_cam) / zi)
+    rows = np.nonzero((slopes >= s_lo.min()) & (slopes <= s_hi.max()))[0]
+    if rows.size == 0:
+        return
+    r0, r1 = rows[0], rows[-1] + 1
+    k = slopes[r0:r1, None]
+    mask = (k >= s_lo.astype(np.float32)) & (k <= s_hi.astype(np.float32))
+    cap = np.where(below, hi, np.where(above, lo, np.nan)) - h_cam
+    if np.isnan(cap).all():
+        depth = np.broadcast_to(zi.astype(np.float32), mask.shape)
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            plane = cap.astype(np.float32) / k
+        straddle = np.isnan(cap)
+        depth = np.clip(plane, zi.astype(np.float32), np.where(straddle, zi, zo).astype(np.float32))
+        depth = np.where(straddle, zi.astype(np.float32), depth)
+    sub = img[r0:r1, cols]
+    np.copyto(sub, depth, where=mask)
+    img[r0:r1, cols] = sub
+
+
+def floor_depths(slopes, h_cam: float) -> np.ndarray:
+    """Forward depth (m) at which each row's ray meets the floor; 0 at or above the horizon."""
+    with np.errstate(divide="ignore"):
+        return np.where(slopes < 0, h_cam / -slopes, 0.0).astype(np.float32)
+
+
+def depth_noise_sigma(z, base: float, quad: float):
+    """Depth noise standard deviation (m), growing with the square of the distance z (m)."""
+    return base + quad * z * z
+
+
+def render_depth_m(world: World) -> np.ndarray:
+    """Noise-free forward depth (m) float32 (H, W), 0 where nothing returns."""
+    d = world.profile["depth"]
+    w, h = d["width_px"], d["height_px"]
+    bearings = column_bearings(w, math.radians(d["hfov_deg"]))
+    slopes = row_slopes(h, math.radians(d["vfov_deg"]))
+    cx, cy, cz, yaw = world.depth_camera_pose()
+    o = np.array([cx, cy])
+    dirs = np.stack([np.cos(yaw + bearings), np.sin(yaw + bearings)], axis=1)
+    cosb = np.cos(bearings)
+    img = np.repeat(floor_depths(slopes, cz)[:, None], w, axis=1)
+    r_wall = ray_segment(o, dirs, world.wall_a, world.wall_b).min(axis=1)
+    no_wall = np.full(w, 0.0)
+    wh = np.full(w, world.scenario.wall_height)
+    paint_layer(img, slopes, cz, r_wall * cosb, r_wall * cosb, no_wall, wh)
+    t_in, t_out, zr = prism_hits(world, o, dirs)
+    ti, to, zl, zh = nearest_layers(t_in, t_out, zr, r_wall, DEPTH_LAYERS)
+    for j in range(ti.shape[1]):
+        paint_layer(img, slopes, cz, ti[:, j] * cosb, to[:, j] * cosb, zl[:, j], zh[:, j])
+    return img
+
+
+def render_depth(world: World, rng: np.random.Generator) -> np.ndarray:
+    """Depth image uint16 (H, W) in mm as the Kinect gives it: noise, invalid pixels, range."""
+    d = world.profile["depth"]
+    z = render_depth_m(world)
+    n = z.size
+    noise = bank_slice(_normal_bank(), n, rng).reshape(z.shape)
+    z = z + depth_noise_sigma(z, d["noise_base_m"], d["noise_quad_per_m"]) * noise
+    z[(z < d["min_range_m"]) | (z > d["max_range_m"])] = 0.0
+    dead = rng.integers(0, n, int(round(d["invalid_fraction"] * n)))
+    z.reshape(-1)[dead] = 0.0
+    return np.rint(z * 1000.0).astype(np.uint16)
+
+
+# ---------------------------------------------------------------- bodies
+
+
+class BodyTracker:
+    """Kinect-like body tracking: ids that survive short occlusions, new ids after long ones."""
+
+    def __init__(self, profile: dict):
+        self.lost_s = profile["depth"]["lost_s"]
+        self.max_bodies = profile["depth"]["max_bodies"]
+        self._next_id = 1
+        self._tracks: dict[str, tuple[int, float]] = {}  # person id -> (tracking id, last seen)
+
+    def _track_id(self, person_id: str, t: float) -> int:
+        known = self._tracks.get(person_id)
+        if known is not None and t - known[1] <= self.lost_s + 1e-9:
+            return known[0]
+        self._next_id += 1
+        return self._next_id - 1
+
+    def frame(self, world: World) -> list[dict]:
+        """The bodies in view now, ordered left to right in the image (never by role)."""
+        seen = []
+        for p in world.scenario.persons:
+            if world.sees(p):
+                chest = world.chest_of(p)
+                seen.append((world.depth_frame_of(chest)[2], p, chest))
+        seen.sort(key=lambda s: s[0])
+        bodies = []
+        for _, p, chest in seen[: self.max_bodies]:
+            tid = self._track_id(p.id, world.t)
+            self._tracks[p.id] = (tid, world.t)
+            u, v = depth_pixel_of(world, chest)
+            xr, yu, zf = world.depth_frame_of(chest)
+            bodies.append({"id": tid, "pixel": [u, v], "position": [xr, yu, zf]})
+        bodies.sort(key=lambda b: b["pixel"][0])
+        return bodies
+
+
+# ---------------------------------------------------------------- IR
+
+
+def vest_leds(world: World) -> list[tuple[tuple[float, float, float], float]]:
+    """The subject's vest LEDs now: ((x, y, z), yaw of the outward normal)."""
+    p = world.scenario.subject
+    x, y, yaw = person_pose_at(p, world.t)
+    vest = world.profile["vest"]
+    out = []
+    for az in vest["led_azimuths_deg"]:
+        a = yaw + math.radians(az)
+        for hgt in vest["led_heights_m"]:
+            out.append(((x + p.radius * math.cos(a), y + p.radius * math.sin(a), hgt), a))
+    return out
+
+
+def faces_camera(xyz, normal_yaw: float, cam_xyz, limit: float) -> bool:
+    """The camera lies within `limit` (rad) of a horizontal surface normal at xyz."""
+    to = np.asarray(cam_xyz, dtype=float) - np.asarray(xyz, dtype=float)
+    n = np.array([math.cos(normal_yaw), math.sin(normal_yaw), 0.0])
+    return float(to @ n) >= math.cos(limit) * float(np.linalg.norm(to))
+
+
+def ir_spots(world: World) -> list[tuple[float, float, float]]:
+    """Visible bright spots (u, v, radius_px): vest LEDs and strays facing the IR camera."""
+    ir = world.profile["ir"]
+    cam = world.ir_camera_pose()
+    limit = math.radians(ir["facing_limit_deg"])
+    subject = world.scenario.subject.id
+    sources = [(xyz, n, ir["blob_radius_px_at_1m"], (subject,)) for xyz, n in vest_leds(world)]
+    sources += [(xyz, n, ir["stray_radius_px_at_1m"], ()) for xyz, n in world.strays]
+    spots = []
+    for xyz, normal, r1, ignore in sources:
+        xr, yu, zf = camera_frame_of(cam, xyz)
+        dist = math.sqrt(xr * xr + yu * yu + zf * zf)
+        if zf <= 0.05 or dist > ir["max_range_m"] or not faces_camera(xyz, normal, cam[:3], limit):
+            continue
+        u, v = project_pinhole((xr, yu, zf), ir)
+        if not (0 <= u < ir["width_px"] and 0 <= v < ir["height_px"]):
+            continue
+        # stop 1 cm short: the spot sits on the surface that carries it
+        back = np.asarray(xyz) + 0.01 * (np.asarray(cam[:3]) - np.asarray(xyz)) / dist
+        if world.line_of_sight(cam[:3], back, ignore=ignore):
+            spots.append((u, v, max(1.0, r1 / dist)))
+    return spots
+
+
+def draw_blob(img: np.ndarray, u: float, v: float, radius: float, peak: int) -> None:
+    """Add a Gaussian blob (sigma = radius / 2) centred at continuous pixel (u, v), in place."""
+    half = int(math.ceil(2.0 * radius)) + 1
+    c0, r0 = int(math.floor(u)) - half, int(math.floor(v)) - half
+    c1, r1 = c0 + 2 * half + 1, r0 + 2 * half + 1
+    cc0, rr0 = max(c0, 0), max(r0, 0)
+    cc1, rr1 = min(c1, img.shape[1]), min(r1, img.shape[0])
+    if cc0 >= cc1 or rr0 >= rr1:
+        return
+    xs = np.arange(cc0, cc1) + 0.5 - u
+    ys = np.arange(rr0, rr1) + 0.5 - v
+    sigma2 = 2.0 * (radius / 2.0) ** 2
+    blob = peak * np.exp(-(ys[:, None] ** 2 + xs[None, :] ** 2) / sigma2)
+    patch = img[rr0:rr1, cc0:cc1]
+    np.maximum(patch, blob.astype(np.uint8), out=patch)
+
+
+def render_ir(world: World, rng: np.random.Generator) -> np.ndarray:
+    """IR image uint8 (H, W): dark noisy background, blurred LED blobs and stray spots."""
+    ir = world.profile["ir"]
+    w, h = ir["width_px"], ir["height_px"]
+    bank = _dark_bank(ir["background_level"], ir["background_noise"], w * h + (1 << 16))
+    img = bank_slice(bank, w * h, rng).reshape(h, w).copy()
+    for u, v, radius in ir_spots(world):
+        draw_blob(img, u, v, radius, ir["blob_peak"])
+    return img
+
+
+# ---------------------------------------------------------------- ultrasonic
+
+
+def ultrasonic_rays(world: World):
+    """Origins (8R, 2) and unit directions (8R, 2) of every ray of every sensor's cone."""
+    us = world.profile["ultrasonic"]
+    n, rays = us["count"], us["rays_per_cone"]
+    half = math.radians(us["cone_deg"]) / 2.0
+    centre = world.yaw + np.radians(np.arange(n) * us["spacing_deg"])
+    origins = np.stack(
+        [
+            world.x + us["mount_radius_m"] * np.cos(centre),
+            world.y + us["mount_radius_m"] * np.sin(centre),
+        ],
+        axis=1,
+    )
+    spread = np.linspace(-half, half, rays)
+    ang = (centre[:, None] + spread[None, :]).reshape(-1)
+    dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    return np.repeat(origins, rays, axis=0), dirs
+
+
+def ultrasonic_true_ranges(world: World) -> np.ndarray:
+    """Nearest return (m) per sensor (8,), inf for none: walls, and prisms at beam height."""
+    us = world.profile["ultrasonic"]
+    o, d = ultrasonic_rays(world)
+    t = ray_segment(o, d, world.wall_a, world.wall_b).min(axis=1)
+    t_in, _, z = prism_hits(world, o, d)
+    at_beam = (z[:, 0] <= us["mount_height_m"]) & (z[:, 1] >= us["mount_height_m"])
+    if at_beam.any():
+        t = np.minimum(t, t_in[:, at_beam].min(axis=1))
+    return t.reshape(us["count"], us["rays_per_cone"]).min(axis=1)
+
+
+def render_ultrasonic(world: World, rng: np.random.Generator) -> list[int]:
+    """Eight ranges in mm as the board gives them: 0 = no echo; too near reads the minimum."""
+    us = world.profile["ultrasonic"]
+    r = ultrasonic_true_ranges(world)
+    r = r + rng.normal(0.0, us["noise_sigma_m"], r.shape)
+    r = np.where(r > us["max_range_m"], 0.0, np.maximum(r, us["min_range_m"]))
+    return [int(round(x * 1000.0)) for x in r]
