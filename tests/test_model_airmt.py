@@ -1,0 +1,170 @@
+"""airmt: LED blobs -> vest cluster -> centroid (eq 1-3), strays, ROI, camera source."""
+
+import cv2
+import numpy as np
+import pytest
+
+from services.airmt.logic import (
+    Logic,
+    blob_filter,
+    blob_radius,
+    cluster_radius,
+    largest_cluster,
+    link_groups,
+    marker_centroid,
+    midpoint_origin,
+    open_camera,
+    read_ir_frame,
+    reject_outliers,
+    roi_box,
+    to_midpoint_frame,
+)
+
+VEST = [(300, 200), (322, 200), (344, 200), (300, 222), (322, 222), (344, 222)]
+
+
+def frame(spots=(), radius=3, level=255):
+    """A dark 640 x 480 frame with discs centred on pixel indices (so at continuous +0.5)."""
+    image = np.full((480, 640), 10, dtype=np.uint8)
+    for x, y in spots:
+        cv2.circle(image, (x, y), radius, level, -1)
+    return image
+
+
+def marker(image, **params):
+    return Logic(params).step({"airmt/frame": {"image": image}}, 0.0)["airmt/marker"]
+
+
+def test_midpoint_origin_is_half_the_view():
+    assert midpoint_origin(640, 480).tolist() == [320.0, 240.0]
+
+
+def test_to_midpoint_frame_moves_corners_to_minus_and_plus_half():
+    points = to_midpoint_frame([[0, 0], [640, 480], [320, 240]], midpoint_origin(640, 480))
+    assert points.tolist() == [[-320.0, -240.0], [320.0, 240.0], [0.0, 0.0]]
+
+
+def test_marker_centroid_is_the_mean_and_none_without_points():
+    assert marker_centroid([[1.0, 2.0], [3.0, 6.0]]).tolist() == [2.0, 4.0]
+    assert marker_centroid(np.zeros((0, 2))) is None
+
+
+def test_blob_filter_refuses_big_streaky_and_dim_blobs():
+    stats = np.array(
+        [
+            [0, 0, 4, 4, 12],  # a round LED: fill 0.75, aspect 1
+            [0, 0, 30, 30, 800],  # a sun patch: too big
+            [0, 0, 12, 1, 12],  # a streak: aspect 12
+            [0, 0, 4, 4, 12],  # an LED-sized blob too dim
+        ]
+    )
+    ok = blob_filter(stats, [255, 255, 255, 150], 2, 400, 0.35, 3.0, 200)
+    assert ok.tolist() == [True, False, False, False]
+
+
+def test_blob_radius_and_cluster_radius():
+    assert blob_radius(np.pi * 4.0) == pytest.approx(2.0)
+    assert cluster_radius([2.0, 3.0, 4.0], 15.0, 30.0) == 45.0
+    assert cluster_radius([1.0], 15.0, 30.0) == 30.0
+
+
+def test_link_groups_is_single_linkage():
+    labels = link_groups([[0, 0], [10, 0], [20, 0], [100, 0]], 12.0)
+    assert labels[0] == labels[1] == labels[2] != labels[3]
+
+
+def test_largest_cluster_tie_goes_to_the_group_nearest_prefer():
+    centres = [[0, 0], [5, 0], [200, 0], [205, 0]]
+    assert largest_cluster(centres, 10.0).tolist() == [0, 1]
+    assert largest_cluster(centres, 10.0, prefer=np.array([190.0, 0.0])).tolist() == [2, 3]
+
+
+def test_reject_outliers_by_median_distance():
+    # median centre (2, 2); gaps 2.83, 2, 2, 0, 67.9; limit max(20, 3 * 2) = 20
+    keep = reject_outliers([[0, 0], [2, 0], [0, 2], [2, 2], [50, 50]], 3.0, 20.0)
+    assert keep.tolist() == [True, True, True, True, False]
+
+
+def test_no_blob_gives_an_invisible_marker():
+    m = marker(frame())
+    assert m["visible"] is False and m["centroid"] is None
+    assert (m["count"], m["rejected"], m["blobs"], m["points"]) == (0, 0, [], [])
+    assert (m["width"], m["height"]) == (640, 480)
+
+
+def test_one_blob_is_its_own_centroid():
+    m = marker(frame([(100, 50)]))
+    # disc centred on pixel index (100, 50) -> continuous (100.5, 50.5) -> minus (320, 240)
+    assert m["blobs"] == [[100.5, 50.5]]
+    assert m["centroid"] == [-219.5, -189.5]
+    assert m["count"] == 1 and m["visible"] is True
+
+
+def test_vest_centroid_is_the_mean_of_its_blobs():
+    m = marker(frame(VEST))
+    # mean of x (300, 322, 344) = 322, of y (200, 222) = 211; +0.5; minus (320, 240)
+    assert m["centroid"] == pytest.approx([2.5, -28.5])
+    assert m["count"] == 6 and m["rejected"] == 0
+
+
+def test_a_stray_reflection_does_not_pull_the_centroid():
+    m = marker(frame([*VEST, (600, 40)]))
+    assert m["centroid"] == pytest.approx([2.5, -28.5])
+    assert m["count"] == 6 and m["rejected"] == 1
+
+
+def test_sun_patch_and_dim_spot_are_rejected():
+    image = frame(VEST)
+    image[400:440, 50:120] = 255  # a sun patch on the floor: 2800 px
+    cv2.circle(image, (500, 300), 3, 170, -1)  # dim reflection above threshold
+    m = marker(image)
+    assert m["centroid"] == pytest.approx([2.5, -28.5])
+    assert m["rejected"] == 2
+
+
+def test_roi_is_used_then_falls_back_to_the_full_frame():
+    logic = Logic()
+    step = lambda image: logic.step({"airmt/frame": {"image": image}}, 0.0)["airmt/marker"]  # noqa: E731
+    first = step(frame([*VEST, (600, 40)]))
+    assert first["rejected"] == 1  # full frame: the stray was seen and refused
+    second = step(frame([*VEST, (600, 40)]))
+    assert second["rejected"] == 0  # ROI around the vest: the stray is outside it
+    moved = [(x - 250, y + 200) for x, y in VEST]
+    third = step(frame(moved))
+    assert third["count"] == 6  # nothing in the ROI -> full frame found the vest again
+    assert third["centroid"] == pytest.approx([2.5 - 250, -28.5 + 200])
+
+
+def test_roi_box_is_clipped_to_the_image():
+    assert roi_box([10.0, 470.0], [64.0, 64.0], 640, 480) == (0, 406, 74, 480)
+
+
+def test_missing_frame_publishes_nothing():
+    assert Logic().step({"airmt/frame": None}, 0.0) == {}
+
+
+class FakeCapture:
+    def __init__(self, device, frames=(), opened=True):
+        self.device, self.frames, self.opened = device, list(frames), opened
+
+    def isOpened(self):
+        return self.opened
+
+    def read(self):
+        return (True, self.frames.pop(0)) if self.frames else (False, None)
+
+
+def test_open_camera_passes_an_index_or_a_path():
+    assert open_camera("0", factory=FakeCapture).device == 0
+    assert open_camera("/dev/video2", factory=FakeCapture).device == "/dev/video2"
+    with pytest.raises(RuntimeError):
+        open_camera("1", factory=lambda d: FakeCapture(d, opened=False))
+
+
+def test_read_ir_frame_gives_grey_uint8_of_the_configured_size():
+    colour = np.zeros((240, 320, 3), dtype=np.uint8)
+    colour[:, :, :] = 100
+    capture = FakeCapture(0, [colour])
+    image = read_ir_frame(capture, 640, 480)
+    assert image.shape == (480, 640) and image.dtype == np.uint8 and image[0, 0] == 100
+    assert read_ir_frame(capture, 640, 480) is None

@@ -1,0 +1,85 @@
+"""kinect: column means between trims (eq 13), repulsion (eq 14), cells, bodies."""
+
+import math
+
+import numpy as np
+import pytest
+
+from services.kinect.logic import (
+    Logic,
+    average_cells,
+    body_range,
+    depth_column_means,
+    depth_repulsion,
+    normalise_bodies,
+)
+
+
+def test_column_means_leave_out_trims_and_invalid_pixels():
+    depth = np.array(
+        [
+            [9000, 0, 9000],  # top trim
+            [1000, 0, 1000],
+            [2000, 0, 1000],
+            [0, 0, 1000],
+            [3000, 0, 1000],
+            [9000, 0, 9000],  # bottom trim
+        ],
+        dtype=np.uint16,
+    )
+    means = depth_column_means(depth, 1, 1, 4.5)
+    # column 0: (1000 + 2000 + 3000) / 3 mm; column 1: no valid pixel -> far limit
+    assert means.tolist() == [2.0, 4.5, 1.0]
+
+
+def test_depth_repulsion_is_minus_d_min_squared_over_d_squared():
+    force = depth_repulsion(np.array([0.5, 1.0, 4.5, 0.3]), 0.5)
+    assert force.tolist() == pytest.approx([-1.0, -0.25, -0.25 / 20.25, -1.0])
+
+
+def test_average_cells_groups_neighbouring_columns():
+    assert average_cells(np.array([1.0, 2.0, 3.0, 4.0]), 2).tolist() == [1.5, 3.5]
+    assert average_cells(np.array([1.0, 2.0, 3.0, 4.0, 5.0]), 2).tolist() == [1.5, 4.0]
+    assert average_cells(np.array([1.0, 2.0]), 2).tolist() == [1.0, 2.0]
+
+
+def test_normalise_bodies_gives_offset_range_and_bearing():
+    bodies = [
+        {"id": 7, "pixel": [256.0, 212.0], "position": [3.0, 0.0, 4.0]},
+        {"id": 8, "pixel": [0.0, 100.0], "position": [0.0, 0.0, 2.0]},
+    ]
+    out = normalise_bodies(bodies, 512, 424, math.radians(70.6))
+    assert out[0]["offset"] == [0.0, 0.0] and out[0]["bearing"] == 0.0
+    assert out[0]["range_m"] == 5.0 and out[0]["id"] == 7
+    assert out[1]["offset"] == [-256.0, -112.0]
+    assert out[1]["bearing"] == pytest.approx(math.radians(35.3))  # left edge: + hfov/2
+
+
+def test_body_range_is_the_norm():
+    assert body_range([1.0, 2.0, 2.0]) == 3.0
+
+
+def test_logic_flat_wall_and_an_invalid_column():
+    image = np.full((424, 512), 2000, dtype=np.uint16)
+    image[:, 100] = 0
+    out = Logic().step({"kinect/depth": {"image": image}}, 0.0)["kinect/depth_array"]
+    assert out["means_m"].shape == (512,)
+    assert out["means_m"][0] == 2.0 and out["means_m"][100] == 4.5
+    assert out["repulsion"][0] == pytest.approx(-0.0625)
+    assert out["repulsion"][100] == pytest.approx(-0.25 / 4.5**2)
+
+
+def test_logic_with_fewer_cells_and_missing_input():
+    image = np.full((424, 512), 1000, dtype=np.uint16)
+    out = Logic({"cells": 256}).step({"kinect/depth": {"image": image}}, 0.0)
+    assert out["kinect/depth_array"]["means_m"].shape == (256,)
+    assert Logic().step({"kinect/depth": None}, 0.0) == {}
+
+
+def test_trims_keep_a_hanging_shelf_out():
+    image = np.full((424, 512), 3000, dtype=np.uint16)
+    image[:40, 200:300] = 800  # a shelf in the 40 top rows only
+    means = Logic().step({"kinect/depth": {"image": image}}, 0.0)["kinect/depth_array"]["means_m"]
+    assert means[250] == 3.0
+    means = Logic({"top_trim": 0}).step({"kinect/depth": {"image": image}}, 0.0)
+    assert means["kinect/depth_array"]["means_m"][250] < 3.0
