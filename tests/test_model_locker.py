@@ -1,0 +1,200 @@
+"""locker: calibration (eq 4-5), mapping (eq 6, angular), nearest body (eq 7-8), gate, hold."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from services.locker.calibration import (
+    CalibrationSampler,
+    angular_offsets,
+    calibrate,
+    calibration_offset,
+    load_calibration,
+    save_calibration,
+    scaling_factor,
+)
+from services.locker.logic import (
+    Logic,
+    body_distances,
+    locked_subject,
+    marker_in_depth_view,
+    marker_in_depth_view_angular,
+    target_cell,
+)
+
+IR_SIZE, IR_FOV = (640, 480), (math.radians(62.0), math.radians(48.0))
+K_SIZE, K_FOV = (512, 424), (math.radians(70.6), math.radians(60.0))
+F_A = 320 / math.tan(math.radians(31.0))  # 532.6 px
+F_K = 256 / math.tan(math.radians(35.3))  # 361.4 px
+GEOMETRY = {"ir_size": IR_SIZE, "ir_fov": IR_FOV, "depth_size": K_SIZE, "depth_fov": K_FOV}
+
+
+def marker_msg(centroid):
+    visible = centroid is not None
+    return {"visible": visible, "centroid": centroid, "count": int(visible)}
+
+
+def body(id_, u, v=212.0, position=(0.0, 0.0, 3.0)):
+    return {"id": id_, "pixel": [u, v], "position": list(position)}
+
+
+def lock(logic, centroid, bodies, t=0.0):
+    inputs = {"airmt/marker": marker_msg(centroid), "kinect/bodies": {"bodies": bodies}}
+    return logic.step(inputs, t)["locker/subject"]
+
+
+def test_calibration_offset_eq4():
+    assert calibration_offset([10.0, 5.0], [4.0, 1.0]).tolist() == [6.0, 4.0]
+
+
+def test_scaling_factor_eq5_keeps_1_on_an_axis_without_displacement():
+    # x: 200 / (260 - 10) = 0.8; y: the body did not move (0 px) -> 1
+    assert scaling_factor([200.0, 0.0], [260.0, 3.0], [10.0, 2.0]).tolist() == [0.8, 1.0]
+
+
+def test_marker_in_depth_view_eq6():
+    assert marker_in_depth_view([110.0, 22.0], [10.0, 2.0], [0.8, 0.5]).tolist() == [80.0, 10.0]
+
+
+def test_angular_mapping_of_a_known_bearing():
+    m = [-F_A * math.tan(math.radians(10.0)), 0.0]  # IR pixel of bearing 10 deg left
+    m_k = marker_in_depth_view_angular(m, IR_SIZE, IR_FOV, K_SIZE, K_FOV, 0.0, 0.0)
+    assert m_k.tolist() == pytest.approx([-F_K * math.tan(math.radians(10.0)), 0.0])
+    centre = marker_in_depth_view_angular([0.0, 0.0], IR_SIZE, IR_FOV, K_SIZE, K_FOV, 0.02, 0.0)
+    assert centre[0] == pytest.approx(-F_K * math.tan(0.02))
+
+
+def test_body_distances_eq7_and_locked_subject_eq8():
+    d = body_distances([[3.0, 4.0], [0.0, 0.0], [0.0, 0.0]], [0.0, 0.0])
+    assert d.tolist() == [5.0, 0.0, 0.0]
+    assert locked_subject(d) == 1  # a tie goes to the first
+    assert locked_subject([]) is None
+
+
+def test_target_cell_at_the_first_and_last_cell():
+    assert target_cell(0.0, 512, 512) == 0
+    assert target_cell(511.9, 512, 512) == 511
+    assert target_cell(512.0, 512, 512) == 511 and target_cell(-1.0, 512, 512) == 0
+    assert target_cell(300.0, 512, 256) == 150
+
+
+def test_marker_locks_the_nearest_body():
+    # default s = (512/640, 424/480), m_0 = 0: marker (100, 0) -> m_k (80, 0) -> body 2
+    out = lock(Logic(), [100.0, 0.0], [body(1, 256.0), body(2, 336.0, position=(1, 0, 3))])
+    assert out["locked"] and out["how"] == "marker" and out["id"] == 2
+    assert out["offset"] == [80.0, 0.0] and out["pixel"] == [336.0, 212.0]
+    assert out["distance_px"] == 0.0 and out["cell"] == 336
+    assert out["bearing"] == pytest.approx(math.atan(-80.0 / F_K))
+    assert out["range_m"] == pytest.approx(math.sqrt(10.0))
+
+
+def test_gate_refuses_a_body_far_from_the_marker():
+    # m_k = (-160, 0): nearest body 160 px away > gate 60 px
+    out = lock(Logic(), [-200.0, 0.0], [body(1, 256.0), body(2, 336.0)])
+    assert not out["locked"] and out["how"] == "gated" and out["distance_px"] == 160.0
+    assert out["id"] is None and out["cell"] is None and out["marker_visible"]
+    assert lock(Logic({"gate_px": 200.0}), [-200.0, 0.0], [body(1, 256.0)])["how"] == "marker"
+
+
+def test_no_body_and_no_marker():
+    assert lock(Logic(), [0.0, 0.0], [])["how"] == "none"
+    out = lock(Logic(), None, [body(1, 256.0)])
+    assert out["how"] == "none" and not out["marker_visible"] and not out["locked"]
+
+
+def test_hold_keeps_the_same_id_while_the_marker_is_hidden():
+    logic = Logic()
+    assert lock(logic, [0.0, 0.0], [body(4, 256.0)], t=0.0)["how"] == "marker"
+    held = lock(logic, None, [body(4, 270.0)], t=1.0)
+    assert held["how"] == "hold" and held["id"] == 4 and held["pixel"] == [270.0, 212.0]
+    assert held["distance_px"] is None and not held["marker_visible"]
+    missing = logic.step({"airmt/marker": None, "kinect/bodies": {"bodies": [body(4, 280.0)]}}, 1.5)
+    assert missing["locker/subject"]["how"] == "hold"
+    assert lock(logic, None, [body(4, 270.0)], t=2.1)["how"] == "none"  # hold_s = 2 s passed
+
+
+def test_hold_refuses_a_new_id_until_the_marker_returns():
+    logic = Logic()
+    lock(logic, [0.0, 0.0], [body(4, 256.0)], t=0.0)
+    assert lock(logic, None, [body(9, 256.0)], t=0.5)["how"] == "none"
+    assert lock(logic, None, [body(4, 256.0)], t=0.6)["how"] == "none"  # lock was dropped
+    assert lock(logic, [0.0, 0.0], [body(9, 256.0)], t=0.7)["id"] == 9
+
+
+def test_linear_is_off_at_the_far_side_where_angular_is_right():
+    yaw = math.radians(5.0)  # IR camera turned 5 deg left of the depth camera
+
+    def poses(theta_deg):
+        theta = math.radians(theta_deg)
+        return [-F_A * math.tan(theta - yaw), 0.0], [-F_K * math.tan(theta), 0.0]
+
+    (m_c, k_c), (m_e, k_e) = poses(0.0), poses(30.0)
+    cal = calibrate(m_c, k_c, m_e, k_e, GEOMETRY)
+    assert cal["ir_yaw_deg"] == pytest.approx(5.0) and cal["scale"][1] == 1.0
+    m, truth = poses(-30.0)
+    linear = marker_in_depth_view(m, cal["m0"], cal["scale"])
+    angular = marker_in_depth_view_angular(
+        m, IR_SIZE, IR_FOV, K_SIZE, K_FOV, math.radians(cal["ir_yaw_deg"]), 0.0
+    )
+    assert abs(linear[0] - truth[0]) > 10.0  # 22 px off at -30 deg
+    assert angular[0] == pytest.approx(truth[0])
+    # both right at the two calibration poses
+    assert marker_in_depth_view(m_e, cal["m0"], cal["scale"])[0] == pytest.approx(k_e[0])
+
+
+def test_angular_mode_in_the_logic():
+    theta = math.radians(-20.0)
+    m = [-F_A * math.tan(theta), 0.0]
+    u = 256 - F_K * math.tan(theta)
+    bodies = [body(1, 256.0), body(2, u)]
+    assert lock(Logic({"mapping": "angular"}), m, bodies)["id"] == 2
+    with pytest.raises(ValueError):
+        Logic({"mapping": "conic"})
+
+
+def test_calibrate_with_the_body_off_centre_keeps_both_poses_exact():
+    cal = calibrate([30.0, 10.0], [5.0, 0.0], [230.0, 10.0], [165.0, 0.0])
+    # s_x = (165 - 5) / (230 - 30) = 0.8; m0_x = 30 - 5 / 0.8 = 23.75; y kept at s = 1
+    assert cal["scale"] == [0.8, 1.0] and cal["m0"] == [23.75, 10.0]
+    assert marker_in_depth_view([30.0, 10.0], cal["m0"], cal["scale"])[0] == pytest.approx(5.0)
+
+
+def test_angular_offsets_from_one_pose():
+    yaw, pitch = angular_offsets([0.0, 0.0], [0.0, 0.0], IR_SIZE, IR_FOV, K_SIZE, K_FOV)
+    assert (yaw, pitch) == (0.0, 0.0)
+
+
+def test_calibration_file_round_trip_and_the_locker_loads_it(tmp_path):
+    path = tmp_path / "calibration.json"
+    save_calibration(path, [20.0, -4.0], [0.5, 0.7], 1.5, 0.0)
+    assert load_calibration(path)["m0"] == [20.0, -4.0]
+    logic = Logic({"calibration": str(path)})
+    assert logic.map_marker([120.0, 6.0]).tolist() == pytest.approx([50.0, 7.0])
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"m0": [0, 0]}))
+    with pytest.raises(KeyError):
+        load_calibration(bad)
+
+
+def test_calibration_sampler_needs_a_marker_and_exactly_one_body():
+    sampler = CalibrationSampler()
+    one = [{"offset": [5.0, 0.0]}]
+    assert sampler.add("centre", {"visible": True, "centroid": [28.0, 10.0]}, one)
+    assert sampler.add("centre", {"visible": True, "centroid": [32.0, 10.0]}, one)
+    assert not sampler.add("centre", {"visible": True, "centroid": [0.0, 0.0]}, one * 2)
+    assert not sampler.add("edge", {"visible": False, "centroid": None}, one)
+    sampler.add("edge", {"visible": True, "centroid": [230.0, 10.0]}, [{"offset": [165.0, 0.0]}])
+    assert sampler.skipped == 2
+    assert sampler.result()["scale"] == [0.8, 1.0]
+    with pytest.raises(ValueError):
+        CalibrationSampler().result()
+
+
+def test_reset_clears_the_hold():
+    logic = Logic()
+    lock(logic, [0.0, 0.0], [body(4, 256.0)], t=0.0)
+    logic.reset(seed=1)
+    assert lock(logic, None, [body(4, 256.0)], t=0.1)["how"] == "none"
+    assert np.isinf(logic.held_t)
