@@ -1,0 +1,149 @@
+"""decider: target (eq 18-19), force sum (eq 20), side sums (eq 21), verdict (eq 22)."""
+
+import numpy as np
+import pytest
+
+from services.bench.stages import room_scene
+from services.decider.logic import (
+    Logic,
+    force_sum,
+    side_of_cell,
+    side_tendencies,
+    target_attraction,
+    target_distance,
+    verdict,
+)
+from services.kinect.logic import Logic as Kinect
+from services.ultrasonic.logic import Logic as Ultrasonic
+
+
+def subject(cell):
+    return {"locked": cell is not None, "cell": cell}
+
+
+def arrays(depth, perimeter, cell):
+    return {
+        "kinect/depth_array": None if depth is None else {"repulsion": np.asarray(depth, float)},
+        "ultrasonic/ranges": None
+        if perimeter is None
+        else {"repulsion": np.asarray(perimeter, float)},
+        "locker/subject": subject(cell),
+    }
+
+
+def decide(depth, perimeter, cell, **params):
+    return Logic({"cells": 4, **params}).step(arrays(depth, perimeter, cell), 0.0)[
+        "decider/verdict"
+    ]
+
+
+def test_target_distance_eq18():
+    assert target_distance(5, 2).tolist() == [3.0, 2.0, 1.0, 2.0, 3.0]
+
+
+def test_target_attraction_eq19_target_cell_holds_1():
+    assert target_attraction(5, 2).tolist() == pytest.approx([1 / 9, 1 / 4, 1, 1 / 4, 1 / 9])
+    assert target_attraction(3, None).tolist() == [0.0, 0.0, 0.0]
+
+
+def test_target_at_the_first_and_last_cell():
+    first, last = target_attraction(4, 0), target_attraction(4, 3)
+    assert first.tolist() == pytest.approx([1, 1 / 4, 1 / 9, 1 / 16])
+    assert last.tolist() == pytest.approx([1 / 16, 1 / 9, 1 / 4, 1])
+    assert decide([0] * 4, [0] * 4, 0)["verdict"] == "left"
+    assert decide([0] * 4, [0] * 4, 3)["verdict"] == "right"
+
+
+def test_force_sum_eq20():
+    total = force_sum([-1.0, 0.0], [0.0, -0.5], [0.0, 1.0], 2.0, 3.0, 4.0, 0.5)
+    # 0.5 * (2 * -1) = -1; 0.5 * (3 * -0.5 + 4 * 1) = 1.25
+    assert total.tolist() == [-1.0, 1.25]
+
+
+def test_side_tendencies_eq21_even_and_odd():
+    assert side_tendencies([1.0, 2.0, 3.0, 4.0]) == (3.0, 7.0)
+    assert side_tendencies([1.0] * 5) == (3.0, 2.0)  # i < 2.5 -> cells 0, 1, 2
+
+
+def test_verdict_eq22_with_the_papers_logged_sums():
+    assert verdict(-126.899, -110.434, 300, 512) == "right"  # uniform, scatter left
+    assert verdict(-109.2, -112.2, 300, 512) == "left"  # uniform, scatter right
+    assert verdict(-133.5, -113.4, 300, 512) == "right"  # non-uniform, scatter left
+    # the paper reports "right" for -109.1 vs -109.4: eq 22 says left (recorded contradiction)
+    assert verdict(-109.1, -109.4, 300, 512) == "left"
+
+
+def test_a_tie_goes_to_the_side_holding_the_target_then_left():
+    assert verdict(-5.0, -5.0, 300, 512) == "right"
+    assert verdict(-5.0, -5.0, 10, 512) == "left"
+    assert verdict(-5.0, -5.0, None, 512) == "left"
+    assert side_of_cell(255, 512) == "left" and side_of_cell(256, 512) == "right"
+    # a symmetric field with the target on cell 2 of 4 (the right half): tie broken right
+    out = decide([-1, 0, 0, -1], [0, 0, 0, 0], 2, w_p=0.0)
+    assert out["left"] == out["right"] == -15.0 and out["verdict"] == "right"
+
+
+def test_paper_mode_body_fields():
+    out = decide([-0.5, -0.5, -0.1, -0.1], [0, -1, 0, 0], 1)
+    # T = 15 D' + 1 R' + 5 P'; P' = [1/4, 1, 1/4, 1/9]
+    expected = [-7.5 + 1.25, -7.5 - 1 + 5, -1.5 + 1.25, -1.5 + 5 / 9]
+    assert out["total"].tolist() == pytest.approx(expected)
+    assert out["left"] == pytest.approx(expected[0] + expected[1])
+    assert out["verdict"] == "right" and out["target_cell"] == 1 and out["mode"] == "paper"
+    assert out["depth"].tolist() == [-0.5, -0.5, -0.1, -0.1]
+
+
+def test_no_subject_no_verdict_and_zero_target():
+    out = decide([-1, 0, 0, 0], [0, 0, 0, 0], None)
+    assert out["verdict"] is None and out["target_cell"] is None
+    assert out["target"].tolist() == [0.0] * 4
+    assert (out["left"], out["right"]) == (-15.0, 0.0)
+
+
+def test_missing_inputs_count_as_zero_and_a_wrong_size_is_refused():
+    out = decide(None, None, 3)
+    assert out["depth"].tolist() == [0.0] * 4 and out["verdict"] == "right"
+    with pytest.raises(ValueError):
+        decide([0.0] * 5, [0.0] * 4, 1)
+
+
+def test_modes_force_or_restrict_the_verdict():
+    depth = [-1.0, -1.0, 0.0, 0.0]  # the left is cluttered: paper says right
+    assert decide(depth, [0] * 4, 0)["verdict"] == "right"
+    assert decide(depth, [0] * 4, 0, mode="always-left")["verdict"] == "left"
+    assert decide(depth, [0] * 4, 3, mode="always-right")["verdict"] == "right"
+    target_only = decide(depth, [0] * 4, 0, mode="target-only")
+    assert target_only["verdict"] == "left" and target_only["mode"] == "target-only"
+    logic = Logic({"cells": 4})
+    logic.reset(overrides={"mode": "always-left"})
+    assert logic.step(arrays(depth, [0] * 4, 3), 0.0)["decider/verdict"]["verdict"] == "left"
+    assert decide(depth, [0] * 4, None, mode="always-left")["verdict"] is None
+    with pytest.raises(ValueError):
+        Logic({"mode": "coin"})
+
+
+def reference_sums(clutter, seed=3):
+    depth = Kinect().step(
+        {"kinect/depth": {"image": room_scene(np.random.default_rng(seed), clutter)}}, 0
+    )
+    ring = [1200, 2500, 3000, 0, 0, 0, 3000, 2500]  # the block 1.2 m ahead
+    if clutter == "left":
+        ring[1:3] = [1100, 1500]
+    if clutter == "right":
+        ring[6:8] = [1500, 1100]
+    raw = {"ultrasonic/raw": {"ranges_mm": ring}, "state/turntable": {"angle": 0.0}}
+    inputs = {
+        "kinect/depth_array": depth["kinect/depth_array"],
+        "ultrasonic/ranges": Ultrasonic().step(raw, 0)["ultrasonic/ranges"],
+        "locker/subject": subject(256),  # straight ahead
+    }
+    return Logic().step(inputs, 0)["decider/verdict"]
+
+
+@pytest.mark.parametrize("clutter", ["left", "right"])
+def test_reference_room_sums(clutter):
+    out = reference_sums(clutter)
+    for side in ("left", "right"):
+        assert -160.0 <= out[side] <= -100.0  # the paper's size
+    away = {"left": "right", "right": "left"}[clutter]
+    assert out[clutter] < out[away] and out["verdict"] == away
