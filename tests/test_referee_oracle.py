@@ -2,12 +2,13 @@
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from services.referee import oracle
-from services.referee.scenario import Obstacle, Person, Scenario
+from services.referee.scenario import Obstacle, Person, Scenario, load_scenario
 
 ROOM = ((0.0, 0.0), (9.0, 0.0), (9.0, 7.0), (0.0, 7.0))
 
@@ -136,3 +137,48 @@ def test_oracle_is_fast_with_clutter():
     length = oracle.oracle_length(scene(people, obs))
     assert time.perf_counter() - t0 < 2.0
     assert math.isfinite(length) and length > 2.0
+
+
+# ---------------------------------------------------------------- the shipped scenarios
+
+SCENARIO_DIR = Path(oracle.__file__).parent / "scenarios"
+PAPER_SIDES = {
+    "empty": None,
+    "uniform-clear": "left",
+    "uniform-scatter-left": "right",
+    "uniform-scatter-right": "left",
+    "nonuniform-clear": "right",
+    "nonuniform-scatter-left": "right",
+    "nonuniform-scatter-right": "left",
+    "local-minimum": None,
+}
+
+
+def shipped():
+    return sorted(SCENARIO_DIR.glob("*.toml"))
+
+
+def test_every_paper_scenario_is_shipped_with_its_side():
+    names = {p.stem for p in shipped()}
+    assert set(PAPER_SIDES) | {"calibration", "moving-subject"} <= names
+    for name, side in PAPER_SIDES.items():
+        sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
+        assert sc.name == name
+        assert sc.expect_first_verdict == side and sc.expect_outcome == "success"
+        assert len(sc.persons) == 3
+        gap = math.dist(sc.robot_pose[:2], oracle.final_position(sc.subject))
+        assert 4.5 <= gap <= 6.5  # the paper spawns the robot about 5 m away
+
+
+@pytest.mark.parametrize("path", shipped(), ids=lambda p: p.stem)
+def test_every_shipped_scenario_has_a_finite_oracle(path):
+    sc = load_scenario(path)
+    assert math.isfinite(oracle.oracle_length(sc))
+
+
+@pytest.mark.parametrize("name", [n for n in PAPER_SIDES if n != "empty"])
+def test_paper_obstacles_block_the_straight_line(name):
+    # the standpoint straight ahead is not reachable straight: pathfinding must happen
+    sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
+    straight = math.dist(sc.robot_pose[:2], oracle.final_position(sc.subject)) - 3.0
+    assert oracle.oracle_length(sc) > straight + 0.2

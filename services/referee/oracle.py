@@ -33,8 +33,9 @@ CHEST_FRACTION = 0.72  # chest height / body height: where the camera must see h
 CLEAR_MARGIN_M = 1e-3  # keeps graph vertices strictly outside the inflated obstacles
 CORNER_SIDES = 16  # polygon around a corner's arc
 DISC_SIDES = 32  # polygon around a cylinder or a person
-GOAL_STEP_M = 0.03  # goal set sampling step
-CHUNK = 4096  # goal legs checked per batch
+GOAL_STEP_M = 0.02  # goal set sampling step
+CHUNK = 4096  # segments checked per batch
+FIRST_CHUNK = 64  # goal legs checked in the first batch from a vertex
 
 
 # ---------------------------------------------------------------- geometry primitives
@@ -358,25 +359,39 @@ def dijkstra(nodes: np.ndarray, vis: np.ndarray, source: int = 0) -> tuple[np.nd
     return dist, prev
 
 
+def good_standpoints(world, scenario, pts, radius, zone, eye_z) -> np.ndarray:
+    """Mask of points in the follow zone where the disc is free and the camera sees her."""
+    subject = scenario.subject
+    s = np.asarray(final_position(subject))
+    rho = np.linalg.norm(pts - s, axis=1)
+    ok = (rho >= zone[0]) & (rho <= zone[1])
+    ok[ok] = point_clearance(world, pts[ok]) >= radius
+    occs = occluders(scenario, skip_person=subject.id)
+    tz = CHEST_FRACTION * subject.height
+    ok[ok] = line_of_sight(pts[ok], s, world.room, occs, eye_z, tz)
+    return ok
+
+
 def goal_samples(
     world: BodyWorld, scenario, radius: float, zone: tuple[float, float], eye_z: float
 ) -> np.ndarray:
-    """Points of the follow zone where the disc is free and the camera sees the subject."""
-    subject = scenario.subject
-    s = np.asarray(final_position(subject))
-    near, far = zone
-    axis = np.arange(-far, far + GOAL_STEP_M / 2, GOAL_STEP_M)
+    """Samples of the goal set's boundary (where a shortest route first enters it).
+
+    A grid over the zone keeps the good cells with a neighbour that is not good; points
+    on the zone's two circles are added, as the route mostly ends on the far one.
+    """
+    s = np.asarray(final_position(scenario.subject))
+    axis = np.arange(-zone[1], zone[1] + GOAL_STEP_M / 2, GOAL_STEP_M)
     gx, gy = np.meshgrid(axis, axis)
-    pts = s + np.stack([gx.ravel(), gy.ravel()], 1)
-    rho = np.linalg.norm(pts - s, axis=1)
-    pts = pts[(rho >= near) & (rho <= far)]
-    rims = [ring(s, r, max(16, int(2 * math.pi * r / GOAL_STEP_M))) for r in (near, far)]
-    rims = [s + (rim - s) * math.cos(math.pi / len(rim)) for rim in rims]  # onto the circle
-    pts = np.concatenate([pts] + rims, axis=0)
-    pts = pts[point_clearance(world, pts) >= radius]
-    occs = occluders(scenario, skip_person=subject.id)
-    seen = line_of_sight(pts, s, world.room, occs, eye_z, CHEST_FRACTION * subject.height)
-    return pts[seen]
+    grid = s + np.stack([gx.ravel(), gy.ravel()], 1)
+    good = good_standpoints(world, scenario, grid, radius, zone, eye_z).reshape(gx.shape)
+    pad = np.pad(good, 1, constant_values=False)
+    inner = pad[:-2, 1:-1] & pad[2:, 1:-1] & pad[1:-1, :-2] & pad[1:-1, 2:]
+    edge = grid[(good & ~inner).ravel()]
+    rims = [ring(s, r, max(16, int(2 * math.pi * r / GOAL_STEP_M))) for r in zone]
+    rims = np.concatenate([s + (rim - s) * math.cos(math.pi / len(rim)) for rim in rims])
+    rims = rims[good_standpoints(world, scenario, rims, radius, zone, eye_z)]
+    return np.concatenate([edge, rims], axis=0)
 
 
 def best_final_leg(
@@ -390,14 +405,16 @@ def best_final_leg(
         tot = dist[v] + np.linalg.norm(goals - nodes[v], axis=1)
         cand = np.nonzero(tot < best)[0]
         cand = cand[np.argsort(tot[cand])]
-        for lo in range(0, len(cand), CHUNK):
-            idx = cand[lo : lo + CHUNK]
+        lo, size = 0, FIRST_CHUNK
+        while lo < len(cand):
+            idx = cand[lo : lo + size]
             src = np.broadcast_to(nodes[v], (len(idx), 2))
             free = segment_clearance(world, src, goals[idx]) >= radius
             if free.any():
                 k = idx[np.argmax(free)]
                 best, best_v, best_g = float(tot[k]), int(v), int(k)
                 break
+            lo, size = lo + size, min(4 * size, CHUNK)  # the nearest legs are free most often
     return best, best_v, best_g
 
 
@@ -416,7 +433,7 @@ def oracle_path(
     if len(goals) == 0:
         return math.inf, []
     if start_is_goal(world, scenario, start, zone, eye_z):
-        return 0.0, [tuple(start)]
+        return 0.0, [(float(start[0]), float(start[1]))]
     nodes = np.concatenate([start[None], graph_vertices(world, robot_radius)], axis=0)
     vis = visibility_matrix(world, nodes, robot_radius)
     dist, prev = dijkstra(nodes, vis)
