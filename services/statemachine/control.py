@@ -42,13 +42,19 @@ def obstacle_speed_cap(front_m: float, p: dict) -> float:
     return clip(p["slow_gain"] * (front_m - p["stop_m"]), 0.0, p["v_max"])
 
 
-def approach_speed(range_m: float, p: dict) -> float:
-    """Speed profile: + forward when too far, - back when too near, 0 inside the zone.
+def inner_zone(p: dict) -> tuple[float, float]:
+    """The follow zone shrunk by the margin: where the approach stops and idle begins."""
+    return p["follow_min_m"] + p["zone_margin_m"], p["follow_max_m"] - p["zone_margin_m"]
 
-    Proportional to the range error from the goal, at least `v_min` outside the zone
-    (so it arrives), at most `v_max`.
+
+def approach_speed(range_m: float, p: dict) -> float:
+    """Speed profile: + forward when too far, - back when too near, 0 inside the inner zone.
+
+    Proportional to the range error from the goal, at least `v_min` outside the inner
+    zone (so it arrives), at most `v_max`.
     """
-    if p["follow_min_m"] <= range_m <= p["follow_max_m"]:
+    lo, hi = inner_zone(p)
+    if lo <= range_m <= hi:
         return 0.0
     v = p["approach_gain"] * (range_m - p["approach_goal_m"])
     v = math.copysign(max(abs(v), p["v_min"]), v)

@@ -139,9 +139,8 @@ def front_range(ctx: Ctx) -> float:
 
 def in_zone(ctx: Ctx) -> bool:
     """Subject seen this tick (line of sight) and well inside the follow zone."""
-    p, r = ctx.p, ctx.range_m
-    inner = (p["follow_min_m"] + p["zone_margin_m"], p["follow_max_m"] - p["zone_margin_m"])
-    return ctx.seen and r is not None and inner[0] <= r <= inner[1]
+    lo, hi = control.inner_zone(ctx.p)
+    return ctx.seen and ctx.range_m is not None and lo <= ctx.range_m <= hi
 
 
 def out_of_zone(ctx: Ctx) -> bool:
@@ -167,8 +166,8 @@ def blocked_ahead(ctx: Ctx) -> bool:
     if control.approach_speed(r, p) <= 0.0:
         return False
     front = front_range(ctx)
-    diag = min(sensing.echo(ctx.ranges, 1), sensing.echo(ctx.ranges, -1))
-    return front < min(p["obstacle_m"], r - p["subject_clear_m"]) or diag < p["obstacle_diag_m"]
+    near = front < min(p["obstacle_m"], r - p["subject_clear_m"])
+    return near or diagonal_range(ctx) < p["obstacle_diag_m"]
 
 
 def side_chosen(ctx: Ctx) -> bool:
@@ -372,6 +371,11 @@ def drive_to_waypoint(ctx: Ctx) -> None:
 # ---------------------------------------------------------------- the maneuver (WSA, wall)
 
 
+def diagonal_range(ctx: Ctx) -> float:
+    """Nearer of the two front-diagonal (+-45 deg) echoes."""
+    return min(sensing.echo(ctx.ranges, 1), sensing.echo(ctx.ranges, -1))
+
+
 def front_clear_for_step(ctx: Ctx) -> bool:
     p = ctx.p
     return front_range(ctx) > p["standpoint_step_m"] + p["step_margin_m"]
@@ -385,16 +389,20 @@ def wander(ctx: Ctx) -> None:
 
 
 def phase_seek(ctx: Ctx) -> None:
-    """Standpoint: turn toward the subject as far as the front stays clear."""
-    m = ctx.mem
+    """Standpoint: turn toward the subject and a sweep past her, while the front stays clear.
+
+    The goal heading lies `clear_sweep_rad` beyond the subject's direction on the obstacle
+    side, so that the turn back (phase `turn`) leaves a swept corridor either side of the
+    heading: the ring's cones have blind gaps between them, the sweeping front cone has none.
+    """
+    m, p = ctx.mem, ctx.p
     ctx.v = 0.0
-    if not front_clear_for_step(ctx):
+    error = (ctx.theta or 0.0) - m.side * p["clear_sweep_rad"]
+    if not front_clear_for_step(ctx) or abs(error) <= p["align_tol_rad"] / 2:
         m.phase, m.sweep = "turn", 0.0
-        ctx.w = m.side * ctx.p["maneuver_w"]
-    elif ctx.theta is None or aligned(ctx):
-        begin_step(ctx)
-    else:
-        ctx.w = control.turn_rate(ctx.theta, ctx.p)
+        ctx.w = m.side * p["maneuver_w"]
+        return
+    ctx.w = control.clip(control.turn_rate(error, p), -p["maneuver_w"], p["maneuver_w"])
 
 
 def phase_turn(ctx: Ctx) -> None:
@@ -425,7 +433,7 @@ def phase_step(ctx: Ctx) -> None:
     done = ctx.pose is None or m.step_start is None
     if not done:
         done = math.dist(ctx.pose[:2], m.step_start) >= p["standpoint_step_m"]
-    if front_range(ctx) < p["obstacle_m"]:
+    if front_range(ctx) < p["obstacle_m"] or diagonal_range(ctx) < p["obstacle_diag_m"]:
         m.phase, m.sweep = "turn", 0.0
         ctx.v, ctx.w = 0.0, m.side * p["maneuver_w"]
         return
