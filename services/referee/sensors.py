@@ -6,10 +6,10 @@ Noise is drawn from banks generated once with a fixed seed and indexed by that g
 
 Depth: the head only yaws, so each image column is a vertical plane through the camera.
 One 2-D ray per column meets every wall, box, cylinder and person (vectorised, columns x
-objects); the few nearest hits per column are painted far to near, each over the rows its
-height band covers. A hit paints its side face (forward depth at the entry point) and, when
-it lies wholly below (above) the camera, its top (bottom) face, whose depth along the row is
-where that row's ray meets the face's plane, clipped to the entry and exit points.
+objects); each object nearer than the wall is z-buffered over the rows and columns it covers.
+A hit paints its side face (forward depth at the entry point) and, when it lies wholly below
+(above) the camera, its top (bottom) face, whose depth along the row is where that row's ray
+meets the face's plane, clipped to the entry and exit points.
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ from services.referee.world import (
     ray_segment,
 )
 
-DEPTH_LAYERS = 8  # nearest hits painted per depth column
 _NOISE_BANK_SIZE = 1 << 20
 _NOISE_SEED = 0x5EED
 
@@ -126,59 +125,60 @@ def prism_hits(world: World, o, d):
 # ---------------------------------------------------------------- depth
 
 
-def nearest_layers(t_in, t_out, zr, limit: float, k: int):
-    """The k nearest hits per column that lie before `limit` (M,): t_in, t_out, z_lo, z_hi.
+def band_slopes(z_in, z_out, lo, hi):
+    """Row-slope band [s_lo, s_hi] a hit covers (heights lo, hi relative to the camera).
 
-    Each output is (M, k), sorted far to near (misses, inf, first).
+    Side face: heights lo..hi at z_in. A hit wholly below the camera (hi < 0) also shows its
+    top face out to z_out; wholly above (lo > 0), its bottom face. inf z_in: an empty band.
     """
-    t_in = np.where(t_in < limit[:, None], t_in, np.inf)
-    if t_in.shape[1] > k:
-        idx = np.argpartition(t_in, k - 1, axis=1)[:, :k]
-    else:
-        idx = np.broadcast_to(np.arange(t_in.shape[1]), t_in.shape)
-    ti = np.take_along_axis(t_in, idx, 1)
-    order = np.argsort(-ti, axis=1)
-    idx = np.take_along_axis(idx, order, 1)
-    return (
-        np.take_along_axis(ti, order, 1),
-        np.take_along_axis(t_out, idx, 1),
-        zr[idx, 0],
-        zr[idx, 1],
-    )
-
-
-def paint_layer(img, slopes, h_cam: float, z_in, z_out, z_lo, z_hi) -> None:
-    """Paint one hit per column (z_* (W,), forward depths; inf = none) into img (H, W) in place.
-
-    Rows whose ray meets the hit's side face (height band at z_in) take z_in; a hit wholly
-    below the camera shows its top face out to z_out, wholly above it its bottom face.
-    """
+    below, above = hi < 0, lo > 0
+    with np.errstate(invalid="ignore"):
+        s_hi = np.where(below, hi / z_out, hi / z_in)
+        s_lo = np.where(above, lo / z_out, lo / z_in)
     hit = np.isfinite(z_in)
-    if not hit.any():
-        return
-    cols = np.nonzero(hit)[0]
-    zi, zo, lo, hi = z_in[cols], z_out[cols], z_lo[cols], z_hi[cols]
-    below, above = hi < h_cam, lo > h_cam
-    s_hi = np.where(below, (hi - h_cam) / zo, (hi - h_cam) / zi)
-    s_lo = np.where(above, (lo - h_cam) / zo, (lo - h_cam) / zi)
+    return np.where(hit, s_lo, np.inf), np.where(hit, s_hi, -np.inf)
+
+
+def face_depth(k, z_in, z_out, lo, hi):
+    """Forward depth (m) where rows of slope k (R, 1) meet a hit in each column (C,).
+
+    The side face is at z_in; a top (bottom) face at height hi (lo) is met at hi / k (lo / k),
+    between the entry and exit depths. A hit spanning the camera height shows only its side.
+    """
+    below, above = hi < 0, lo > 0
+    if not (below | above).any():
+        return np.broadcast_to(z_in, (k.shape[0], z_in.shape[0]))
+    cap = np.where(below, hi, np.where(above, lo, -1.0))
+    with np.errstate(divide="ignore"):
+        plane = cap / k
+    return np.clip(plane, z_in, np.where(below | above, z_out, z_in))
+
+
+def paint_hit(img, slopes, z_in, z_out, lo, hi, c0: int) -> None:
+    """Z-buffer one prism's hit columns c0.. into img (H, W) in place: nearer wins."""
+    s_lo, s_hi = band_slopes(z_in, z_out, lo, hi)
     rows = np.nonzero((slopes >= s_lo.min()) & (slopes <= s_hi.max()))[0]
     if rows.size == 0:
         return
     r0, r1 = rows[0], rows[-1] + 1
     k = slopes[r0:r1, None]
-    mask = (k >= s_lo.astype(np.float32)) & (k <= s_hi.astype(np.float32))
-    cap = np.where(below, hi, np.where(above, lo, np.nan)) - h_cam
-    if np.isnan(cap).all():
-        depth = np.broadcast_to(zi.astype(np.float32), mask.shape)
-    else:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            plane = cap.astype(np.float32) / k
-        straddle = np.isnan(cap)
-        depth = np.clip(plane, zi.astype(np.float32), np.where(straddle, zi, zo).astype(np.float32))
-        depth = np.where(straddle, zi.astype(np.float32), depth)
-    sub = img[r0:r1, cols]
-    np.copyto(sub, depth, where=mask)
-    img[r0:r1, cols] = sub
+    mask = (k >= s_lo) & (k <= s_hi)
+    depth = np.where(mask, face_depth(k, z_in, z_out, lo, hi), np.inf)
+    view = img[r0:r1, c0 : c0 + z_in.shape[0]]
+    np.minimum(view, depth, out=view)
+
+
+def paint_prisms(img, slopes, h_cam: float, zf_in, zf_out, zr, r_wall_fwd) -> None:
+    """Z-buffer every prism (columns x prisms forward depths) nearer than the wall."""
+    visible = zf_in < r_wall_fwd[:, None]
+    for j in np.nonzero(visible.any(axis=0))[0]:
+        cols = np.nonzero(visible[:, j])[0]
+        c0, c1 = cols[0], cols[-1] + 1
+        zi = np.where(visible[c0:c1, j], zf_in[c0:c1, j], np.inf).astype(np.float32)
+        zo = zf_out[c0:c1, j].astype(np.float32)
+        lo = np.float32(zr[j, 0] - h_cam)
+        hi = np.float32(zr[j, 1] - h_cam)
+        paint_hit(img, slopes, zi, zo, np.full_like(zi, lo), np.full_like(zi, hi), c0)
 
 
 def floor_depths(slopes, h_cam: float) -> np.ndarray:
@@ -202,15 +202,17 @@ def render_depth_m(world: World) -> np.ndarray:
     o = np.array([cx, cy])
     dirs = np.stack([np.cos(yaw + bearings), np.sin(yaw + bearings)], axis=1)
     cosb = np.cos(bearings)
-    img = np.repeat(floor_depths(slopes, cz)[:, None], w, axis=1)
-    r_wall = ray_segment(o, dirs, world.wall_a, world.wall_b).min(axis=1)
-    no_wall = np.full(w, 0.0)
-    wh = np.full(w, world.scenario.wall_height)
-    paint_layer(img, slopes, cz, r_wall * cosb, r_wall * cosb, no_wall, wh)
+    floor = floor_depths(slopes, cz)
+    img = np.repeat(np.where(floor > 0, floor, np.inf).astype(np.float32)[:, None], w, axis=1)
+    wall = (ray_segment(o, dirs, world.wall_a, world.wall_b).min(axis=1) * cosb).astype(np.float32)
+    # walls stand on the floor, so they are painted over it (floor beyond them is hidden)
+    top = np.float32(world.scenario.wall_height - cz)
+    s_lo, s_hi = band_slopes(wall, wall, np.float32(-cz), top)
+    on_wall = (slopes[:, None] >= s_lo) & (slopes[:, None] <= s_hi)
+    np.copyto(img, np.broadcast_to(wall, img.shape), where=on_wall)
     t_in, t_out, zr = prism_hits(world, o, dirs)
-    ti, to, zl, zh = nearest_layers(t_in, t_out, zr, r_wall, DEPTH_LAYERS)
-    for j in range(ti.shape[1]):
-        paint_layer(img, slopes, cz, ti[:, j] * cosb, to[:, j] * cosb, zl[:, j], zh[:, j])
+    paint_prisms(img, slopes, cz, t_in * cosb[:, None], t_out * cosb[:, None], zr, wall)
+    img[np.isinf(img)] = 0.0
     return img
 
 

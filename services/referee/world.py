@@ -187,8 +187,8 @@ def ray_box(o, d, centers, halves, yaws) -> tuple[np.ndarray, np.ndarray]:
     inside_slab = np.abs(o_loc) <= h
     lo = np.where(parallel, np.where(inside_slab, -np.inf, np.inf), np.minimum(t1, t2))
     hi = np.where(parallel, np.where(inside_slab, np.inf, -np.inf), np.maximum(t1, t2))
-    t_in = np.max(lo, axis=-1)
-    t_out = np.min(hi, axis=-1)
+    t_in = np.maximum(lo[..., 0], lo[..., 1])  # pairwise: a reduce over an axis of 2 is slow
+    t_out = np.minimum(hi[..., 0], hi[..., 1])
     hit = (t_in <= t_out) & (t_out >= 0)
     return np.where(hit, np.maximum(t_in, 0.0), np.inf), np.where(hit, t_out, np.inf)
 
