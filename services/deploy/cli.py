@@ -1,0 +1,12 @@
+"""`carmi router` and `carmi monitor` (registered by services/cli.py)."""
+
+from services.deploy import monitor, router
+
+
+def add_parser(sub) -> None:
+    r = sub.add_parser("router", help="run the Zenoh router from a config file (robot side)")
+    router.add_arguments(r)
+    r.set_defaults(func=router.run)
+    m = sub.add_parser("monitor", help="watch a robot in Rerun: --save FILE.rrd or --serve")
+    monitor.add_arguments(m)
+    m.set_defaults(func=monitor.run)

@@ -1,0 +1,316 @@
+"""`carmi monitor`: watch a robot (or a simulation) live in Rerun, or record it to a file.
+
+    carmi monitor --zenoh-config deploy/zenoh/monitor.json5 --serve
+    carmi monitor --connect tcp/127.0.0.1:7447 --save run.rrd --duration 30
+
+It subscribes to carmi/<robot>/** and turns each message into Rerun archetypes: the room
+from above (referee truth, and the dead-reckoned pose), the depth and IR images with the
+blobs, centroid and locked subject drawn on them, the decider's arrays, L, R and verdicts,
+and both state machines' states. Each message's time is its header stamp, on one timeline.
+The viewer is never spawned: `--save` writes an .rrd, `--serve` starts the rerun CLI's gRPC
+server bound to loopback (by default) for a viewer to connect to.
+"""
+
+import argparse
+import logging
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import msgpack
+import numpy as np
+import rerun as rr
+
+from services.common import bus, codec
+
+log = logging.getLogger("carmi.monitor")
+TIMELINE = "stamp"
+APP_ID = "carmi"
+SUBJECT_COLOR = (40, 200, 80)
+BYSTANDER_COLOR = (160, 160, 160)
+ROBOT_COLOR = (60, 120, 230)
+ODOMETRY_COLOR = (230, 150, 40)
+ROBOT_RADIUS_M = 0.25
+PERSON_RADIUS_M = 0.2
+ARROW_M = 0.5  # length of heading arrows in the room view
+VERDICT_CODE = {"left": 1.0, "right": -1.0, None: 0.0}  # + = left, as bearings
+HEAD_STATES = ("scan", "locked")
+ARRAYS = ("depth", "perimeter", "target", "total")  # decider tendency arrays and T
+BASE_STATES = ("halted", "idle", "approach", "pathfinding", "maneuver", "reset")
+
+
+# ---------------------------------------------------------------- pure conversions
+
+
+def stamp_of(topic: str, msg: dict) -> int | None:
+    """Nanoseconds of a message's data: its header stamp; truth carries sim seconds `t`."""
+    header = msg.get("header")
+    if isinstance(header, dict) and "stamp_ns" in header:
+        return int(header["stamp_ns"])
+    if "t" in msg:
+        return int(round(float(msg["t"]) * 1e9))
+    return None
+
+
+def heading(x: float, y: float, yaw: float, length: float = ARROW_M):
+    """An arrow from (x, y, 0) along yaw, for the room view."""
+    return [[x, y, 0.0]], [[length * np.cos(yaw), length * np.sin(yaw), 0.0]]
+
+
+def midpoint_to_pixel(point, width: float, height: float) -> list[float]:
+    """Midpoint frame (eq 2: p' = p - O, O = (W/2, H/2)) back to raw pixels."""
+    return [point[0] + width / 2.0, point[1] + height / 2.0]
+
+
+def view_truth(msg: dict) -> list[tuple[str, object]]:
+    robot = msg["robot"]
+    persons = msg.get("persons", [])
+    origins, vectors = heading(robot["x"], robot["y"], robot["yaw"])
+    head_o, head_v = heading(robot["x"], robot["y"], robot["yaw"] + robot.get("head", 0.0))
+    colors = [SUBJECT_COLOR if p.get("role") == "subject" else BYSTANDER_COLOR for p in persons]
+    return [
+        (
+            "world/truth/robot",
+            rr.Points3D([[robot["x"], robot["y"], 0.0]], radii=ROBOT_RADIUS_M, colors=ROBOT_COLOR),
+        ),
+        ("world/truth/robot/heading", rr.Arrows3D(origins=origins, vectors=vectors)),
+        ("world/truth/robot/head", rr.Arrows3D(origins=head_o, vectors=head_v, colors=(255, 0, 0))),
+        (
+            "world/truth/persons",
+            rr.Points3D(
+                [[p["x"], p["y"], 0.0] for p in persons],
+                radii=PERSON_RADIUS_M,
+                colors=colors,
+                labels=[f"{p.get('role', '')} {p.get('id', '')}".strip() for p in persons],
+            ),
+        ),
+    ]
+
+
+def view_odometry(msg: dict) -> list[tuple[str, object]]:
+    origins, vectors = heading(msg["x"], msg["y"], msg["yaw"])
+    return [
+        (
+            "world/odometry/robot",
+            rr.Points3D([[msg["x"], msg["y"], 0.0]], radii=ROBOT_RADIUS_M, colors=ODOMETRY_COLOR),
+        ),
+        ("world/odometry/robot/heading", rr.Arrows3D(origins=origins, vectors=vectors)),
+        ("plots/base/v", rr.Scalars([msg["v"]])),
+        ("plots/base/w", rr.Scalars([msg["w"]])),
+    ]
+
+
+def view_depth(msg: dict) -> list[tuple[str, object]]:
+    return [("camera/depth/image", rr.DepthImage(msg["image"], meter=1000.0))]
+
+
+def view_ir_frame(msg: dict) -> list[tuple[str, object]]:
+    return [("camera/ir/image", rr.Image(msg["image"]))]
+
+
+def view_marker(msg: dict) -> list[tuple[str, object]]:
+    blobs = np.asarray(msg["blobs"], dtype=float).reshape(-1, 2)
+    views = [("camera/ir/blobs", rr.Points2D(blobs, radii=4.0, colors=(255, 200, 0)))]
+    if msg.get("centroid") is not None:
+        pixel = midpoint_to_pixel(msg["centroid"], msg["width"], msg["height"])
+        views.append(("camera/ir/centroid", rr.Points2D([pixel], radii=8.0, colors=(255, 0, 0))))
+    else:
+        views.append(("camera/ir/centroid", rr.Clear(recursive=False)))
+    views.append(("plots/airmt/count", rr.Scalars([msg["count"]])))
+    return views
+
+
+def view_subject(msg: dict) -> list[tuple[str, object]]:
+    if msg.get("pixel") is None:
+        return [("camera/depth/subject", rr.Clear(recursive=False))]
+    label = f"{msg['how']} {msg['id']}"
+    return [("camera/depth/subject", rr.Points2D([msg["pixel"]], radii=10.0, labels=[label]))]
+
+
+def view_verdict(msg: dict) -> list[tuple[str, object]]:
+    views = [(f"decider/{name}", rr.BarChart(np.asarray(msg[name]))) for name in ARRAYS]
+    views += [
+        ("plots/decider/L", rr.Scalars([msg["left"]])),
+        ("plots/decider/R", rr.Scalars([msg["right"]])),
+        ("plots/decider/verdict", rr.Scalars([VERDICT_CODE[msg["verdict"]]])),
+    ]
+    return views
+
+
+def state_index(value: str, states: tuple[str, ...]) -> float:
+    """A state as a number for plotting; -1 for a state this monitor does not know."""
+    return float(states.index(value)) if value in states else -1.0
+
+
+def view_state(msg: dict) -> list[tuple[str, object]]:
+    text = f"head={msg['head']} base={msg['base']} side={msg.get('side')}"
+    if msg.get("safety"):
+        text += f" safety={msg['safety']}"
+    views = [
+        ("statemachine/state", rr.TextLog(text)),
+        ("plots/statemachine/head", rr.Scalars([state_index(msg["head"], HEAD_STATES)])),
+        ("plots/statemachine/base", rr.Scalars([state_index(msg["base"], BASE_STATES)])),
+    ]
+    for change in msg.get("transitions", []):
+        line = f"{change['loop']}: {change['from']} -> {change['to']} ({change['reason']})"
+        views.append(("statemachine/transitions", rr.TextLog(line)))
+    return views
+
+
+def view_depth_array(msg: dict) -> list[tuple[str, object]]:
+    return [("kinect/repulsion", rr.BarChart(np.asarray(msg["repulsion"])))]
+
+
+def view_drive(msg: dict) -> list[tuple[str, object]]:
+    return [("plots/cmd/v", rr.Scalars([msg["v"]])), ("plots/cmd/w", rr.Scalars([msg["w"]]))]
+
+
+VIEWS = {
+    "referee/truth": view_truth,
+    "state/odometry": view_odometry,
+    "kinect/depth": view_depth,
+    "airmt/frame": view_ir_frame,
+    "airmt/marker": view_marker,
+    "locker/subject": view_subject,
+    "decider/verdict": view_verdict,
+    "statemachine/state": view_state,
+    "kinect/depth_array": view_depth_array,
+    "cmd/drive": view_drive,
+}
+RAW_TOPICS = ("referee/truth",)  # plain MessagePack from the referee, no header or schema
+
+
+def decode(topic: str, payload: bytes) -> dict:
+    if topic in RAW_TOPICS:
+        return msgpack.unpackb(payload, raw=False)
+    return codec.decode(payload)
+
+
+def static_views() -> list[tuple[str, object]]:
+    """Logged once: the room's axes (z up, x forward as REP 103)."""
+    return [("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP)]
+
+
+# ---------------------------------------------------------------- the shell
+
+
+class Monitor:
+    """Turns bus samples into Rerun logs on one recording; counts what it drops."""
+
+    def __init__(self, recording: rr.RecordingStream, robot: str = bus.DEFAULT_ROBOT):
+        self.recording = recording
+        self.robot = robot
+        self.lock = threading.Lock()
+        self.logged = 0
+        self.dropped = 0
+        for path, archetype in static_views():
+            recording.log(path, archetype, static=True)
+
+    def on_sample(self, sample) -> None:
+        self.handle(str(sample.key_expr), bytes(sample.payload.to_bytes()))
+
+    def handle(self, key_expr: str, payload: bytes) -> bool:
+        topic = bus.topic_of(key_expr, self.robot)
+        view = VIEWS.get(topic)
+        if view is None:
+            return False
+        try:
+            msg = decode(topic, payload)
+            stamp = stamp_of(topic, msg)
+            views = view(msg)
+        except (codec.MessageError, KeyError, TypeError, ValueError) as e:
+            self.dropped += 1
+            log.warning("%s: dropped: %s", key_expr, e)
+            return False
+        with self.lock:  # set_time and its logs must not interleave with another message's
+            if stamp is not None:
+                self.recording.set_time(TIMELINE, duration=np.timedelta64(stamp, "ns"))
+            for path, archetype in views:
+                self.recording.log(path, archetype)
+            self.logged += 1
+        return True
+
+
+def rerun_cli() -> str:
+    """The rerun CLI of this interpreter's environment (rerun-sdk ships it)."""
+    beside = Path(sys.executable).with_name("rerun")
+    return str(beside) if beside.exists() else (shutil.which("rerun") or "rerun")
+
+
+def start_server(bind: str, port: int) -> subprocess.Popen:
+    """The rerun CLI's gRPC server, bound where asked (rr.serve_grpc binds every address)."""
+    argv = [rerun_cli(), "--serve-grpc", "--bind", bind, "--port", str(port)]
+    return subprocess.Popen(argv, stdin=subprocess.DEVNULL)
+
+
+def wait_port(host: str, port: int, timeout_s: float = 15.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        with socket.socket() as sock:
+            if sock.connect_ex((host, port)) == 0:
+                return
+        time.sleep(0.1)
+    raise TimeoutError(f"rerun server not listening on {host}:{port}")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    bus.add_session_args(parser)
+    sink = parser.add_mutually_exclusive_group(required=True)
+    sink.add_argument("--save", metavar="FILE.rrd", help="write the recording to a file")
+    sink.add_argument("--serve", action="store_true", help="serve it to viewers (rerun gRPC)")
+    parser.add_argument("--bind", default="127.0.0.1", help="address of the --serve server")
+    parser.add_argument("--port", type=int, default=9876, help="port of the --serve server")
+    parser.add_argument("--duration", type=float, default=None, help="stop after S seconds")
+    parser.add_argument("--recording-id", default=None, help="share one recording id")
+    parser.add_argument("--log-level", default="INFO")
+
+
+def open_sink(args, recording: rr.RecordingStream):
+    """Attach the sink; the server process (if any) is returned for the caller to stop."""
+    if args.save:
+        recording.save(args.save)
+        return None
+    server = start_server(args.bind, args.port)
+    wait_port(args.bind, args.port)
+    host = "127.0.0.1" if args.bind in ("0.0.0.0", "::") else args.bind
+    recording.connect_grpc(f"rerun+http://{host}:{args.port}/proxy")
+    print(f"carmi monitor: viewers connect with `rerun rerun+http://{host}:{args.port}/proxy`")
+    return server
+
+
+def run(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=getattr(logging, args.log_level.upper(), logging.INFO))
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    recording = rr.RecordingStream(APP_ID, recording_id=args.recording_id)
+    server = open_sink(args, recording)
+    try:
+        monitor = Monitor(recording, args.robot)
+        with bus.open_session(bus.config_from_args(args)) as session:
+            session.declare_subscriber(f"carmi/{args.robot}/**", monitor.on_sample)
+            print(f"carmi monitor: watching carmi/{args.robot}/**", flush=True)
+            stop.wait(args.duration)
+        recording.flush(timeout_sec=10.0)
+        log.info("logged %d messages, dropped %d", monitor.logged, monitor.dropped)
+    finally:
+        recording.disconnect()
+        if server is not None:
+            server.terminate()
+            server.wait(10)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="carmi monitor", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

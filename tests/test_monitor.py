@@ -1,0 +1,227 @@
+"""carmi monitor: message -> Rerun conversions by hand, then a real run saved to an .rrd."""
+
+import os
+import re
+import select
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import msgpack
+import numpy as np
+import pytest
+import rerun as rr
+
+from services.common import bus, codec
+from services.common.vectors import samples
+from services.deploy import monitor
+
+REPO = Path(__file__).resolve().parents[1]
+RERUN = Path(sys.executable).with_name("rerun")
+TICK_NS = 100_000_000
+
+
+# ---------------------------------------------------------------- pure conversions
+
+
+def test_midpoint_centroid_back_to_pixels():
+    # eq 2 with O = (320, 240): p' = (0, -38) is pixel (320, 202)
+    assert monitor.midpoint_to_pixel([0.0, -38.0], 640, 480) == [320.0, 202.0]
+
+
+def test_stamp_from_header_or_from_truth_time():
+    assert monitor.stamp_of("cmd/drive", {"header": {"stamp_ns": 700_000_000}}) == 700_000_000
+    assert monitor.stamp_of("referee/truth", {"t": 0.3}) == 300_000_000
+    assert monitor.stamp_of("x", {}) is None
+
+
+def test_state_index_and_verdict_code():
+    assert monitor.state_index("pathfinding", monitor.BASE_STATES) == 3.0
+    assert monitor.state_index("locked", monitor.HEAD_STATES) == 1.0
+    assert monitor.state_index("dancing", monitor.BASE_STATES) == -1.0
+    assert [monitor.VERDICT_CODE[v] for v in ("left", "right", None)] == [1.0, -1.0, 0.0]
+
+
+def test_verdict_becomes_four_bar_charts_and_three_plots():
+    views = dict(monitor.view_verdict(samples()["decider.verdict"]))
+    assert sorted(p for p, a in views.items() if isinstance(a, rr.BarChart)) == [
+        "decider/depth",
+        "decider/perimeter",
+        "decider/target",
+        "decider/total",
+    ]
+    assert {p for p, a in views.items() if isinstance(a, rr.Scalars)} == {
+        "plots/decider/L",
+        "plots/decider/R",
+        "plots/decider/verdict",
+    }
+
+
+def test_marker_without_centroid_clears_it():
+    body = {**samples()["airmt.marker"], "visible": False, "centroid": None, "blobs": []}
+    views = dict(monitor.view_marker(body))
+    assert isinstance(views["camera/ir/centroid"], rr.Clear)
+
+
+def test_state_lists_each_transition():
+    views = monitor.view_state(samples()["statemachine.state"])
+    lines = [p for p, a in views if p == "statemachine/transitions"]
+    assert len(lines) == 1
+
+
+def test_a_bad_message_is_dropped_and_counted():
+    recording = rr.RecordingStream("carmi-test")  # no sink: logs go nowhere
+    watcher = monitor.Monitor(recording, "carmi")
+    assert watcher.handle("carmi/carmi/cmd/drive", b"\xc1garbage") is False
+    assert watcher.handle("carmi/carmi/not/watched", b"") is False
+    good = codec.encode("cmd.drive", {"v": 0.25, "w": -0.1}, stamp_ns=0, tick=0, seq=0, sender="t")
+    assert watcher.handle("carmi/carmi/cmd/drive", good) is True
+    assert (watcher.logged, watcher.dropped) == (1, 1)
+
+
+# ---------------------------------------------------------------- a real run
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def quiet_rerun_env(tmp_path: Path) -> dict:
+    """The rerun CLI with its config in tmp_path and analytics disabled there."""
+    env = {**os.environ, "XDG_CONFIG_HOME": str(tmp_path / "cfg")}
+    env["XDG_DATA_HOME"] = str(tmp_path / "data")
+    subprocess.run([RERUN, "analytics", "disable"], env=env, capture_output=True, timeout=60)
+    return env
+
+
+def depth_image(tick: int) -> np.ndarray:
+    """424 x 512 mm, a wall at 1500 mm plus 10 mm per tick: easy to find in the dump."""
+    return np.full((424, 512), 1500 + 10 * tick, dtype=np.uint16)
+
+
+def verdict(tick: int) -> dict:
+    cells = np.array([-0.25, -0.5, -1.0, -0.0625])
+    target = np.array([0.25, 1.0, 0.25, 0.125])
+    total = cells * 1.5 + target
+    return {
+        "depth": cells,
+        "perimeter": cells * 0.5,
+        "target": target,
+        "total": total,
+        "left": 0.375 + tick,  # any exact binary fraction, distinct per tick
+        "right": -1.5,
+        "verdict": "left",
+        "target_cell": 1,
+        "mode": "paper",
+    }
+
+
+def messages(tick: int) -> list[tuple[str, bytes]]:
+    """One message of each kind the monitor draws, stamped for this tick."""
+    base = samples()
+    bodies = {
+        "kinect/depth": ("kinect.depth", {"image": depth_image(tick)}),
+        "airmt/frame": ("airmt.frame", {"image": np.zeros((480, 640), np.uint8)}),
+        "airmt/marker": ("airmt.marker", base["airmt.marker"]),
+        "locker/subject": ("locker.subject", base["locker.subject"]),
+        "decider/verdict": ("decider.verdict", verdict(tick)),
+        "statemachine/state": ("statemachine.state", base["statemachine.state"]),
+        "state/odometry": ("state.odometry", base["state.odometry"]),
+        "cmd/drive": ("cmd.drive", base["cmd.drive"]),
+    }
+    out = []
+    for seq, (topic, (schema, body)) in enumerate(bodies.items()):
+        stamp = tick * TICK_NS
+        payload = codec.encode(schema, body, stamp_ns=stamp, tick=tick, seq=seq, sender="test")
+        out.append((topic, payload))
+    truth = {
+        "t": tick * 0.1,
+        "tick": tick,
+        "robot": {"x": 0.1 * tick, "y": 0.0, "yaw": 0.0, "head": 0.0, "v": 1.0, "w": 0.0},
+        "persons": [{"id": "p1", "role": "subject", "x": 3.0, "y": 1.0, "yaw": 0.0}],
+    }
+    out.append(("referee/truth", msgpack.packb(truth)))
+    return out
+
+
+def start_monitor(rrd: Path, endpoint: str) -> subprocess.Popen:
+    argv = [sys.executable, "-m", "services.deploy.monitor", "--mode", "peer"]
+    argv += ["--listen", endpoint, "--cfg", "connect/endpoints:[]", "--save", str(rrd)]
+    argv += ["--duration", "60"]  # a bound only: the test stops it with SIGINT
+    proc = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, text=True)
+    ready, _, _ = select.select([proc.stdout], [], [], 30)
+    assert ready and "watching carmi/carmi/**" in proc.stdout.readline()
+    return proc
+
+
+def publish_ticks(endpoint: str, ticks: int) -> None:
+    conf = bus.build_config(mode="peer", connect=[endpoint], cfg=["listen/endpoints:[]"])
+    with bus.open_session(conf) as session:
+        time.sleep(0.5)  # the monitor's subscription reaches us
+        for tick in range(ticks):
+            for topic, payload in messages(tick):
+                session.put(bus.key("carmi", topic), payload)
+        time.sleep(0.5)
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("monitor")
+    rrd = tmp / "run.rrd"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = start_monitor(rrd, endpoint)
+    try:
+        publish_ticks(endpoint, ticks=3)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=20)
+        proc.stdout.close()
+    assert code == 0
+    env = quiet_rerun_env(tmp)
+    return rrd, env
+
+
+def rrd_print(rrd: Path, env: dict, *flags: str) -> str:
+    done = subprocess.run(
+        [RERUN, "rrd", "print", *flags, str(rrd)], env=env, capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+def test_rerun_verifies_the_recording(recording):
+    rrd, env = recording
+    done = subprocess.run([RERUN, "rrd", "verify", str(rrd)], env=env, capture_output=True)
+    assert done.returncode == 0, done.stderr
+
+
+def test_recording_holds_images_arrays_and_states(recording):
+    summary = rrd_print(*recording)
+    entities = set(re.findall(r" - (/\S+) - data columns: \[([^\]]*)\]", summary))
+    by_path = {}
+    for path, columns in entities:
+        by_path.setdefault(path, set()).update(columns.replace(",", " ").split())
+    assert "DepthImage:buffer" in by_path["/camera/depth/image"]
+    assert "Image:buffer" in by_path["/camera/ir/image"]
+    for name in ("depth", "perimeter", "target", "total"):
+        assert "BarChart:values" in by_path[f"/decider/{name}"], name
+    for plot in ("L", "R", "verdict"):
+        assert "Scalars:scalars" in by_path[f"/plots/decider/{plot}"], plot
+    assert "TextLog:text" in by_path["/statemachine/state"]
+    assert "Points3D:positions" in by_path["/world/truth/persons"]
+    assert "Points3D:positions" in by_path["/world/odometry/robot"]
+    assert "Points2D:positions" in by_path["/camera/ir/centroid"]
+
+
+def test_each_tick_is_on_the_stamp_timeline(recording):
+    dump = rrd_print(*recording, "-vvv")
+    # L = 0.375 + tick for ticks 0, 1, 2, each at its tick's stamp (PT0.1S = 100 ms)
+    for value in ("[0.375]", "[1.375]", "[2.375]"):
+        assert value in dump, value
+    for stamp in ("PT0.1S", "PT0.2S"):
+        assert stamp in dump, stamp
