@@ -271,3 +271,30 @@ def test_walking_subject_is_followed():
     r = run(world, Logic(), 1200)
     assert r.success and r.least > 0.0
     assert world.pose[0] > 5.0  # it moved on after her first 4 m
+
+
+def test_u_trap_is_escaped_by_the_waypoint():
+    # the referee's local-minimum scenario (paper Figure 17): a U opening toward the robot
+    trap = [(3.0, 3.5, 0.1, 1.2), (2.3, 4.6, 0.8, 0.1), (2.3, 2.4, 0.8, 0.1)]
+    world = World(boxes=room_walls(9, 7), low=trap, subject=[7.0, 3.5], pose=[1.0, 3.5, 0.0])
+    logic = Logic()
+    whys = []
+    r = Run()
+    for k in range(3000):
+        out = logic.step(world.inputs(), k * DT)
+        state = out["statemachine/state"]
+        r.states.append(state["base"])
+        whys += [tr["reason"].split(":")[0] for tr in state["transitions"] if tr["loop"] == "base"]
+        if state["decision"]:
+            r.decisions.append(state["decision"])
+        world.step(out)
+        r.least = min(r.least, world.clearance())
+        if state["base"] == "idle" and 2.0 <= subject_range(world) <= 3.0:
+            break
+    assert r.states[-1] == "idle" and r.least > 0.0
+    # first abort, second abort, back at the waypoint: in that order
+    order = [whys.index(g) for g in ("abort_needed", "escape_due", "back_at_waypoint")]
+    assert order == sorted(order)
+    escape = [d for d in r.decisions if d["why"] == "escape"]
+    assert len(escape) == 1 and escape[0]["verdict"] == "right"  # the other side from left
+    assert world.pose[0] > 3.1  # past the U's back

@@ -197,21 +197,26 @@ def extended_spent(ctx: Ctx) -> bool:
     return ctx.mem.extended and maneuver_spent(ctx, ctx.p["extended_factor"])
 
 
-def toward_subject_clear(ctx: Ctx) -> bool:
-    """The sensors in the subject's direction read beyond the clear distance."""
+def toward_subject_clear(ctx: Ctx, clear_m: float) -> bool:
+    """The sensors in the subject's direction read beyond `clear_m` (or her own range)."""
     if ctx.theta is None or ctx.range_m is None:
         return False
     p = ctx.p
     near = sensing.sensors_near(ctx.bearings, ctx.theta, p["clear_window_rad"])
-    need = sensing.way_clear_threshold(p["clear_m"], ctx.range_m, p["subject_clear_m"])
+    need = sensing.way_clear_threshold(clear_m, ctx.range_m, p["subject_clear_m"])
     return sensing.nearest_in(ctx.ranges, near) > need
 
 
 def way_clear(ctx: Ctx) -> bool:
-    """At a standpoint (or far enough along a wall) and the way to the subject is clear."""
-    m = ctx.mem
-    ready = m.phase == "evaluate" or (m.phase == "wall" and m.travel >= ctx.p["wall_min_travel_m"])
-    return ready and toward_subject_clear(ctx)
+    """At a standpoint, the way to the subject is clear; on the escape's wall, it must be
+    clear much farther and she must be ahead of the body, else approach turns back in."""
+    m, p = ctx.mem, ctx.p
+    if m.phase == "evaluate":
+        return toward_subject_clear(ctx, p["clear_m"])
+    if m.phase != "wall" or m.travel < p["wall_min_travel_m"]:
+        return False
+    ahead = ctx.theta is not None and abs(ctx.theta) <= p["escape_exit_rad"]
+    return ahead and toward_subject_clear(ctx, p["clear_m"] * p["extended_factor"])
 
 
 def returning(ctx: Ctx) -> bool:
