@@ -78,47 +78,12 @@ def ir_pixel_of(world: World, xyz) -> tuple[float, float]:
 # ---------------------------------------------------------------- the scene as prisms
 
 
-def _static_prisms(world: World) -> dict:
-    """Obstacles as arrays (cached on the world: they never move)."""
-    cache = getattr(world, "_prism_cache", None)
-    if cache is not None:
-        return cache
-    obs = world.scenario.obstacles
-    boxes = [o for o in obs if o.kind == "box"]
-    cyls = [o for o in obs if o.kind == "cylinder"]
-    cache = {
-        "box_c": np.array([o.center for o in boxes], dtype=float).reshape(-1, 2),
-        "box_h": np.array([(o.size[0] / 2, o.size[1] / 2) for o in boxes], dtype=float).reshape(
-            -1, 2
-        ),
-        "box_yaw": np.array([o.yaw for o in boxes], dtype=float),
-        "box_z": np.array([o.z for o in boxes], dtype=float).reshape(-1, 2),
-        "cyl_c": np.array([o.center for o in cyls], dtype=float).reshape(-1, 2),
-        "cyl_r": np.array([o.radius for o in cyls], dtype=float),
-        "cyl_z": np.array([o.z for o in cyls], dtype=float).reshape(-1, 2),
-    }
-    world._prism_cache = cache
-    return cache
-
-
-def _person_prisms(world: World):
-    """Centres (P, 2), radii (P,), z ranges (P, 2) of the people now."""
-    ps = world.scenario.persons
-    c = np.array([person_pose_at(p, world.t)[:2] for p in ps], dtype=float).reshape(-1, 2)
-    return (
-        c,
-        np.array([p.radius for p in ps]),
-        np.array([(0.0, p.height) for p in ps]).reshape(-1, 2),
-    )
-
-
 def prism_hits(world: World, o, d):
     """Entry and exit t (M, K) of rays against every obstacle and person, and their z (K, 2)."""
-    s = _static_prisms(world)
-    pc, pr, pz = _person_prisms(world)
-    bi, bo = ray_box(o, d, s["box_c"], s["box_h"], s["box_yaw"])
-    ci, co = ray_circle(o, d, np.vstack([s["cyl_c"], pc]), np.concatenate([s["cyl_r"], pr]))
-    z = np.vstack([s["box_z"], s["cyl_z"], pz])
+    _, pc, pr, pz = world.person_prisms()
+    bi, bo = ray_box(o, d, world.box_c, world.box_h, world.box_yaw)
+    ci, co = ray_circle(o, d, np.vstack([world.cyl_c, pc]), np.concatenate([world.cyl_r, pr]))
+    z = np.vstack([world.box_z, world.cyl_z, pz])
     return np.hstack([bi, ci]), np.hstack([bo, co]), z
 
 
@@ -251,10 +216,9 @@ class BodyTracker:
     def frame(self, world: World) -> list[dict]:
         """The bodies in view now, ordered left to right in the image (never by role)."""
         seen = []
-        for p in world.scenario.persons:
-            if world.sees(p):
-                chest = world.chest_of(p)
-                seen.append((world.depth_frame_of(chest)[2], p, chest))
+        for p in world.seen_persons():
+            chest = world.chest_of(p)
+            seen.append((world.depth_frame_of(chest)[2], p, chest))
         seen.sort(key=lambda s: s[0])
         bodies = []
         for _, p, chest in seen[: self.max_bodies]:
@@ -298,7 +262,7 @@ def ir_spots(world: World) -> list[tuple[float, float, float]]:
     subject = world.scenario.subject.id
     sources = [(xyz, n, ir["blob_radius_px_at_1m"], (subject,)) for xyz, n in vest_leds(world)]
     sources += [(xyz, n, ir["stray_radius_px_at_1m"], ()) for xyz, n in world.strays]
-    spots = []
+    spots, ends, ignores = [], [], []
     for xyz, normal, r1, ignore in sources:
         xr, yu, zf = camera_frame_of(cam, xyz)
         dist = math.sqrt(xr * xr + yu * yu + zf * zf)
@@ -308,10 +272,13 @@ def ir_spots(world: World) -> list[tuple[float, float, float]]:
         if not (0 <= u < ir["width_px"] and 0 <= v < ir["height_px"]):
             continue
         # stop 1 cm short: the spot sits on the surface that carries it
-        back = np.asarray(xyz) + 0.01 * (np.asarray(cam[:3]) - np.asarray(xyz)) / dist
-        if world.line_of_sight(cam[:3], back, ignore=ignore):
-            spots.append((u, v, max(1.0, r1 / dist)))
-    return spots
+        ends.append(np.asarray(xyz) + 0.01 * (np.asarray(cam[:3]) - np.asarray(xyz)) / dist)
+        ignores.append(ignore)
+        spots.append((u, v, max(1.0, r1 / dist)))
+    if not spots:
+        return []
+    clear = world.sight_lines(cam[:3], ends, ignores)
+    return [s for s, ok in zip(spots, clear, strict=True) if ok]
 
 
 def draw_blob(img: np.ndarray, u: float, v: float, radius: float, peak: int) -> None:

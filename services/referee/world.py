@@ -198,13 +198,17 @@ def z_ranges_meet(a: tuple[float, float], b: tuple[float, float]) -> bool:
     return a[0] <= b[1] and b[0] <= a[1]
 
 
-def segment_meets_prism(interval_t, za: float, zb: float, z_range) -> bool:
-    """A 3-D segment whose plan crosses a prism for t in [t0, t1] meets its height range."""
-    t0, t1 = max(interval_t[0], 0.0), min(interval_t[1], 1.0)
-    if not t0 <= t1:
-        return False
-    h0, h1 = za + t0 * (zb - za), za + t1 * (zb - za)
-    return min(h0, h1) <= z_range[1] and max(h0, h1) >= z_range[0]
+def segment_meets_prism(interval_t, za, zb, z_range):
+    """A 3-D segment whose plan crosses a prism for t in [t0, t1] meets its height range.
+
+    Works on scalars or broadcastable arrays (segments x prisms): t0, t1 from the ray
+    functions (segment parameter, inf on a miss), za, zb the segment's end heights.
+    """
+    t0 = np.maximum(interval_t[0], 0.0)
+    t1 = np.minimum(interval_t[1], 1.0)
+    with np.errstate(invalid="ignore"):
+        h0, h1 = za + t0 * (zb - za), za + t1 * (zb - za)
+        return (t0 <= t1) & (np.minimum(h0, h1) <= z_range[1]) & (np.maximum(h0, h1) >= z_range[0])
 
 
 # ---------------------------------------------------------------- motion
@@ -289,6 +293,29 @@ class World:
         self._odo_scale = 1.0 + self.rng.normal(0.0, odo["scale_noise"])
         self._odo_turn_scale = 1.0 + self.rng.normal(0.0, odo["turn_scale_noise"])
         self.strays = make_strays(scenario, profile)
+        self._index_obstacles()
+
+    def _index_obstacles(self):
+        """Obstacles as arrays by kind (they never move), with their names."""
+        obs = list(enumerate(self.scenario.obstacles))
+        boxes = [(i, o) for i, o in obs if o.kind == "box"]
+        cyls = [(i, o) for i, o in obs if o.kind == "cylinder"]
+        self.box_names = [f"obstacle-{i}" for i, _ in boxes]
+        self.box_c = np.array([o.center for _, o in boxes], dtype=float).reshape(-1, 2)
+        self.box_h = np.array([_box_half(o) for _, o in boxes], dtype=float).reshape(-1, 2)
+        self.box_yaw = np.array([o.yaw for _, o in boxes], dtype=float)
+        self.box_z = np.array([o.z for _, o in boxes], dtype=float).reshape(-1, 2)
+        self.cyl_names = [f"obstacle-{i}" for i, _ in cyls]
+        self.cyl_c = np.array([o.center for _, o in cyls], dtype=float).reshape(-1, 2)
+        self.cyl_r = np.array([o.radius for _, o in cyls], dtype=float)
+        self.cyl_z = np.array([o.z for _, o in cyls], dtype=float).reshape(-1, 2)
+
+    def person_prisms(self):
+        """Names, centres (P, 2), radii (P,) and z ranges (P, 2) of the people now."""
+        ps = self.scenario.persons
+        c = np.array([person_pose_at(p, self.t)[:2] for p in ps], dtype=float).reshape(-1, 2)
+        r = np.array([p.radius for p in ps], dtype=float)
+        return [p.id for p in ps], c, r, np.array([(0.0, p.height) for p in ps]).reshape(-1, 2)
 
     # ---- motion
     def step(self, v_cmd: float, w_cmd: float, head_target: float, head_rate: float, dt: float):
@@ -385,6 +412,15 @@ class World:
         cam = self.depth_camera_pose()[:3]
         return self.in_depth_view(chest) and self.line_of_sight(cam, chest, ignore=(person.id,))
 
+    def seen_persons(self) -> list[Person]:
+        """Every person whose chest is in the depth view and not occluded (one batched test)."""
+        ps = [p for p in self.scenario.persons if self.in_depth_view(self.chest_of(p))]
+        if not ps:
+            return []
+        cam = self.depth_camera_pose()[:3]
+        clear = self.sight_lines(cam, [self.chest_of(p) for p in ps], [(p.id,) for p in ps])
+        return [p for p, ok in zip(ps, clear, strict=True) if ok]
+
     def subject_in_view(self) -> bool:
         """The subject's chest is in the depth view, within range and not occluded."""
         return self.sees(self.scenario.subject)
@@ -427,31 +463,35 @@ class World:
 
         `ignore` holds person ids or obstacle names to leave out (e.g. the person looked at).
         """
+        return bool(self.sight_lines(a_xyz, [b_xyz], [tuple(ignore)])[0])
+
+    def sight_lines(self, a_xyz, b_xyz, ignore_each=None) -> np.ndarray:
+        """line_of_sight from one point a to many points b (N, 3): bool (N,).
+
+        `ignore_each`: None, or one collection of names per segment.
+        """
         a = np.asarray(a_xyz, dtype=float)
-        b = np.asarray(b_xyz, dtype=float)
-        d = (b - a)[None, :2]
-        za, zb = float(a[2]), float(b[2])
-        wh = self.scenario.wall_height
-        t_wall = ray_segment(a[:2], d, self.wall_a, self.wall_b)[0]
-        for t in t_wall[t_wall <= 1.0]:
-            if za + t * (zb - za) <= wh:
-                return False
-        for name, o in zip(self.obstacle_names(), self.scenario.obstacles, strict=True):
-            if name in ignore:
+        b = np.atleast_2d(np.asarray(b_xyz, dtype=float))
+        d = b[:, :2] - a[:2]
+        za, zb = a[2], b[:, 2:3]
+        t = ray_segment(a[:2], d, self.wall_a, self.wall_b)
+        with np.errstate(invalid="ignore"):
+            blocked = ((t <= 1.0) & (za + t * (zb - za) <= self.scenario.wall_height)).any(axis=1)
+        names, pc, pr, pz = self.person_prisms()
+        groups = [
+            (self.box_names, ray_box(a[:2], d, self.box_c, self.box_h, self.box_yaw), self.box_z),
+            (self.cyl_names, ray_circle(a[:2], d, self.cyl_c, self.cyl_r), self.cyl_z),
+            (names, ray_circle(a[:2], d, pc, pr), pz),
+        ]
+        for group_names, (t0, t1), z in groups:
+            if not group_names:
                 continue
-            if o.kind == "box":
-                t0, t1 = ray_box(a[:2], d, [o.center], [_box_half(o)], [o.yaw])
-            else:
-                t0, t1 = ray_circle(a[:2], d, [o.center], [o.radius])
-            if segment_meets_prism((t0[0, 0], t1[0, 0]), za, zb, o.z):
-                return False
-        for p, x, y, _ in self.persons_now():
-            if p.id in ignore:
-                continue
-            t0, t1 = ray_circle(a[:2], d, [(x, y)], [p.radius])
-            if segment_meets_prism((t0[0, 0], t1[0, 0]), za, zb, (0.0, p.height)):
-                return False
-        return True
+            meets = segment_meets_prism((t0, t1), za, zb, (z[:, 0], z[:, 1]))
+            if ignore_each is not None:
+                skip = np.array([[n in ig for n in group_names] for ig in ignore_each])
+                meets &= ~skip
+            blocked |= meets.any(axis=1)
+        return ~blocked
 
 
 def project_pinhole(cam_xyz, cam: dict) -> tuple[float, float]:
