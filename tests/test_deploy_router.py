@@ -1,68 +1,35 @@
 """The deploy router config, run as `python -m services.deploy.router`, enforces its ACL."""
 
-import select
 import signal
 import socket
 import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import msgpack
 import pytest
 import zenoh
 
 from services.common.bus import build_config
-from services.deploy.zconfig import credentials, listen_endpoints
+from services.deploy import router as router_module
+from services.deploy import sdnotify
+from services.deploy.testing import (
+    MONITOR,
+    REPO,
+    ROUTER_CONFIG,
+    SERVICES,
+    client,
+    free_port,
+    router_argv,
+    start_router,
+    stop,
+    write_dictionary,
+)
+from services.deploy.zconfig import listen_endpoints
 
-REPO = Path(__file__).resolve().parents[1]
-ROUTER_CONFIG = REPO / "deploy" / "zenoh" / "router.json5"
-SERVICES_PW = "svc-test-pw"
-MONITOR_PW = "mon-test-pw"
 SETTLE_S = 0.5  # declarations crossing the router
 DRIVE = "carmi/carmi/cmd/drive"
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-def wait_for_line(proc: subprocess.Popen, timeout_s: float) -> str:
-    ready, _, _ = select.select([proc.stdout], [], [], timeout_s)
-    if not ready:
-        raise TimeoutError("router did not report ready")
-    return proc.stdout.readline()
-
-
-def start_router(config: Path, endpoint: str, dictionary: Path, extra=()) -> subprocess.Popen:
-    dict_cfg = f'transport/auth/usrpwd/dictionary_file:"{dictionary}"'
-    argv = [sys.executable, "-m", "services.deploy.router", "--config", str(config)]
-    argv += ["--listen", endpoint, "--cfg", dict_cfg, *extra]
-    proc = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, text=True)
-    line = wait_for_line(proc, 20)
-    assert "listening on " + endpoint in line, line
-    return proc
-
-
-def stop(proc: subprocess.Popen, signum=signal.SIGINT) -> int:
-    proc.send_signal(signum)
-    try:
-        return proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        if proc.stdout is not None:
-            proc.stdout.close()
-
-
-def write_dictionary(tmp_path: Path) -> Path:
-    path = tmp_path / "credentials.txt"
-    path.write_text(f"services:{SERVICES_PW}\nmonitor:{MONITOR_PW}\n")
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -73,26 +40,22 @@ def router(tmp_path_factory):
     assert stop(proc) == 0
 
 
-def client(endpoint: str, user: str, password: str) -> zenoh.Session:
-    cfg = (*credentials(user, password), "connect/timeout_ms:1000")
-    return zenoh.open(build_config(mode="client", connect=[endpoint], cfg=cfg))
-
-
-def deliveries(endpoint, publisher, subscriber, key, payload=b"x") -> list[tuple[str, bytes]]:
-    """Subscribe as one user, put as another, return what the subscriber got."""
+def deliveries(endpoint, publisher, subscriber, key, payload=b"x", cfg=()) -> list:
+    """Subscribe as one user, put as another: the (key, payload) pairs that arrived."""
     got = []
-    with client(endpoint, *subscriber) as sub_session, client(endpoint, *publisher) as pub:
-        sub_session.declare_subscriber(
-            key, lambda s: got.append((str(s.key_expr), bytes(s.payload.to_bytes())))
-        )
+
+    def keep(sample):
+        got.append((str(sample.key_expr), bytes(sample.payload.to_bytes())))
+
+    with (
+        client(endpoint, *subscriber, cfg=cfg) as sub,
+        client(endpoint, *publisher, cfg=cfg) as pub,
+    ):
+        sub.declare_subscriber(key, keep)
         time.sleep(SETTLE_S)
         pub.put(key, payload)
         time.sleep(SETTLE_S)
     return got
-
-
-SERVICES = ("services", SERVICES_PW)
-MONITOR = ("monitor", MONITOR_PW)
 
 
 def test_listen_endpoints_of_a_file_and_of_the_default():
@@ -121,7 +84,7 @@ def test_monitor_sees_nothing_outside_carmi(router):
 
 
 @pytest.mark.parametrize(
-    "user, password", [("monitor", "wrong"), ("intruder", MONITOR_PW), ("services", "")]
+    "user, password", [("monitor", "wrong"), ("intruder", MONITOR[1]), ("services", "")]
 )
 def test_wrong_credentials_are_refused(router, user, password):
     with pytest.raises(zenoh.ZError):
@@ -139,10 +102,7 @@ def test_router_tells_systemd_it_is_ready(tmp_path):
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     sock.bind(str(notify))
     sock.settimeout(10)
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    argv = [sys.executable, "-m", "services.deploy.router", "--config", str(ROUTER_CONFIG)]
-    argv += ["--listen", endpoint]
-    argv += ["--cfg", f'transport/auth/usrpwd/dictionary_file:"{write_dictionary(tmp_path)}"']
+    argv = router_argv(ROUTER_CONFIG, f"tcp/127.0.0.1:{free_port()}", write_dictionary(tmp_path))
     env = {"NOTIFY_SOCKET": str(notify), "WATCHDOG_USEC": "400000", "PATH": "/usr/bin:/bin"}
     proc = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.DEVNULL, env=env)
     try:
@@ -155,9 +115,7 @@ def test_router_tells_systemd_it_is_ready(tmp_path):
     assert code == 0
 
 
-def test_a_thread_can_run_the_router_in_process(tmp_path):
-    from services.deploy import router as router_module
-
+def test_the_router_runs_in_a_thread_too(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     cfg = [f'transport/auth/usrpwd/dictionary_file:"{write_dictionary(tmp_path)}"']
     config = router_module.build_config(str(ROUTER_CONFIG), [endpoint], cfg)
@@ -165,13 +123,21 @@ def test_a_thread_can_run_the_router_in_process(tmp_path):
     assert config.get_json("scouting/multicast/enabled") == "false"
     stop_event = threading.Event()
     thread = threading.Thread(
-        target=router_module.serve, args=(config, stop_event, router_module.sdnotify.Watchdog({}))
+        target=router_module.serve, args=(config, stop_event, sdnotify.Watchdog({}))
     )
     thread.start()
     try:
         time.sleep(SETTLE_S)
-        assert deliveries(endpoint, SERVICES, MONITOR, "carmi/carmi/airmt/marker") != []
+        key = "carmi/carmi/airmt/marker"
+        assert deliveries(endpoint, SERVICES, MONITOR, key) == [(key, b"x")]
     finally:
         stop_event.set()
         thread.join(10)
     assert not thread.is_alive()
+
+
+def test_module_runs_as_a_script():
+    done = subprocess.run(
+        [sys.executable, "-m", "services.deploy.router", "--help"], cwd=REPO, capture_output=True
+    )
+    assert done.returncode == 0 and b"--config" in done.stdout
