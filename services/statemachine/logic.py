@@ -62,6 +62,7 @@ class Logic:
         self.mem = Memory(force_first=force or (self.p["force_first_verdict"] or None))
         self.head = Machine("head", HEAD_TABLE, "scan")
         self.base = Machine("base", BASE_TABLE, "halted")
+        self.fired = None
 
     def step(self, inputs: dict, t: float) -> dict:
         ctx = self.context(inputs, t)
@@ -73,6 +74,7 @@ class Logic:
         base = self.base.fire("sense" if self.head.state == "locked" else "lost", ctx)
         if base.changed:
             transitions.append(self.record("base", base, ctx))
+        self.fired = (head, base)  # the rows of this tick, for tests and logs
         safety = self.apply_safety(ctx, inputs)
         self.remember(ctx)
         return self.outputs(ctx, transitions, safety)

@@ -1,0 +1,348 @@
+"""Every row of both loops' tables, the 120 deg reset, the safety stops, the forced verdict.
+
+Each case primes the machine in a state, feeds one tick of hand-made inputs and checks
+the row that fired (by its guard and target) and the commands it gave.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from services.statemachine import loops
+from services.statemachine.logic import Logic, motion_stop_reason, needed_inputs
+from services.statemachine.loops import BASE_TABLE, HEAD_TABLE
+from services.statemachine.tables import InvalidEvent
+
+NAN = math.nan
+CLEAR = [NAN] * 8  # no echo anywhere
+T = 10.0  # s, the tick time of every case
+
+
+def inputs(
+    bearing=0.0,
+    range_m=5.0,
+    ranges=CLEAR,
+    head=0.0,
+    pose=(0.0, 0.0, 0.0),
+    locked=True,
+    verdict="left",
+):
+    return {
+        "locker/subject": {
+            "locked": locked,
+            "bearing": bearing if locked else None,
+            "range_m": range_m if locked else None,
+        },
+        "decider/verdict": {"left": -100.0, "right": -120.0, "verdict": verdict},
+        "ultrasonic/ranges": {
+            "ranges_m": np.array(ranges, dtype=float),
+            "bearings": np.arange(8) * (np.pi / 4),
+        },
+        "state/turntable": {"angle": head, "rate": 0.0},
+        "state/odometry": {"x": pose[0], "y": pose[1], "yaw": pose[2], "v": 0.0, "w": 0.0},
+    }
+
+
+def prime(base="halted", head="locked", **memory):
+    logic = Logic()
+    logic.head.state, logic.base.state = head, base
+    logic.mem.last_seen_t = T - 0.1
+    logic.mem.last_pose = (0.0, 0.0, 0.0)
+    for key, value in memory.items():
+        setattr(logic.mem, key, value)
+    return logic
+
+
+def front(r):
+    ranges = list(CLEAR)
+    ranges[0] = r
+    return ranges
+
+
+# (case id, primed base state, memory, input overrides, expected guard name, expected next)
+BASE_CASES = [
+    ("halted-in-zone", "halted", {}, {"range_m": 2.5}, "in_zone", "idle"),
+    ("halted-far", "halted", {}, {}, "", "approach"),
+    ("idle-too-far", "idle", {}, {"range_m": 3.3}, "out_of_zone", "approach"),
+    ("idle-stays", "idle", {}, {"range_m": 2.9}, "", "idle"),
+    ("approach-120", "approach", {}, {"head": math.radians(125)}, "diverged", "reset"),
+    ("approach-arrives", "approach", {}, {"range_m": 2.7}, "in_zone", "idle"),
+    ("approach-blocked", "approach", {}, {"ranges": front(0.5)}, "blocked_ahead", "pathfinding"),
+    ("approach-drives", "approach", {}, {"ranges": front(0.7)}, "", "approach"),
+    ("pathfinding-go", "pathfinding", {"side": 1}, {}, "side_chosen", "maneuver"),
+    ("pathfinding-wait", "pathfinding", {}, {"verdict": None}, "", "pathfinding"),
+    (
+        "maneuver-second-abort",
+        "maneuver",
+        {"side": 1, "phase": "step", "maneuver_t0": T, "waypoint": (1.0, 0.0)},
+        {"head": math.radians(-130)},
+        "escape_due",
+        "reset",
+    ),
+    (
+        "maneuver-first-abort",
+        "maneuver",
+        {"side": 1, "phase": "step", "maneuver_t0": T, "pathfinding_pose": (-1.0, 0.5)},
+        {"head": math.radians(-130)},
+        "abort_needed",
+        "reset",
+    ),
+    (
+        "maneuver-budget",
+        "maneuver",
+        {"side": 1, "phase": "step", "maneuver_t0": T - 61.0},
+        {},
+        "abort_needed",
+        "reset",
+    ),
+    (
+        "maneuver-extended-spent",
+        "maneuver",
+        {"side": 1, "phase": "wall", "maneuver_t0": T - 181.0, "extended": True},
+        {"head": math.radians(-130)},
+        "extended_spent",
+        "reset",
+    ),
+    (
+        "maneuver-clear",
+        "maneuver",
+        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"head": math.radians(-40)},
+        "way_clear",
+        "approach",
+    ),
+    (
+        "maneuver-goes-on",
+        "maneuver",
+        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"head": math.radians(-40), "ranges": [NAN, NAN, NAN, NAN, NAN, NAN, NAN, 0.8]},
+        "",
+        "maneuver",
+    ),
+    (
+        "reset-at-waypoint",
+        "reset",
+        {"returning": True, "return_t0": T, "waypoint": (0.1, 0.1), "last_aborted_side": 1},
+        {},
+        "back_at_waypoint",
+        "pathfinding",
+    ),
+    (
+        "reset-returning",
+        "reset",
+        {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0)},
+        {},
+        "returning",
+        "reset",
+    ),
+    ("reset-aligned", "reset", {}, {"head": math.radians(5)}, "aligned", "approach"),
+    ("reset-turning", "reset", {}, {"head": math.radians(60)}, "", "reset"),
+]
+
+
+@pytest.mark.parametrize(
+    "base,memory,overrides,guard,expected",
+    [c[1:] for c in BASE_CASES],
+    ids=[c[0] for c in BASE_CASES],
+)
+def test_base_row(base, memory, overrides, guard, expected):
+    logic = prime(base, **memory)
+    out = logic.step(inputs(**overrides), T)
+    fired = logic.fired[1]
+    assert (fired.row.guard_name, fired.after) == (guard, expected)
+    assert out["statemachine/state"]["base"] == expected
+
+
+@pytest.mark.parametrize("base", loops.BASE_STATES)
+def test_every_base_state_halts_when_the_head_scans(base):
+    logic = prime(base, head="scan")
+    out = logic.step(inputs(locked=False), T)
+    assert out["statemachine/state"]["base"] == "halted"
+    assert out["cmd/drive"]["v"] == 0.0
+
+
+def test_every_row_has_a_case():
+    covered = {(c[1], c[4] or None, c[5]) for c in BASE_CASES}
+    for row in BASE_TABLE:
+        if row.event == "lost":
+            continue  # test_every_base_state_halts_when_the_head_scans
+        assert (row.state, row.guard_name or None, row.next) in covered, row
+
+
+HEAD_CASES = [
+    ("scan-finds", "scan", {}, {}, "locked"),
+    ("scan-sweeps", "scan", {}, {"locked": False}, "scan"),
+    ("locked-tracks", "locked", {}, {"bearing": 0.2}, "locked"),
+    ("locked-lost", "locked", {"last_seen_t": T - 6.5}, {"locked": False}, "scan"),
+    ("locked-holds", "locked", {"last_seen_t": T - 5.5}, {"locked": False}, "locked"),
+]
+
+
+@pytest.mark.parametrize(
+    "head,memory,overrides,expected", [c[1:] for c in HEAD_CASES], ids=[c[0] for c in HEAD_CASES]
+)
+def test_head_row(head, memory, overrides, expected):
+    logic = prime("halted", head=head, **memory)
+    out = logic.step(inputs(**overrides), T)
+    assert out["statemachine/state"]["head"] == expected
+    assert len({(r.state, r.event, r.next) for r in HEAD_TABLE}) == len(HEAD_TABLE)
+
+
+def test_head_tracks_proportionally_with_the_rate_limit():
+    logic = prime("idle")
+    # bearing 0.2 rad left: target = head + bearing; rate = 4 /s * 0.2 rad = 0.8 rad/s
+    out = logic.step(inputs(bearing=0.2, head=0.5, range_m=2.5), T)
+    assert out["cmd/turntable"]["angle"] == pytest.approx(0.7)
+    assert out["cmd/turntable"]["rate"] == pytest.approx(0.8)
+    # a 1 rad error asks 4 rad/s: clipped to 120 deg/s
+    out = logic.step(inputs(bearing=1.0, head=0.0, range_m=2.5), T + 0.1)
+    assert out["cmd/turntable"]["rate"] == pytest.approx(math.radians(120), abs=1e-6)
+    # the head limit is 170 deg whatever the subject's bearing
+    out = logic.step(inputs(bearing=0.5, head=2.8, range_m=2.5), T + 0.2)
+    assert out["cmd/turntable"]["angle"] == pytest.approx(math.radians(170), abs=1e-4)
+
+
+def test_scan_sweeps_the_head_then_turns_the_body_at_the_limit():
+    logic = Logic()
+    out = logic.step(inputs(locked=False, head=0.0), 0.0)
+    assert out["cmd/turntable"]["angle"] == pytest.approx(math.radians(170), abs=1e-4)
+    assert out["cmd/drive"] == {"v": 0.0, "w": 0.0}
+    out = logic.step(inputs(locked=False, head=math.radians(169)), 0.1)
+    assert out["cmd/drive"] == {"v": 0.0, "w": 0.5}
+
+
+def test_reset_beyond_120_degrees_realigns_then_approaches():
+    logic = prime("approach")
+    out = logic.step(inputs(head=math.radians(121)), T)
+    assert out["statemachine/state"]["base"] == "reset"
+    assert out["cmd/drive"]["v"] == 0.0 and out["cmd/drive"]["w"] == pytest.approx(0.8)
+    # 119 deg is not beyond: approach turns in place (subject wider than 30 deg), no reset
+    logic = prime("approach")
+    out = logic.step(inputs(head=math.radians(119)), T)
+    assert out["statemachine/state"]["base"] == "approach" and out["cmd/drive"]["v"] == 0.0
+
+
+def test_pathfinding_records_the_decision_and_commits():
+    logic = prime("approach")
+    out = logic.step(inputs(ranges=front(0.5), verdict="right"), T)
+    state = out["statemachine/state"]
+    assert state["decision"] == {
+        "left": -100.0,
+        "right": -120.0,
+        "verdict": "right",
+        "decider": "right",
+        "why": "decider",
+    }
+    assert state["side"] == "right" and out["cmd/drive"] == {"v": 0.0, "w": 0.0}
+    out = logic.step(inputs(ranges=front(0.5), verdict="left"), T + 0.1)
+    assert out["statemachine/state"]["base"] == "maneuver"
+    assert (
+        out["statemachine/state"]["side"] == "right"
+        and out["statemachine/state"]["decision"] is None
+    )
+    assert out["cmd/drive"]["w"] == pytest.approx(-0.8)  # turning right on the spot
+
+
+@pytest.mark.parametrize("forced,said", [("left", "right"), ("right", "left")])
+def test_forced_first_verdict_takes_the_other_side_once(forced, said):
+    logic = Logic()
+    logic.reset(seed=3, overrides={"force_first_verdict": forced})
+    logic.head.state, logic.base.state, logic.mem.last_seen_t = "locked", "approach", T
+    out = logic.step(inputs(ranges=front(0.5), verdict=said), T)
+    decision = out["statemachine/state"]["decision"]
+    assert decision["verdict"] == forced and decision["decider"] == said
+    assert decision["why"] == "forced"
+    # the second decision of the trial is the decider's again
+    logic.mem.side, logic.base.state = None, "approach"
+    out = logic.step(inputs(ranges=front(0.5), verdict=said), T + 0.1)
+    assert out["statemachine/state"]["decision"]["verdict"] == said
+
+
+def test_reset_refuses_a_bad_forced_verdict_and_unknown_parameters():
+    logic = Logic()
+    with pytest.raises(ValueError, match="force_first_verdict"):
+        logic.reset(overrides={"force_first_verdict": "up"})
+    with pytest.raises(KeyError, match="no_such"):
+        logic.reset(overrides={"no_such": 1})
+    logic.reset(overrides={"force_first_verdict": None, "v_max": 0.2})
+    assert logic.p["v_max"] == 0.2 and logic.mem.force_first is None
+
+
+def test_escape_takes_the_other_side_of_the_last_abort():
+    logic = prime(
+        "reset", returning=True, return_t0=T, waypoint=(0.0, 0.0), last_aborted_side=loops.LEFT
+    )
+    out = logic.step(inputs(), T)
+    state = out["statemachine/state"]
+    assert state["base"] == "pathfinding" and state["side"] == "right"
+    assert state["decision"]["why"] == "escape" and logic.mem.extended
+    assert logic.mem.waypoint is None and logic.mem.aborts == 0
+
+
+def test_first_abort_remembers_where_pathfinding_began():
+    logic = prime("approach")
+    logic.step(inputs(ranges=front(0.5), pose=(1.0, 2.0, 0.0)), T)  # -> pathfinding
+    logic.mem.last_pose = (1.0, 2.0, 0.0)
+    logic.step(inputs(pose=(1.0, 2.0, 0.0)), T + 0.1)  # -> maneuver
+    out = logic.step(inputs(head=math.radians(-125), pose=(1.2, 2.3, 1.0)), T + 0.2)
+    assert out["statemachine/state"]["base"] == "reset"
+    assert logic.mem.waypoint == (1.0, 2.0) and logic.mem.aborts == 1
+
+
+# ---------------------------------------------------------------- safety
+
+
+@pytest.mark.parametrize("missing", ["locker/subject", "ultrasonic/ranges", "state/turntable"])
+def test_stale_input_stops_the_base(missing):
+    logic = prime("approach")
+    feed = inputs()
+    feed[missing] = None
+    out = logic.step(feed, T)
+    assert out["cmd/drive"] == {"v": 0.0, "w": 0.0}
+    assert missing in out["statemachine/state"]["safety"]
+
+
+def test_stale_odometry_matters_only_where_it_is_used():
+    assert "state/odometry" not in needed_inputs("approach", seen=True)
+    assert "state/odometry" in needed_inputs("maneuver", seen=True)
+    assert "state/odometry" in needed_inputs("approach", seen=False)
+    assert "decider/verdict" in needed_inputs("pathfinding", seen=True)
+
+
+def test_front_stop_whatever_the_state():
+    # approach wants 0.3 m/s; the right-front diagonal reads 0.12 m < stop_m 0.15 m
+    logic = prime("approach")
+    ranges = [NAN, NAN, NAN, NAN, NAN, NAN, NAN, 0.12]
+    # the diagonal alone (0.12 m < obstacle_diag_m 0.25 m) would be pathfinding: aim past it
+    logic.mem.side = None
+    out = logic.step(inputs(ranges=ranges, bearing=0.0, head=0.0), T)
+    assert out["cmd/drive"]["v"] == 0.0
+    # in a maneuver step: v > 0 asked, front within stop_m
+    logic = prime("maneuver", side=1, phase="wall", maneuver_t0=T, extended=True)
+    out = logic.step(inputs(ranges=[0.1, NAN, 0.35, NAN, NAN, NAN, 0.35, NAN]), T)
+    assert out["cmd/drive"]["v"] == 0.0
+
+
+def test_back_stop_when_reversing():
+    # subject at 1.5 m: too near, approach backs off at 0.5 * (1.5 - 2.5) = -0.5 -> -0.3 m/s
+    logic = prime("approach")
+    out = logic.step(inputs(range_m=1.5), T)
+    assert out["cmd/drive"]["v"] == pytest.approx(-0.3)
+    logic = prime("approach")
+    out = logic.step(inputs(range_m=1.5, ranges=[NAN, NAN, NAN, NAN, 0.1, NAN, NAN, NAN]), T)
+    assert out["cmd/drive"]["v"] == 0.0
+    assert out["statemachine/state"]["safety"] == "back 0.10 m < stop_m 0.15 m"
+
+
+def test_motion_stop_reason_reads_only_the_direction_of_motion():
+    ranges = np.array([0.1, NAN, NAN, NAN, 2.0, NAN, NAN, NAN])
+    assert motion_stop_reason(0.2, ranges, 0.15) == "front 0.10 m < stop_m 0.15 m"
+    assert motion_stop_reason(-0.2, ranges, 0.15) is None
+    assert motion_stop_reason(0.0, ranges, 0.15) is None
+
+
+def test_invalid_event_raises():
+    logic = Logic()
+    with pytest.raises(InvalidEvent, match="'sense' is not valid in state 'scan'"):
+        logic.head.fire("sense", None)
