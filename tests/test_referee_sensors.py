@@ -1,0 +1,237 @@
+"""Sensor rendering checked against hand geometry (f = (W/2) / tan(hfov/2))."""
+
+import math
+
+import numpy as np
+import pytest
+
+from services.referee import sensors as S
+from services.referee.profile import load_profile
+from services.referee.scenario import parse_scenario
+from services.referee.world import World
+
+PROFILE = load_profile()
+F_DEPTH = 256 / math.tan(math.radians(35.3))  # 362.4 px
+FV_DEPTH = 212 / math.tan(math.radians(30.0))  # 367.2 px
+
+# robot at (1, 3) facing +x; the wall ahead at x = 3 is 2 m from the depth camera
+ROOM = """
+name = "s"
+time_limit_s = 60
+[room]
+polygon = [[-1, 0], [XMAX, 0], [XMAX, 6], [-1, 6]]
+[robot]
+pose = [1.0, 3.0, 0.0]
+[[person]]
+id = "child"
+role = "subject"
+pose = [-0.5, 1.0, 0.0]
+"""
+
+
+def world(extra="", xmax=3.0, seed=0):
+    return World(parse_scenario(ROOM.replace("XMAX", str(xmax)) + extra), PROFILE, seed)
+
+
+def box(cx, cy, sx, sy, z=(0.0, 1.0)):
+    return (
+        f'\n[[obstacle]]\nkind = "box"\ncenter = [{cx}, {cy}]\nsize = [{sx}, {sy}]\n'
+        f"z = [{z[0]}, {z[1]}]\n"
+    )
+
+
+def test_column_bearings_follow_the_pinhole_convention():
+    b = S.column_bearings(512, math.radians(70.6))
+    assert b[0] > 0 > b[-1]  # column 0 looks left
+    assert b[255] == pytest.approx(math.atan(0.5 / F_DEPTH))
+
+
+def test_a_wall_at_2_m_reads_2000_mm_across_the_middle():
+    img = S.render_depth(world(), np.random.default_rng(1))
+    assert img.shape == (424, 512) and img.dtype == np.uint16
+    centre = img[190:230, 230:280]
+    assert np.median(centre) == pytest.approx(2000, abs=3)  # sigma at 2 m is 6.3 mm
+    # forward (optical-axis) depth: a wall square to the axis is 2000 mm at the edges too
+    assert np.median(img[190:230, 5:20]) == pytest.approx(2000, abs=4)
+
+
+def test_floor_rows_read_the_floor_and_rows_above_the_walls_nothing():
+    z = S.render_depth_m(world(xmax=8.0))
+    k = (212 - 400.5) / FV_DEPTH
+    assert z[400, 256] == pytest.approx(0.9 / -k, rel=1e-5)  # floor 1.75 m ahead
+    # row 5 looks up at 0.56: the 2.4 m wall 7 m away is below it; nothing returns
+    assert z[5, 256] == 0.0
+
+
+def test_box_edge_falls_on_the_expected_column():
+    # box face at x = 2.8 (1.8 m ahead), its left edge at y = 2.7 (0.3 m right of the axis)
+    w = world(box(3.0, 2.5, 0.4, 0.4), xmax=6.0)
+    edge_u = 256 + F_DEPTH * 0.3 / 1.8  # 316.4
+    assert S.depth_pixel_of(w, (2.8, 2.7, 0.9))[0] == pytest.approx(edge_u)
+    z = S.render_depth_m(w)
+    row = 300  # looks down to 0.47 m height at 1.8 m: on the box
+    assert z[row, 317] == pytest.approx(1.8, abs=1e-5)
+    # left of it, the camera sees the box's side face y = 2.7 obliquely, out to its far
+    # corner (3.2, 2.7) at u = 256 + f * 0.3 / 2.2 = 305.4
+    assert z[row, 315] == pytest.approx(0.3 / ((315.5 - 256) / F_DEPTH), rel=1e-4)
+    assert z[row, 306] == pytest.approx(0.3 / ((306.5 - 256) / F_DEPTH), rel=1e-4)
+    assert z[row, 304] > 2.2
+
+
+def test_a_hanging_shelf_shows_only_in_the_top_rows():
+    w = world(box(3.0, 3.0, 0.4, 1.0, z=(1.5, 1.8)), xmax=6.0)
+    z = S.render_depth_m(w)
+    col = z[:, 256]
+    on_shelf = np.nonzero((col[:300] > 1.79) & (col[:300] < 2.21))[0]  # the floor is below
+    # front face from slope 0.9/1.8 to 0.6/1.8 (rows 28.4-89.6); underside to 0.6/2.2 (row 111.9)
+    assert on_shelf.min() == 28 and on_shelf.max() == 111
+    assert col[30] == pytest.approx(1.8, abs=1e-5)
+    underside = col[95:111]
+    assert np.all(np.diff(underside) > 0)  # deeper towards the shelf's back edge
+    assert col[100] == pytest.approx(0.6 / ((212 - 100.5) / FV_DEPTH), rel=1e-5)
+    assert np.all(np.abs(col[112:300] - 2.0) > 0.21)
+
+
+def test_a_table_top_is_seen_by_depth_but_not_by_the_ultrasonic_ring():
+    w = world(box(2.75, 3.0, 0.5, 1.0, z=(0.7, 0.75)), xmax=4.5)
+    # the depth camera looks down on the top: rows just above the top's front edge
+    z = S.render_depth_m(w)
+    v_front = 212 + FV_DEPTH * 0.15 / 1.5  # the 0.75 m top's front edge, 1.5 m ahead
+    row = int(v_front) - 2
+    assert z[row, 256] == pytest.approx(0.15 / -((212 - row - 0.5) / FV_DEPTH), rel=1e-5)
+    assert 1.5 < z[row, 256] < 2.0
+    ranges = S.render_ultrasonic(w, np.random.default_rng(0))
+    assert ranges[0] == pytest.approx(3250, abs=20)  # the wall 3.5 m ahead, not the table
+
+
+def test_ultrasonic_ranges_to_walls_and_a_low_box():
+    w = world(box(2.5, 3.0, 0.4, 0.4, z=(0.0, 0.3)), xmax=6.0)
+    r = S.render_ultrasonic(w, np.random.default_rng(0))
+    assert len(r) == 8 and all(isinstance(x, int) for x in r)
+    assert r[0] == pytest.approx(1050, abs=20)  # box face at x = 2.3, sensor at x = 1.25
+    assert r[4] == pytest.approx(1750, abs=20)  # back wall x = -1
+    assert r[2] == pytest.approx(2750, abs=20)  # left wall y = 6, sensor at y = 3.25
+    assert r[6] == pytest.approx(2750, abs=20)  # right wall y = 0
+
+
+def test_depth_range_limits_and_invalid_pixels():
+    near = world(box(1.5, 3.0, 0.1, 2.0), xmax=6.0)  # face 0.45 m ahead: too near
+    img = S.render_depth(near, np.random.default_rng(0))
+    assert np.all(img[150:300, 200:300] == 0)
+    wall = S.render_depth(world(), np.random.default_rng(0))
+    zeros = int(np.sum(wall[100:300] == 0))  # rows that all see the wall
+    assert 0 < zeros < 0.004 * wall[100:300].size
+
+
+def test_same_seed_same_images_other_seed_other_noise():
+    w = world(box(2.0, 2.0, 0.4, 0.4) + "[ir]\nstrays = 3\n", xmax=4.0)
+    a = [S.render_depth(w, np.random.default_rng(5)), S.render_ir(w, np.random.default_rng(5))]
+    b = [S.render_depth(w, np.random.default_rng(5)), S.render_ir(w, np.random.default_rng(5))]
+    c = S.render_depth(w, np.random.default_rng(6))
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    assert not np.array_equal(a[0], c)
+    u1 = S.render_ultrasonic(w, np.random.default_rng(5))
+    assert u1 == S.render_ultrasonic(w, np.random.default_rng(5))
+
+
+# ---- IR
+
+
+def ir_world(yaw=math.pi, extra=""):
+    text = ROOM.replace("XMAX", "6.0").replace(
+        "pose = [-0.5, 1.0, 0.0]", f"pose = [3.0, 3.0, {yaw}]"
+    )
+    return World(parse_scenario(text + extra), PROFILE, 0)
+
+
+def test_ir_pixel_of_a_point_on_the_depth_axis():
+    w = ir_world()
+    # IR camera 4 cm right, 3 cm up, turned 1.5 deg left of the depth camera at (1, 3, 0.9)
+    fwd, left, up = 2.0, 0.04, -0.03
+    a = math.radians(1.5)
+    fwd_ir = fwd * math.cos(a) + left * math.sin(a)
+    left_ir = -fwd * math.sin(a) + left * math.cos(a)
+    f = 320 / math.tan(math.radians(31.0))
+    fv = 240 / math.tan(math.radians(24.0))
+    u, v = S.ir_pixel_of(w, (3.0, 3.0, 0.9))
+    assert u == pytest.approx(320 - f * left_ir / fwd_ir)
+    assert v == pytest.approx(240 - fv * up / fwd_ir)
+    assert u > 320  # the point lies right of the IR axis, which is turned left
+
+
+def test_vest_leds_facing_the_camera_light_up_where_projected():
+    w = ir_world()
+    spots = S.ir_spots(w)
+    assert len(spots) == 4  # the two front columns at +-15 deg, two heights
+    img = S.render_ir(w, np.random.default_rng(0))
+    for u, v, radius in spots:
+        assert img[int(v), int(u)] > 200
+        assert radius == pytest.approx(5.0 / 1.85, rel=0.05)  # about 1.85 m away
+    assert np.median(img) < 25  # dark background
+    led = (
+        3.0 + 0.15 * math.cos(math.pi - math.radians(15)),
+        3.0 + 0.15 * math.sin(math.pi - math.radians(15)),
+        0.8,
+    )
+    expected = S.ir_pixel_of(w, led)
+    assert any(math.hypot(u - expected[0], v - expected[1]) < 1e-9 for u, v, _ in spots)
+
+
+def test_leds_turned_away_or_hidden_are_not_seen():
+    side_on = ir_world(yaw=math.pi / 2)  # facing +y: the 90 deg LEDs point away (-x is back)
+    assert all(u < 1000 for u, _, _ in S.ir_spots(side_on))
+    hidden = ir_world(extra=box(2.0, 3.0, 0.2, 1.0, z=(0.0, 1.5)))
+    assert S.ir_spots(hidden) == []
+
+
+def test_faces_camera_limit():
+    assert S.faces_camera((0, 0, 0), 0.0, (1, 0, 0), math.radians(75))
+    assert S.faces_camera((0, 0, 0), 0.0, (1, 3.0, 0), math.radians(75))  # 71.6 deg
+    assert not S.faces_camera((0, 0, 0), 0.0, (1, 4.0, 0), math.radians(75))  # 76 deg
+
+
+def test_draw_blob_is_centred_and_clipped_at_the_border():
+    img = np.zeros((20, 20), np.uint8)
+    S.draw_blob(img, 10.5, 5.5, 2.0, 250)
+    assert img[5, 10] == 250 and img[5, 10] > img[5, 12] > img[5, 14]
+    S.draw_blob(img, 0.0, 0.0, 2.0, 250)  # partly outside: no error
+    assert img[0, 0] > 100
+
+
+# ---- bodies
+
+
+def test_body_ids_survive_a_short_loss_and_change_after_a_long_one():
+    w = ir_world()
+    tracker = S.BodyTracker(PROFILE)
+
+    def look(head, ticks):
+        out = []
+        for _ in range(ticks):
+            w.head = head
+            out = tracker.frame(w)
+            w.t += 0.1
+        return out
+
+    first = look(0.0, 1)
+    assert len(first) == 1
+    b = first[0]
+    assert b["position"] == pytest.approx([0.0, 0.72 * 1.1 - 0.9, 1.85 + 0.15])
+    assert b["pixel"][0] == pytest.approx(256.0)
+    assert look(1.2, 3) == []  # head turned away for 0.3 s
+    assert look(0.0, 1)[0]["id"] == b["id"]
+    look(1.2, 10)  # away 1.0 s: longer than lost_s = 0.5
+    assert look(0.0, 1)[0]["id"] != b["id"]
+
+
+def test_bodies_listed_left_to_right_at_most_six():
+    people = "".join(
+        f'\n[[person]]\nid = "d{i}"\nrole = "decoy"\npose = [4.5, {0.6 + 0.6 * i}, 3.14]\n'
+        for i in range(8)
+    )
+    w = World(parse_scenario(ROOM.replace("XMAX", "6.0") + people), PROFILE, 0)
+    bodies = S.BodyTracker(PROFILE).frame(w)
+    assert len(bodies) == 6
+    us = [b["pixel"][0] for b in bodies]
+    assert us == sorted(us)
+    assert len({b["id"] for b in bodies}) == 6
