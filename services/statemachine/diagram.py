@@ -35,19 +35,52 @@ back three when v < 0) is nearer than `stop_m` (turning in place stays allowed: 
 body is a disc).
 """
 
-MANEUVER = """\
+PHASES = (
+    (
+        "turn",
+        "turn on the spot toward the chosen side",
+        "the front read clear (beyond `standpoint_step_m + step_margin_m`) over"
+        " `clear_sweep_rad` of turn: the sweeping front cone covers the blind gaps between"
+        " the ring's cones",
+    ),
+    (
+        "step",
+        "drive `standpoint_step_m` straight on (heading held)",
+        "the step is done (-> `evaluate`) or the front / a diagonal is too near (-> `turn`)",
+    ),
+    (
+        "evaluate",
+        "stand at the standpoint",
+        "the guard `way_clear` reads the sensors toward the subject (head angle + bearing);"
+        " not clear -> `seek`",
+    ),
+    (
+        "seek",
+        "turn toward the subject and `clear_sweep_rad` beyond her on the obstacle side",
+        "the front is blocked or the goal heading is reached (-> `turn`, which turns back"
+        " over a swept corridor)",
+    ),
+    (
+        "wall",
+        "escape only: follow the obstruction's wall, kept on the far side of the chosen side",
+        "`way_clear`: after `wall_min_travel_m`, with the subject within `escape_exit_rad`"
+        " ahead and the way clear to `clear_m * extended_factor`",
+    ),
+)
+
+MANEUVER_HEAD = """\
 ## The maneuver (Wandering Standpoint Algorithm) and the escape
 
 The `maneuver` state runs in phases (`Memory.phase`):
 
 | phase | what it does | ends when |
 |---|---|---|
-| `turn` | turn on the spot toward the chosen side | the front read clear (beyond `standpoint_step_m + step_margin_m`) over `clear_sweep_rad` of turn: the sweeping front cone covers the blind gaps between the ring's cones |
-| `step` | drive `standpoint_step_m` straight on (heading held) | the step is done (-> `evaluate`) or the front / a diagonal is too near (-> `turn`) |
-| `evaluate` | stand at the standpoint | the guard `way_clear` reads the sensors toward the subject (head angle + bearing); not clear -> `seek` |
-| `seek` | turn toward the subject and `clear_sweep_rad` beyond her on the obstacle side | the front is blocked or the goal heading is reached (-> `turn`, which turns back over a swept corridor) |
-| `wall` | escape only: follow the obstruction's wall, kept on the far side of the chosen side | `way_clear`: after `wall_min_travel_m`, with the subject within `escape_exit_rad` ahead and the way clear to `clear_m * extended_factor` |
+"""
 
+MANEUVER = (
+    MANEUVER_HEAD
+    + "".join(f"| `{name}` | {does} | {ends} |\n" for name, does, ends in PHASES)
+    + """
 A normal maneuver aborts (`abort_needed`) when body and head are more than
 `reset_angle_rad` (120 deg) apart or its budget (`maneuver_budget_m`, `maneuver_budget_s`)
 is spent. The first abort remembers a waypoint: the odometry position where that
@@ -60,6 +93,7 @@ side is taken: `{left, right, verdict, decider, why}` with `why` one of `decider
 `forced` (the trial's first decision under `force_first_verdict`), `subject side`
 (the decider had no subject) or `escape`.
 """
+)
 
 
 def parameters_table() -> str:
