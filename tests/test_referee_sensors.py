@@ -235,3 +235,29 @@ def test_bodies_listed_left_to_right_at_most_six():
     us = [b["pixel"][0] for b in bodies]
     assert us == sorted(us)
     assert len({b["id"] for b in bodies}) == 6
+
+
+def test_stray_spots_show_on_the_walls_in_view():
+    # the subject stands behind the robot: every spot seen is a stray on a wall
+    plain = world(xmax=4.0)
+    assert S.ir_spots(plain) == []
+    w = world("[ir]\nstrays = 30\n", xmax=4.0)
+    spots = S.ir_spots(w)
+    assert 0 < len(spots) < 30
+    for u, v, radius in spots:
+        assert 0 <= u < 640 and 0 <= v < 480
+        assert radius > 10.0 / 5.0  # stray patches are large: 10 px at 1 m, none 5 m away
+    img = S.render_ir(w, np.random.default_rng(0))
+    assert img.max() > 200
+
+
+def test_bench_render_reports_every_renderer():
+    from services.referee.bench_render import bench_render, bench_scenario
+
+    sc = bench_scenario(obstacles=50, seed=0)
+    assert len(sc.obstacles) == 50 and len(sc.persons) == 3 and sc.subject.id == "child"
+    out = bench_render(n=3, obstacles=50, seed=0)
+    assert out["obstacles"] == 50
+    for key in ("depth", "ir", "ultrasonic", "bodies"):
+        assert set(out[key]) == {"median_ms", "p99_ms", "n"} and out[key]["n"] == 3
+        assert 0 < out[key]["median_ms"] <= out[key]["p99_ms"]
