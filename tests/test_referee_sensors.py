@@ -216,12 +216,14 @@ def test_body_ids_survive_a_short_loss_and_change_after_a_long_one():
     first = look(0.0, 1)
     assert len(first) == 1
     b = first[0]
+    assert tracker.person_of(b["id"]) == "child" and tracker.person_of(99) is None
     assert b["position"] == pytest.approx([0.0, 0.72 * 1.1 - 0.9, 1.85 + 0.15])
     assert b["pixel"][0] == pytest.approx(256.0)
     assert look(1.2, 3) == []  # head turned away for 0.3 s
     assert look(0.0, 1)[0]["id"] == b["id"]
     look(1.2, 10)  # away 1.0 s: longer than lost_s = 0.5
-    assert look(0.0, 1)[0]["id"] != b["id"]
+    again = look(0.0, 1)[0]["id"]
+    assert again != b["id"] and tracker.person_of(again) == "child"
 
 
 def test_bodies_listed_left_to_right_at_most_six():

@@ -111,6 +111,7 @@ def test_step_respects_acceleration_speed_and_head_limits():
     w.step(2.0, 0.0, 3.0, 10.0, 0.1)
     assert w.v == pytest.approx(0.05)  # 0.5 m/s^2 over 0.1 s
     assert w.head == pytest.approx(math.radians(12.0))  # 120 deg/s over 0.1 s
+    assert w.head_rate == pytest.approx(math.radians(120.0))
     for _ in range(30):
         w.step(2.0, 0.0, 3.0, 10.0, 0.1)
     assert w.v == pytest.approx(0.5)

@@ -213,6 +213,13 @@ class BodyTracker:
         self._next_id += 1
         return self._next_id - 1
 
+    def person_of(self, tracking_id: int) -> str | None:
+        """Which person a tracking id was given to (truth: for the referee's judging only)."""
+        for person_id, (tid, _) in self._tracks.items():
+            if tid == tracking_id:
+                return person_id
+        return None
+
     def frame(self, world: World) -> list[dict]:
         """The bodies in view now, ordered left to right in the image (never by role)."""
         seen = []

@@ -283,6 +283,7 @@ class World:
         self.t = 0.0
         self.x, self.y, self.yaw = scenario.robot_pose
         self.head = scenario.robot_head
+        self.head_rate = 0.0  # rad/s over the last step (state/turntable's rate)
         self.v = 0.0
         self.w = 0.0
         self.body_radius = profile["body"]["radius_m"]
@@ -330,7 +331,9 @@ class World:
         self.yaw = wrap_angle(yaw)
         limit = math.radians(hd["limit_deg"])
         rate = clamp(float(head_rate), 0.0, math.radians(hd["max_rate_dps"]))
-        self.head = limit_rate(self.head, clamp(float(head_target), -limit, limit), rate * dt)
+        head = limit_rate(self.head, clamp(float(head_target), -limit, limit), rate * dt)
+        self.head_rate = (head - self.head) / dt if dt > 0 else 0.0
+        self.head = head
         self._step_odometry(dt)
         self.t += dt
 
