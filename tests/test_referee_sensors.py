@@ -263,3 +263,16 @@ def test_bench_render_reports_every_renderer():
     for key in ("depth", "ir", "ultrasonic", "bodies"):
         assert set(out[key]) == {"median_ms", "p99_ms", "n"} and out[key]["n"] == 3
         assert 0 < out[key]["median_ms"] <= out[key]["p99_ms"]
+
+
+def test_bodies_are_tracked_past_the_depth_range_up_to_their_own_limit():
+    def at(x):
+        text = ROOM.replace("XMAX", "9.0").replace(
+            "pose = [-0.5, 1.0, 0.0]", f"pose = [{x}, 3.0, 3.14]"
+        )
+        return World(parse_scenario(text), PROFILE, 0)
+
+    five = at(6.0)  # chest 5 m ahead: beyond the 4.5 m depth image, within 5.5 m tracking
+    assert not five.subject_in_view()
+    assert len(S.BodyTracker(PROFILE).frame(five)) == 1
+    assert S.BodyTracker(PROFILE).frame(at(6.6)) == []  # 5.6 m

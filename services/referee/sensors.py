@@ -203,6 +203,7 @@ class BodyTracker:
     def __init__(self, profile: dict):
         self.lost_s = profile["depth"]["lost_s"]
         self.max_bodies = profile["depth"]["max_bodies"]
+        self.max_range_m = profile["depth"]["body_max_range_m"]
         self._next_id = 1
         self._tracks: dict[str, tuple[int, float]] = {}  # person id -> (tracking id, last seen)
 
@@ -223,7 +224,7 @@ class BodyTracker:
     def frame(self, world: World) -> list[dict]:
         """The bodies in view now, ordered left to right in the image (never by role)."""
         seen = []
-        for p in world.seen_persons():
+        for p in world.seen_persons(self.max_range_m):
             chest = world.chest_of(p)
             seen.append((world.depth_frame_of(chest)[2], p, chest))
         seen.sort(key=lambda s: s[0])

@@ -400,24 +400,30 @@ class World:
         x, y, _ = person_pose_at(person, self.t)
         return x, y, self.profile["depth"]["chest_height_ratio"] * person.height
 
-    def in_depth_view(self, xyz) -> bool:
-        """Inside the depth camera's frustum and range (occlusion not checked)."""
+    def in_depth_view(self, xyz, max_range_m: float | None = None) -> bool:
+        """Inside the depth camera's frustum and range (occlusion not checked).
+
+        `max_range_m` replaces the depth image's far limit (the body tracker has its own).
+        """
         d = self.profile["depth"]
+        far = d["max_range_m"] if max_range_m is None else max_range_m
         xr, yu, zf = self.depth_frame_of(xyz)
-        if not d["min_range_m"] <= zf <= d["max_range_m"]:
+        if not d["min_range_m"] <= zf <= far:
             return False
         u, v = project_pinhole((xr, yu, zf), d)
         return 0.0 <= u <= d["width_px"] and 0.0 <= v <= d["height_px"]
 
-    def sees(self, person: Person) -> bool:
+    def sees(self, person: Person, max_range_m: float | None = None) -> bool:
         """The person's chest is in the depth view and not occluded."""
         chest = self.chest_of(person)
         cam = self.depth_camera_pose()[:3]
-        return self.in_depth_view(chest) and self.line_of_sight(cam, chest, ignore=(person.id,))
+        return self.in_depth_view(chest, max_range_m) and self.line_of_sight(
+            cam, chest, ignore=(person.id,)
+        )
 
-    def seen_persons(self) -> list[Person]:
+    def seen_persons(self, max_range_m: float | None = None) -> list[Person]:
         """Every person whose chest is in the depth view and not occluded (one batched test)."""
-        ps = [p for p in self.scenario.persons if self.in_depth_view(self.chest_of(p))]
+        ps = [p for p in self.scenario.persons if self.in_depth_view(self.chest_of(p), max_range_m)]
         if not ps:
             return []
         cam = self.depth_camera_pose()[:3]
