@@ -2,6 +2,7 @@
 
 import csv
 import math
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -124,3 +125,10 @@ def test_side_tally_like_the_paper():
     trials = [{"first_verdict": v} for v in ("right", "right", "left", "right", None)]
     assert report.side_tally(trials) == "right (3/5)"
     assert report.side_tally([{"first_verdict": None}]) == "-"
+
+
+def test_runs_may_be_objects_with_attributes(tmp_path):
+    doc, runs = make_run()
+    obj = SimpleNamespace(**runs[0])
+    report.write_report(doc, [obj], tmp_path)
+    assert (tmp_path / "demo.png").exists() and (tmp_path / "demo-trial0-alternate.csv").exists()

@@ -3,8 +3,9 @@
 ``write_report(doc, runs, out_dir)``:
 - ``doc`` is the result document (``judge.result_document``);
 - ``runs`` holds, for each scenario of ``doc`` (a list in the same order, or a dict by
-  name), a dict ``{"scenario": Scenario, "records": [trial records...],
-  "alternates": [alternate records or None, one per trial]}`` ("alternates" optional);
+  name), a dict or an object (``runner.ScenarioRun``) with ``scenario`` (Scenario),
+  ``records`` ([trial records...]) and ``alternates`` (alternate records or None, one per
+  trial; optional);
   the records are the per-tick dicts described in ``judge``.
 
 Figures are drawn with OpenCV like the paper's Figures 10-16: the room from above on a
@@ -392,6 +393,11 @@ def runs_by_name(doc: dict, runs) -> dict:
     return {sc["name"]: run for sc, run in zip(doc["scenarios"], runs, strict=True)}
 
 
+def part(run, name: str):
+    """A run's field, whether the run is a dict or an object with attributes."""
+    return run.get(name) if isinstance(run, dict) else getattr(run, name, None)
+
+
 def write_report(doc: dict, runs, out_dir) -> Path:
     """Write report.md, one PNG per scenario and the CSV logs into ``out_dir``; its path."""
     out = Path(out_dir)
@@ -402,10 +408,10 @@ def write_report(doc: dict, runs, out_dir) -> Path:
         run = by_name.get(sc["name"])
         if run is None:
             continue
-        records = run.get("records") or []
-        alternates = run.get("alternates") or [None] * len(records)
+        records = part(run, "records") or []
+        alternates = part(run, "alternates") or [None] * len(records)
         logs[sc["name"]] = write_logs(out, sc["name"], records, alternates)
-        scenario = run.get("scenario")
+        scenario = part(run, "scenario")
         if scenario is not None:
             _, route = oracle_path(scenario)
             png = f"{sc['name']}.png"
