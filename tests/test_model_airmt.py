@@ -1,5 +1,8 @@
 """airmt: LED blobs -> vest cluster -> centroid (eq 1-3), strays, ROI, camera source."""
 
+import dataclasses
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -93,11 +96,16 @@ def test_no_blob_gives_an_invisible_marker():
 
 
 def test_one_blob_is_its_own_centroid():
-    m = marker(frame([(100, 50)]))
+    m = marker(frame([(100, 50)]), min_blobs=1)
     # disc centred on pixel index (100, 50) -> continuous (100.5, 50.5) -> minus (320, 240)
     assert m["blobs"] == [[100.5, 50.5]]
     assert m["centroid"] == [-219.5, -189.5]
     assert m["count"] == 1 and m["visible"] is True
+
+
+def test_one_lone_blob_is_refused_by_default():
+    m = marker(frame([(100, 50)]))  # min_blobs = 2: a lone spot is more often a stray
+    assert m["visible"] is False and m["count"] == 0 and m["rejected"] == 1
 
 
 def test_vest_centroid_is_the_mean_of_its_blobs():
@@ -117,9 +125,26 @@ def test_sun_patch_and_dim_spot_are_rejected():
     image = frame(VEST)
     image[400:440, 50:120] = 255  # a sun patch on the floor: 2800 px
     cv2.circle(image, (500, 300), 3, 170, -1)  # dim reflection above threshold
-    m = marker(image)
+    m = marker(image, min_peak=200)
     assert m["centroid"] == pytest.approx([2.5, -28.5])
     assert m["rejected"] == 2
+
+
+def test_a_stray_linked_to_the_vest_is_refused_by_its_neighbour_gap():
+    # 4 LEDs 22 px apart (nearest gaps 22) and a stray 60 px off the grid, within the link radius
+    vest = [(300, 200), (322, 200), (300, 222), (322, 222)]
+    m = marker(frame([*vest, (382, 211)]), cluster_k=60.0, outlier_k=100.0)
+    assert m["count"] == 4 and m["centroid"] == pytest.approx([311.5 - 320, 211.5 - 240])
+    m = marker(frame([*vest, (382, 211)]), cluster_k=60.0, outlier_k=100.0, neighbour_k=0)
+    assert m["count"] == 5
+
+
+def test_a_small_stray_among_big_leds_is_refused_by_its_size():
+    vest = [(300, 200), (352, 200), (300, 296), (352, 296)]
+    image = frame(vest, radius=4)
+    cv2.circle(image, (380, 250), 1, 255, -1)  # area 5 vs about 50
+    m = Logic({"neighbour_k": 0}).step({"airmt/frame": {"image": image}}, 0.0)["airmt/marker"]
+    assert m["count"] == 4 and m["rejected"] == 1
 
 
 def test_roi_is_used_then_falls_back_to_the_full_frame():
@@ -133,6 +158,22 @@ def test_roi_is_used_then_falls_back_to_the_full_frame():
     third = step(frame(moved))
     assert third["count"] == 6  # nothing in the ROI -> full frame found the vest again
     assert third["centroid"] == pytest.approx([2.5 - 250, -28.5 + 200])
+
+
+def test_the_referees_vest_is_found_within_half_a_pixel():
+    referee = pytest.importorskip("services.referee.sensors")
+    from services.referee.profile import load_profile
+    from services.referee.scenario import parse_scenario
+    from services.referee.world import World
+
+    path = Path(__file__).parents[1] / "services/referee/scenarios/empty.toml"
+    scenario = parse_scenario(path.read_text(), str(path))
+    for x in (1.5, 3.5, 5.5):  # the subject 5, 3 and 1 m away
+        world = World(dataclasses.replace(scenario, robot_pose=(x, 3.5, 0.0)), load_profile(), 0)
+        image = referee.render_ir(world, np.random.default_rng(0))
+        truth = np.mean([s[:2] for s in referee.ir_spots(world)], axis=0) - [320, 240]
+        m = marker(image)
+        assert m["count"] == 4 and np.linalg.norm(np.array(m["centroid"]) - truth) < 0.5
 
 
 def test_roi_box_is_clipped_to_the_image():

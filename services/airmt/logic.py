@@ -118,6 +118,33 @@ def reject_outliers(centres, k: float, min_px: float) -> np.ndarray:
     return gaps <= max(min_px, k * float(np.median(gaps)))
 
 
+def neighbour_outliers(centres, k: float) -> np.ndarray:
+    """Mask of points kept: nearest-neighbour gap <= k times the median such gap (n >= 3).
+
+    Every vest LED has a partner one LED spacing away; a stray that joined the cluster
+    stands off the grid.
+    """
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    if len(centres) < 3 or k <= 0:
+        return np.ones(len(centres), dtype=bool)
+    gaps = np.linalg.norm(centres[:, None] - centres[None], axis=2)
+    np.fill_diagonal(gaps, np.inf)
+    nearest = gaps.min(axis=1)
+    return nearest <= k * float(np.median(nearest))
+
+
+def size_outliers(areas, k: float, min_median: float) -> np.ndarray:
+    """Mask of blobs kept: area within a factor k of the median area (LEDs share a distance).
+
+    Tiny blobs (median area < min_median px) are too quantised to compare: all kept.
+    """
+    areas = np.asarray(areas, dtype=float)
+    if len(areas) < 3 or k <= 0 or np.median(areas) < min_median:
+        return np.ones(len(areas), dtype=bool)
+    ratio = areas / float(np.median(areas))
+    return (ratio <= k) & (ratio >= 1.0 / k)
+
+
 def select_vest(image: np.ndarray, p: dict, prefer=None) -> tuple[np.ndarray, np.ndarray, int]:
     """(centres (k, 2) raw px, radii (k,), rejected) of the vest's blobs in `image`."""
     stats, centres = find_components(image, p["threshold"])
@@ -131,7 +158,11 @@ def select_vest(image: np.ndarray, p: dict, prefer=None) -> tuple[np.ndarray, np
     radii = blob_radius(stats[:, 4])
     link = cluster_radius(radii, p["cluster_k"], p["cluster_min_px"])
     keep = largest_cluster(centres, link, prefer)
+    keep = keep[size_outliers(stats[keep, 4], p["size_k"], p["size_min_area"])]
+    keep = keep[neighbour_outliers(centres[keep], p["neighbour_k"])]
     keep = keep[reject_outliers(centres[keep], p["outlier_k"], p["outlier_min_px"])]
+    if len(keep) < p["min_blobs"]:
+        keep = keep[:0]
     rejected = int(np.count_nonzero(real)) - len(keep)
     return centres[keep], radii[keep], rejected
 
