@@ -208,3 +208,11 @@ def test_bad_toml_and_missing_file(tmp_path):
     with pytest.raises(ScenarioError) as err:
         load_scenario(tmp_path / "none.toml")
     assert err.value.field == "<file>"
+
+
+def test_no_person_and_wrong_table_types():
+    no_people = BASE.split("[[person]]")[0]
+    refused(no_people, "person", "at least one")
+    no_robot = BASE.replace("[robot]\npose = [1.0, 2.0, 0.0]\n", "")
+    refused("robot = 3\n" + no_robot, "robot", "table")
+    refused(BASE + "\nobstacle = 3\n", "obstacle", "array of tables")

@@ -41,6 +41,7 @@ def test_signed_area_sign_gives_orientation():
 def test_simple_polygons():
     assert W.polygon_is_simple([(0, 0), (2, 0), (2, 2), (0, 2)])
     assert W.polygon_is_simple([(0, 0), (4, 0), (4, 4), (2, 1), (0, 4)])  # concave
+    assert W.polygon_is_simple([(0, 0), (3, 0), (6, 0), (6, 4), (0, 4)])  # a straight corner
     assert not W.polygon_is_simple([(0, 0), (2, 2), (2, 0), (0, 2)])  # bow tie
     assert not W.polygon_is_simple([(0, 0), (2, 0), (1, 0), (1, 1)])  # folds back on itself
     assert not W.polygon_is_simple([(0, 0), (2, 0), (2, 0), (0, 2)])  # repeated corner

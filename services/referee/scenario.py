@@ -5,6 +5,14 @@ Format: /work/shared/design/SCENARIOS.md. Units: metres, seconds, radians.
 One extension beyond that format: an optional table ``[ir]`` with ``strays = N``
 (int >= 0, default 0): N stray bright spots (sun patches, reflections) fixed in the
 world, placed from the scenario seed, that the IR camera sees like vest LEDs.
+
+Everything else is refused before a trial runs, as ``ScenarioError(file, field, problem)``:
+unknown fields at any level, wrong types, missing required fields, a bad name, a room that
+is not a simple counter-clockwise polygon of >= 3 corners, spawn poses that overlap (robot
+disc, people, obstacles whose height range meets the body, walls), not exactly one subject,
+duplicate person ids, bad enums, z bottom >= top, sizes or radii <= 0, an unknown profile.
+One leniency: SCENARIOS.md's own example gives a box a cylinder's ``radius``; a field of the
+other obstacle kind is type-checked and then dropped, not refused.
 """
 
 from __future__ import annotations
