@@ -215,4 +215,4 @@ def test_no_person_and_wrong_table_types():
     refused(no_people, "person", "at least one")
     no_robot = BASE.replace("[robot]\npose = [1.0, 2.0, 0.0]\n", "")
     refused("robot = 3\n" + no_robot, "robot", "table")
-    refused(BASE + "\nobstacle = 3\n", "obstacle", "array of tables")
+    refused("obstacle = 3\n" + BASE, "obstacle", "array of tables")
