@@ -276,3 +276,28 @@ def test_bodies_are_tracked_past_the_depth_range_up_to_their_own_limit():
     assert not five.subject_in_view()
     assert len(S.BodyTracker(PROFILE).frame(five)) == 1
     assert S.BodyTracker(PROFILE).frame(at(6.6)) == []  # 5.6 m
+
+
+def subject_ids_while_a_decoy_crosses(speed: float) -> list[int | None]:
+    # the decoy walks across the sight line y = 3 at x = 2, hiding the child's chest while
+    # |y - 3| < 0.15 m: 0.3 m of its walk
+    text = ROOM.replace("XMAX", "6.0").replace("pose = [-0.5, 1.0, 0.0]", "pose = [3.0, 3.0, 3.14]")
+    text += '\n[[person]]\nid = "d"\nrole = "decoy"\npose = [2.0, 1.5, 1.57]\n'
+    text += f"path = [[2.0, 4.5]]\nspeed = {speed}\n"
+    w = World(parse_scenario(text), PROFILE, 0)
+    tracker = S.BodyTracker(PROFILE)
+    ids = []
+    for _ in range(int(3.0 / speed / 0.1)):
+        bodies = tracker.frame(w)
+        ids.append(next((b["id"] for b in bodies if tracker.person_of(b["id"]) == "child"), None))
+        w.step(0.0, 0.0, 0.0, 0.0, 0.1)
+    return ids
+
+
+def test_a_short_occlusion_keeps_the_id_a_long_one_changes_it():
+    short = subject_ids_while_a_decoy_crosses(1.0)  # hidden 0.3 s
+    assert None in short
+    assert len({i for i in short if i is not None}) == 1
+    long = subject_ids_while_a_decoy_crosses(0.3)  # hidden 1.0 s
+    assert sum(i is None for i in long) >= 9
+    assert len({i for i in long if i is not None}) == 2
