@@ -225,3 +225,76 @@ def test_each_tick_is_on_the_stamp_timeline(recording):
         assert value in dump, value
     for stamp in ("PT0.1S", "PT0.2S"):
         assert stamp in dump, stamp
+
+
+# ---------------------------------------------------------------- through the robot's router
+
+
+def test_monitor_logs_in_through_the_router_and_records(tmp_path):
+    from services.deploy.testing import (
+        MONITOR,
+        ROUTER_CONFIG,
+        SERVICES,
+        client,
+        start_router,
+        stop,
+        write_dictionary,
+    )
+    from services.deploy.zconfig import credentials
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = start_router(ROUTER_CONFIG, endpoint, write_dictionary(tmp_path))
+    rrd = tmp_path / "remote.rrd"
+    argv = [sys.executable, "-m", "services.deploy.monitor", "--mode", "client"]
+    argv += ["--connect", endpoint, "--save", str(rrd), "--duration", "60"]
+    for item in credentials(*MONITOR):
+        argv += ["--cfg", item]
+    proc = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, text=True)
+    try:
+        ready, _, _ = select.select([proc.stdout], [], [], 30)
+        assert ready and "watching" in proc.stdout.readline()
+        with client(endpoint, *SERVICES) as services:
+            time.sleep(0.5)
+            for topic, payload in messages(tick=4):
+                services.put(bus.key("carmi", topic), payload)
+            time.sleep(0.5)
+    finally:
+        code = stop_monitor(proc)
+        assert stop(router) == 0
+    assert code == 0
+    dump = rrd_print(rrd, quiet_rerun_env(tmp_path), "-vvv")
+    assert "/decider/total" in dump and "[4.375]" in dump  # L of tick 4
+
+
+def stop_monitor(proc: subprocess.Popen) -> int:
+    proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
+
+
+def test_serve_binds_loopback_and_stops_its_server(tmp_path):
+    port = free_port()
+    argv = [sys.executable, "-m", "services.deploy.monitor", "--mode", "peer"]
+    argv += ["--cfg", "connect/endpoints:[]", "--listen", f"tcp/127.0.0.1:{free_port()}"]
+    argv += ["--serve", "--port", str(port), "--duration", "60"]
+    env = quiet_rerun_env(tmp_path)
+    proc = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, text=True, env=env)
+    try:
+        lines = []
+        while not any("watching" in line for line in lines):
+            ready, _, _ = select.select([proc.stdout], [], [], 30)
+            assert ready, lines
+            lines.append(proc.stdout.readline())
+        assert f"rerun+http://127.0.0.1:{port}/proxy" in "".join(lines)
+        with socket.create_connection(("127.0.0.1", port), timeout=5):
+            pass
+    finally:
+        code = stop_monitor(proc)
+    assert code == 0
+    with socket.socket() as sock:  # the server went with the monitor
+        assert sock.connect_ex(("127.0.0.1", port)) != 0

@@ -12,6 +12,7 @@ server bound to loopback (by default) for a viewer to connect to.
 """
 
 import argparse
+import importlib.util
 import logging
 import shutil
 import signal
@@ -237,9 +238,14 @@ class Monitor:
 
 
 def rerun_cli() -> str:
-    """The rerun CLI of this interpreter's environment (rerun-sdk ships it)."""
-    beside = Path(sys.executable).with_name("rerun")
-    return str(beside) if beside.exists() else (shutil.which("rerun") or "rerun")
+    """The rerun binary itself: the `rerun` script of the venv is a Python wrapper that
+    would leave the real server running when it is terminated."""
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.origin is not None:
+        binary = Path(spec.origin).with_name("rerun")
+        if binary.exists():
+            return str(binary)
+    return shutil.which("rerun") or "rerun"
 
 
 def start_server(bind: str, port: int) -> subprocess.Popen:
