@@ -139,6 +139,27 @@ def test_oracle_is_fast_with_clutter():
     assert math.isfinite(length) and length > 2.0
 
 
+def test_side_oracle_closes_one_side_of_an_off_centre_wall():
+    # the wall reaches 2 m left of the line and 1 m right: going right is shorter
+    wall = box(3.0, 4.0, 0.1, 3.0, z=(0.0, 0.5))
+    sc = scene([person("c", 8.5, 3.5, "subject")], [wall])
+    assert oracle.first_blocking(sc) == wall
+    plain = oracle.oracle_length(sc)
+    right = oracle.side_oracle_length(sc, "right")
+    left = oracle.side_oracle_length(sc, "left")
+    assert right == pytest.approx(plain, abs=1e-9)
+    # by hand, round the robot-side corners: the left end is 1 m farther from the line
+    lo = math.dist((1.5, 3.5), (2.95, 5.5)) + math.dist((2.95, 5.5), (8.5, 3.5)) - 3.0
+    assert lo < left < lo + 0.25 * math.pi / 2 + 0.15
+    assert left > right + 1.0
+
+
+def test_side_oracle_without_blocking_obstacle_is_the_oracle():
+    sc = scene([person("c", 6.8, 3.5, "subject")], [box(3.0, 6.0, 0.5, 0.5)])
+    assert oracle.first_blocking(sc) is None
+    assert oracle.side_oracle_length(sc, "left") == pytest.approx(2.3, abs=0.01)
+
+
 # ---------------------------------------------------------------- the shipped scenarios
 
 SCENARIO_DIR = Path(oracle.__file__).parent / "scenarios"
@@ -182,3 +203,14 @@ def test_paper_obstacles_block_the_straight_line(name):
     sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
     straight = math.dist(sc.robot_pose[:2], oracle.final_position(sc.subject)) - 3.0
     assert oracle.oracle_length(sc) > straight + 0.2
+
+
+@pytest.mark.parametrize("name", [n for n, side in PAPER_SIDES.items() if side])
+def test_the_paper_side_is_the_shorter_route_in_each_layout(name):
+    sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
+    chosen = oracle.side_oracle_length(sc, sc.expect_first_verdict)
+    other = oracle.side_oracle_length(sc, "left" if sc.expect_first_verdict == "right" else "right")
+    if name == "uniform-clear":  # the paper: both ways about equal (3.029 vs 3.005 m)
+        assert chosen == pytest.approx(other, rel=0.02)
+    else:
+        assert chosen < 0.9 * other

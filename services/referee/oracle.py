@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -466,3 +466,63 @@ def oracle_length(
 ) -> float:
     """Length (m) of the shortest collision-free route to a standpoint that sees the subject."""
     return oracle_path(scenario, robot_radius, zone, eye_z)[0]
+
+
+# ---------------------------------------------------------------- one side only
+
+BARRIER_M = 50.0  # length of the virtual wall that closes one side (beyond any room)
+
+
+def segment_obstacle_gap(a, b, ob) -> float:
+    """Distance from the segment a-b to one obstacle's footprint (0 when they meet)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if ob.kind == "cylinder":
+        return max(0.0, float(point_segment_distance(np.asarray(ob.center), a, b)) - ob.radius)
+    corners = box_corners(ob.center, ob.size, ob.yaw)
+    if point_in_polygon(np.stack([a, b]), corners).any():
+        return 0.0
+    sides = polygon_edges(corners)
+    return float(segment_segment_distance(a, b, sides[:, 0], sides[:, 1]).min())
+
+
+def first_blocking(scenario, robot_radius: float = ROBOT_RADIUS_M):
+    """The body-blocking obstacle the robot meets first on its straight line to the subject."""
+    start = np.asarray(scenario.robot_pose[:2], dtype=float)
+    goal = np.asarray(final_position(scenario.subject))
+    hits = [
+        (float(np.dot(np.asarray(ob.center) - start, goal - start)), k)
+        for k, ob in enumerate(scenario.obstacles)
+        if blocks_body(ob.z) and segment_obstacle_gap(start, goal, ob) < robot_radius
+    ]
+    return scenario.obstacles[min(hits)[1]] if hits else None
+
+
+def side_barrier(scenario, ob, side: str):
+    """A thin wall from the obstacle's centre out through the walls on the side NOT taken."""
+    start = np.asarray(scenario.robot_pose[:2], dtype=float)
+    goal = np.asarray(final_position(scenario.subject))
+    d = (goal - start) / np.linalg.norm(goal - start)
+    left = np.array([-d[1], d[0]])
+    closed = -left if side == "left" else left
+    centre = np.asarray(ob.center) + closed * BARRIER_M / 2
+    yaw = math.atan2(d[1], d[0])
+    return type(ob)("box", tuple(centre), (0.02, BARRIER_M), yaw, None, (0.0, 0.01))
+
+
+def side_oracle_length(
+    scenario,
+    side: str,
+    robot_radius: float = ROBOT_RADIUS_M,
+    zone: tuple[float, float] = FOLLOW_ZONE_M,
+    eye_z: float = EYE_Z_M,
+) -> float:
+    """The oracle with the route forced to pass the first blocking obstacle on ``side``.
+
+    Without any obstacle on the straight line both sides give the plain oracle.
+    """
+    ob = first_blocking(scenario, robot_radius)
+    if ob is None:
+        return oracle_length(scenario, robot_radius, zone, eye_z)
+    barrier = side_barrier(scenario, ob, side)
+    closed = replace(scenario, obstacles=(*scenario.obstacles, barrier))
+    return oracle_length(closed, robot_radius, zone, eye_z)
