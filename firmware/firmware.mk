@@ -11,6 +11,7 @@ MPY_CROSS ?= $(ROOT)/.venv/bin/mpy-cross
 PORT ?= /dev/carmi-board
 ARDUINO_SRC := $(wildcard $(FW)/arduino/*.ino $(FW)/arduino/*.cpp $(FW)/arduino/*.h)
 MPY_SRC := $(wildcard $(FW)/micropython/*.py)
+MPY_TEST_SRC := $(wildcard $(FW)/micropython/test/*.py)
 HOST_CXX := g++ -std=c++11 -Wall -Wextra -Werror -O1 -g -fsanitize=address,undefined
 SIMAVR_LIBS := $(shell pkg-config --cflags --libs simavr simavrparts 2>/dev/null) -lelf
 
@@ -30,6 +31,7 @@ gen-check:
 build: $(BUILD)/arduino/mega/carmi_board.hex $(BUILD)/arduino/simavr/carmi_board.elf
 
 $(BUILD)/arduino/mega/carmi_board.hex: $(ARDUINO_SRC)
+	mkdir -p $(BUILD)
 	$(MAKE) -s -C $(FW)/arduino OBJDIR=$(BUILD)/arduino/mega SIMAVR=0 >$(BUILD)/arduino-mega.log 2>&1 \
 		|| (cat $(BUILD)/arduino-mega.log; exit 1)
 
@@ -61,10 +63,11 @@ $(BUILD)/carmi_harness: $(FW)/harness/carmi_harness.c
 	mkdir -p $(BUILD)
 	gcc -O2 -Wall -Wextra -Werror -o $@ $< $(SIMAVR_LIBS) -lpthread -lutil
 
-mpy-check: $(MPY_SRC)
-	mkdir -p $(BUILD)/mpy
+mpy-check: $(MPY_SRC) $(MPY_TEST_SRC)
+	mkdir -p $(BUILD)/mpy/test
 	for f in $(MPY_SRC); do $(MPY_CROSS) -o $(BUILD)/mpy/$$(basename $$f .py).mpy $$f || exit 1; done
-	@echo "mpy-cross: $(words $(MPY_SRC)) files compiled"
+	for f in $(MPY_TEST_SRC); do $(MPY_CROSS) -o $(BUILD)/mpy/test/$$(basename $$f .py).mpy $$f || exit 1; done
+	@echo "mpy-cross: $(words $(MPY_SRC) $(MPY_TEST_SRC)) files compiled"
 
 $(FW)/micropython/test/node_modules: $(FW)/micropython/test/package.json
 	cd $(FW)/micropython/test && npm install --no-audit --no-fund
