@@ -67,6 +67,7 @@ def test_write_report_files(tmp_path):
     assert "## demo" in text and "![demo](demo.png)" in text
     assert "| uniform-scatter-left |" not in text  # only this run's scenarios
     assert "expectation met" in text
+    assert "Oracle by side: left" in text
     names = sorted(p.name for p in path.parent.iterdir())
     assert names == ["demo-trial0-alternate.csv", "demo-trial0.csv", "demo.png", "report.md"]
 
@@ -132,3 +133,11 @@ def test_runs_may_be_objects_with_attributes(tmp_path):
     obj = SimpleNamespace(**runs[0])
     report.write_report(doc, [obj], tmp_path)
     assert (tmp_path / "demo.png").exists() and (tmp_path / "demo-trial0-alternate.csv").exists()
+
+
+def test_side_note_names_the_shorter_side():
+    assert report.side_note((4.259, 2.305)) == (
+        "Oracle by side: left 4.259 m, right 2.305 m (right shorter)."
+    )
+    assert report.side_note((2.305, 2.31)).endswith("(about equal).")
+    assert report.side_note(None) == ""

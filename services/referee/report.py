@@ -24,7 +24,13 @@ import cv2
 import numpy as np
 
 from services.referee import judge
-from services.referee.oracle import EYE_Z_M, box_corners, final_position, oracle_path
+from services.referee.oracle import (
+    EYE_Z_M,
+    box_corners,
+    final_position,
+    oracle_path,
+    side_oracle_length,
+)
 
 # The paper's Tables 1 and 2 (MODEL.md section 4): side, distance, alternate, time, improvement
 PAPER = {
@@ -362,8 +368,23 @@ COMPARISON_HEADER = [
 ]  # fmt: skip
 
 
-def markdown(doc: dict, images: dict[str, str], logs: dict[str, list[str]]) -> str:
-    """The report page."""
+def side_note(lengths: tuple[float, float] | None) -> str:
+    """One line on the two sides' shortest routes past the first blocking obstacle."""
+    if lengths is None:
+        return ""
+    left, right = lengths
+    if abs(left - right) <= 0.02 * min(left, right):
+        better = "about equal"
+    else:
+        better = "left shorter" if left < right else "right shorter"
+    return f"Oracle by side: left {fmt(left)} m, right {fmt(right)} m ({better})."
+
+
+def markdown(
+    doc: dict, images: dict[str, str], logs: dict[str, list[str]], sides: dict | None = None
+) -> str:
+    """The report page; ``sides`` maps a scenario to its (left, right) one-side oracles."""
+    sides = sides or {}
     s = doc["summary"]
     lines = ["# carmi referee report", "", "## Summary", ""]
     lines += md_table(list(s), [list(s.values())])
@@ -374,6 +395,8 @@ def markdown(doc: dict, images: dict[str, str], logs: dict[str, list[str]]) -> s
     for sc in doc["scenarios"]:
         met = "met" if sc["expect_met"] else "NOT met"
         lines += [f"## {sc['name']}", "", f"File `{sc['file']}`; expectation {met}.", ""]
+        if sides.get(sc["name"]):
+            lines += [side_note(sides[sc["name"]]), ""]
         lines += md_table(TRIAL_HEADER, trial_rows(sc))
         if sc["name"] in images:
             lines += ["", f"![{sc['name']}]({images[sc['name']]})"]
@@ -403,7 +426,7 @@ def write_report(doc: dict, runs, out_dir) -> Path:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     by_name = runs_by_name(doc, runs)
-    images, logs = {}, {}
+    images, logs, sides = {}, {}, {}
     for sc in doc["scenarios"]:
         run = by_name.get(sc["name"])
         if run is None:
@@ -417,8 +440,9 @@ def write_report(doc: dict, runs, out_dir) -> Path:
             png = f"{sc['name']}.png"
             cv2.imwrite(str(out / png), scenario_figure(scenario, records, alternates, route))
             images[sc["name"]] = png
+            sides[sc["name"]] = tuple(side_oracle_length(scenario, k) for k in ("left", "right"))
     path = out / "report.md"
-    path.write_text(markdown(doc, images, logs))
+    path.write_text(markdown(doc, images, logs, sides))
     return path
 
 
