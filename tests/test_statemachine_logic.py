@@ -27,10 +27,12 @@ def inputs(
     pose=(0.0, 0.0, 0.0),
     locked=True,
     verdict="left",
+    marker=False,
 ):
     return {
         "locker/subject": {
             "locked": locked,
+            "marker_visible": marker or locked,
             "bearing": bearing if locked else None,
             "range_m": range_m if locked else None,
         },
@@ -176,6 +178,22 @@ HEAD_CASES = [
     ("locked-tracks", "locked", {}, {"bearing": 0.2}, "locked"),
     ("locked-lost", "locked", {"last_seen_t": T - 6.5}, {"locked": False}, "scan"),
     ("locked-holds", "locked", {"last_seen_t": T - 5.5}, {"locked": False}, "locked"),
+    ("scan-glimpses", "scan", {}, {"locked": False, "marker": True}, "scan"),
+    ("glimpse-lost", "locked", {"last_seen_t": T - 6.5}, {"locked": False, "marker": True}, "scan"),
+    (
+        "glimpse-holds",
+        "locked",
+        {"last_seen_t": T - 5.5},
+        {"locked": False, "marker": True},
+        "locked",
+    ),
+    (
+        "escape-holds-longer",
+        "locked",
+        {"last_seen_t": T - 30.0, "extended": True},
+        {"locked": False},
+        "locked",
+    ),
 ]
 
 
@@ -201,6 +219,21 @@ def test_head_tracks_proportionally_with_the_rate_limit():
     # the head limit is 170 deg whatever the subject's bearing
     out = logic.step(inputs(bearing=0.5, head=2.8, range_m=2.5), T + 0.2)
     assert out["cmd/turntable"]["angle"] == pytest.approx(math.radians(170), abs=1e-4)
+
+
+def test_glimpsed_marker_creeps_ahead_with_the_view_held():
+    # marker seen, no body: the body turns toward the head (0.2 rad -> 1.5 * 0.2 = 0.3 rad/s),
+    # the head comes back at that same rate; creep 0.15 m/s * cos(0.2)
+    logic = Logic()
+    out = logic.step(inputs(locked=False, marker=True, head=0.2), 0.0)
+    assert out["cmd/drive"]["w"] == pytest.approx(0.3)
+    assert out["cmd/drive"]["v"] == pytest.approx(0.15 * math.cos(0.2))
+    assert out["cmd/turntable"] == {"angle": 0.0, "rate": pytest.approx(0.3)}
+    assert out["statemachine/state"]["base"] == "halted"
+    # an obstruction ahead: no creep, the sweep goes on
+    out = logic.step(inputs(locked=False, marker=True, head=0.2, ranges=front(0.5)), 0.1)
+    assert out["cmd/drive"]["v"] == 0.0
+    assert out["cmd/turntable"]["angle"] == pytest.approx(math.radians(170), abs=1e-6)
 
 
 def test_scan_sweeps_the_head_then_turns_the_body_at_the_limit():

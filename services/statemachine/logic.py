@@ -45,6 +45,13 @@ def subject_seen(subject: dict | None) -> bool:
     return bool(subject and subject.get("locked") and subject.get("bearing") is not None)
 
 
+def head_event(subject: dict | None) -> str:
+    """`seen` (locked), `glimpsed` (her marker in view, no body locked) or `unseen`."""
+    if subject_seen(subject):
+        return "seen"
+    return "glimpsed" if subject and subject.get("marker_visible") else "unseen"
+
+
 class Logic:
     name = "statemachine"
 
@@ -67,7 +74,7 @@ class Logic:
     def step(self, inputs: dict, t: float) -> dict:
         ctx = self.context(inputs, t)
         transitions = []
-        head = self.head.fire("seen" if ctx.seen else "unseen", ctx)
+        head = self.head.fire(head_event(ctx.subject), ctx)
         if head.changed:
             transitions.append(self.record("head", head, ctx))
         ctx.note = ""

@@ -74,6 +74,7 @@ class Ctx:
     w: float = 0.0
     head_target: float = 0.0
     head_rate: float = 0.0
+    scan_v: float = 0.0
     scan_w: float = 0.0
     decision: dict | None = None
     note: str = ""
@@ -83,9 +84,12 @@ class Ctx:
 
 
 def lost_too_long(ctx: Ctx) -> bool:
-    """The subject has been unseen for longer than `lost_s`."""
-    last = ctx.mem.last_seen_t
-    return last is None or ctx.t - last > ctx.p["lost_s"]
+    """The subject has been unseen for longer than `lost_s` (`escape_lost_s` while escaping:
+    the way out of a trap may lead away from her, beyond the head's reach or the camera's)."""
+    m = ctx.mem
+    escaping = m.extended or m.returning
+    limit = ctx.p["escape_lost_s"] if escaping else ctx.p["lost_s"]
+    return m.last_seen_t is None or ctx.t - m.last_seen_t > limit
 
 
 def track(ctx: Ctx) -> None:
@@ -109,6 +113,21 @@ def sweep(ctx: Ctx) -> None:
     )
 
 
+def creep(ctx: Ctx) -> None:
+    """Marker in view but no body locked yet (beyond the depth camera's body range): stop the
+    sweep, turn the body under the head (the head counter-turns, so the view holds still)
+    and creep ahead until the depth camera finds her body, or the front is too near."""
+    p = ctx.p
+    w = control.turn_rate(ctx.head, p)
+    ctx.head_target, ctx.head_rate = 0.0, max(abs(w), p["head_rate_min"])
+    if front_range(ctx) < p["obstacle_m"] or diagonal_range(ctx) < p["obstacle_diag_m"]:
+        sweep(ctx)  # no way ahead: scan on rather than stand before the obstruction for ever
+        return
+    cap = control.obstacle_speed_cap(front_range(ctx), p)
+    ctx.scan_v = min(p["creep_v"] * control.alignment_factor(ctx.head, p), cap)
+    ctx.scan_w = w
+
+
 def start_scan(ctx: Ctx) -> None:
     """Sweep first toward the side the subject was last seen on."""
     if ctx.mem.theta is not None:
@@ -123,8 +142,11 @@ def subject_seen(ctx: Ctx) -> bool:
 
 HEAD_TABLE = (
     Transition("scan", "seen", "locked", None, track),
+    Transition("scan", "glimpsed", "scan", None, creep),
     Transition("scan", "unseen", "scan", None, sweep),
     Transition("locked", "seen", "locked", None, track),
+    Transition("locked", "glimpsed", "scan", lost_too_long, start_scan),
+    Transition("locked", "glimpsed", "locked", None, hold_estimate),
     Transition("locked", "unseen", "scan", lost_too_long, start_scan),
     Transition("locked", "unseen", "locked", None, hold_estimate),
 )
@@ -135,6 +157,11 @@ HEAD_TABLE = (
 
 def front_range(ctx: Ctx) -> float:
     return sensing.echo(ctx.ranges, sensing.FRONT)
+
+
+def diagonal_range(ctx: Ctx) -> float:
+    """Nearer of the two front-diagonal (+-45 deg) echoes."""
+    return min(sensing.echo(ctx.ranges, 1), sensing.echo(ctx.ranges, -1))
 
 
 def in_zone(ctx: Ctx) -> bool:
@@ -239,10 +266,11 @@ def back_at_waypoint(ctx: Ctx) -> bool:
 
 
 def halt(ctx: Ctx) -> None:
-    """Loop 1 scans: no translation; the body turns only to carry the sweeping head on."""
+    """Loop 1 scans: the base follows no one; it only carries the scan on (the body turn
+    at the head's limit, or the creep toward a marker seen without a body)."""
     m = ctx.mem
     m.side, m.phase, m.extended, m.returning = None, "", False, False
-    ctx.v, ctx.w = 0.0, ctx.scan_w
+    ctx.v, ctx.w = ctx.scan_v, ctx.scan_w
 
 
 def hold_still(ctx: Ctx) -> None:
@@ -374,11 +402,6 @@ def drive_to_waypoint(ctx: Ctx) -> None:
 
 
 # ---------------------------------------------------------------- the maneuver (WSA, wall)
-
-
-def diagonal_range(ctx: Ctx) -> float:
-    """Nearer of the two front-diagonal (+-45 deg) echoes."""
-    return min(sensing.echo(ctx.ranges, 1), sensing.echo(ctx.ranges, -1))
 
 
 def front_clear_for_step(ctx: Ctx) -> bool:
