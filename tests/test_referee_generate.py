@@ -64,3 +64,20 @@ def test_obstacle_that_would_cover_the_robot_is_refused():
     assert not generate.obstacle_fits(room, on_robot)
     assert generate.obstacle_fits(room, between)
     assert not generate.obstacle_fits(room, through_wall)
+
+
+def test_walks_keep_off_the_walls_even_round_an_l_corner():
+    l_room = np.array([[0, 0], [6, 0], [6, 3], [3, 3], [3, 6], [0, 6]], dtype=float)
+    walls = oracle.polygon_edges(l_room)
+    rng = np.random.default_rng(3)
+    kept = 0
+    for _ in range(300):
+        s = (float(rng.uniform(0.5, 5.5)), float(rng.uniform(0.5, 2.5)))
+        walk = generate.draw_walk(rng, l_room, s, robot=(0.3, 5.7))
+        if walk is None:
+            continue
+        kept += 1
+        a, b = np.asarray(walk[0]), np.asarray(walk[1])
+        assert 1.0 <= math.dist(a, b) <= 3.0
+        assert oracle.segment_segment_distance(a, b, walls[:, 0], walls[:, 1]).min() >= 0.5
+    assert kept > 20

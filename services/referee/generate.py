@@ -34,6 +34,7 @@ PERSON_RADIUS_M = 0.15
 TRIES = 200  # draws per room before giving up
 TIME_LIMIT_S = 240
 TRIALS = 3
+STRAYS_SHARE = 0.3  # rooms with 1-3 stray bright spots for the IR camera ([ir] strays)
 
 
 @dataclass
@@ -44,6 +45,7 @@ class Room:
     robot: tuple[float, float, float] = (0.0, 0.0, 0.0)
     persons: list[dict] = field(default_factory=list)
     obstacles: list[dict] = field(default_factory=list)
+    strays: int = 0
 
 
 # ---------------------------------------------------------------- drawing
@@ -92,8 +94,14 @@ def discs(room: Room) -> list[tuple[float, float, float]]:
 
 
 def clear_of_discs(room: Room, xy, radius: float) -> bool:
-    """True when a disc at xy keeps SPAWN_MARGIN_M from every spawned disc."""
-    return all(math.dist(xy, (x, y)) >= radius + r + SPAWN_MARGIN_M for x, y, r in discs(room))
+    """True when a disc at xy keeps SPAWN_MARGIN_M from every spawned disc and her walk."""
+    if any(math.dist(xy, (x, y)) < radius + r + SPAWN_MARGIN_M for x, y, r in discs(room)):
+        return False
+    walk = room.persons[0].get("path") if room.persons else None
+    if walk:
+        gap = float(oracle.point_segment_distance(np.asarray(xy), *np.asarray(walk)))
+        return gap >= radius + PERSON_RADIUS_M + SPAWN_MARGIN_M
+    return True
 
 
 def facing(frm, to) -> float:
@@ -101,28 +109,46 @@ def facing(frm, to) -> float:
     return math.atan2(to[1] - frm[1], to[0] - frm[0])
 
 
-def draw_people(rng, room: Room) -> bool:
-    """Subject, robot 3.5-6 m from her, decoys mostly beside her; False when no room fits."""
-    poly = room.polygon
+def draw_subject_and_robot(rng, room: Room) -> bool:
+    """The subject (sometimes with a short walk), the robot 3.5-6 m away facing about her."""
+    poly = np.asarray(room.polygon)
     s = draw_point(rng, poly, WALL_MARGIN_M)
     if s is None:
         return False
-    gap = rng.uniform(*ROBOT_GAP_M)
-    ang = rng.uniform(-math.pi, math.pi)
+    gap, ang = rng.uniform(*ROBOT_GAP_M), rng.uniform(-math.pi, math.pi)
     r = (s[0] + gap * math.cos(ang), s[1] + gap * math.sin(ang))
-    if wall_gap(np.asarray(poly), r) < WALL_MARGIN_M:
+    if wall_gap(poly, r) < WALL_MARGIN_M:
         return False
     room.robot = (r[0], r[1], facing(r, s) + rng.uniform(-0.6, 0.6))
     subject = {"id": "child", "role": "subject", "pose": (*s, facing(s, r))}
     if rng.random() < WALKING_SHARE:
-        end = draw_point(rng, poly, WALL_MARGIN_M)
-        if (
-            end is not None
-            and 1.0 <= math.dist(end, s) <= 3.0
-            and clear_of_discs(room, end, PERSON_RADIUS_M)
-        ):
-            subject["path"] = [s, end]
+        walk = draw_walk(rng, poly, s, r)
+        if walk is not None:
+            subject["path"] = walk
     room.persons.append(subject)
+    return True
+
+
+def draw_walk(rng, poly: np.ndarray, s, robot) -> list | None:
+    """A straight walk of 1-3 m from s that keeps off the walls and clear of the robot."""
+    ang, length = rng.uniform(-math.pi, math.pi), rng.uniform(1.0, 3.0)
+    end = (s[0] + length * math.cos(ang), s[1] + length * math.sin(ang))
+    if wall_gap(poly, end) < WALL_MARGIN_M:
+        return None
+    walls = oracle.polygon_edges(poly)
+    a, b = np.asarray(s, dtype=float), np.asarray(end)
+    if oracle.segment_segment_distance(a, b, walls[:, 0], walls[:, 1]).min() < WALL_MARGIN_M:
+        return None  # an L room's inner corner can cut the way between two inside points
+    gap = float(oracle.point_segment_distance(np.asarray(robot), np.asarray(s), np.asarray(end)))
+    if gap < ROBOT_RADIUS_M + PERSON_RADIUS_M + SPAWN_MARGIN_M:
+        return None
+    return [s, end]
+
+
+def draw_decoys(rng, room: Room) -> None:
+    """0-3 decoys, most within 0.5-1.5 m of the subject, the rest anywhere."""
+    poly = np.asarray(room.polygon)
+    s, r = room.persons[0]["pose"][:2], room.robot[:2]
     for k in range(int(rng.integers(MAX_DECOYS + 1))):
         near = rng.random() < 0.6
         for _ in range(20):
@@ -131,12 +157,11 @@ def draw_people(rng, room: Room) -> bool:
                 xy = (s[0] + d * math.cos(a), s[1] + d * math.sin(a))
             else:
                 xy = draw_point(rng, poly, WALL_MARGIN_M)
-            ok = xy is not None and wall_gap(np.asarray(poly), xy) >= WALL_MARGIN_M
+            ok = xy is not None and wall_gap(poly, xy) >= WALL_MARGIN_M
             if ok and clear_of_discs(room, xy, PERSON_RADIUS_M):
-                room.persons.append({"id": f"decoy-{k + 1}", "role": "decoy",
-                                     "pose": (*xy, facing(xy, r))})  # fmt: skip
+                pose = (float(xy[0]), float(xy[1]), facing(xy, r))
+                room.persons.append({"id": f"decoy-{k + 1}", "role": "decoy", "pose": pose})
                 break
-    return True
 
 
 def draw_obstacle(rng, centre) -> dict:
@@ -262,6 +287,8 @@ def scenario_toml(name: str, seed: int, room: Room) -> str:
         else:
             lines.append(f"radius = {num(ob['radius'])}")
         lines.append(f"z = {vec(ob['z'])}")
+    if room.strays:
+        lines += ["", "[ir]", f"strays = {room.strays}"]
     lines += ["", "[expect]", 'outcome = "success"', ""]
     return "\n".join(lines)
 
@@ -272,9 +299,11 @@ def draw_room(seed: int, k: int) -> str:
     name = f"room-{seed}-{k}"
     for _ in range(TRIES):
         room = Room(polygon=draw_polygon(rng))
-        if not draw_people(rng, room):
+        if not draw_subject_and_robot(rng, room):
             continue
+        draw_decoys(rng, room)
         draw_obstacles(rng, room)
+        room.strays = int(rng.integers(1, 4)) if rng.random() < STRAYS_SHARE else 0
         text = scenario_toml(name, seed * 1000 + k, room)
         try:
             sc = parse_scenario(text, file=f"{name}.toml")
