@@ -1,6 +1,7 @@
 """bench stages: the printed structure (timings are read by people, never asserted)."""
 
 import json
+import math
 
 import numpy as np
 
@@ -29,12 +30,14 @@ def test_main_prints_json(capsys):
     assert set(json.loads(capsys.readouterr().out)["stages"]) == STAGES
 
 
-def test_synthetic_depth_wall_and_box():
+def test_synthetic_depth_floor_and_box():
     rng = np.random.default_rng(0)
-    image = synthetic_depth(rng, [(-0.5, 0.5, 1.5, 1.2)], noise=0.0, invalid=0.0)
+    image = synthetic_depth(rng, [(-0.5, 0.5, 1.5, 2.0, 1.2)], noise=0.0, invalid=0.0)
     assert image.shape == (424, 512) and image.dtype == np.uint16
     assert image[212, 256] == 1500  # the box face straight ahead
-    assert image[150, 10] == 4000  # the wall at the view's left edge, above the floor
+    f_v = 212 / math.tan(math.radians(30.0))
+    assert image[423, 10] == round(1000 * 0.9 / ((423.5 - 212) / f_v))  # the floor: 1562 mm
+    assert image[100, 10] == 0  # above the horizon nothing is in range
 
 
 def test_synthetic_ir_vest_is_found_and_the_stray_refused():

@@ -1,5 +1,8 @@
 """decider: target (eq 18-19), force sum (eq 20), side sums (eq 21), verdict (eq 22)."""
 
+import dataclasses
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -31,10 +34,11 @@ def arrays(depth, perimeter, cell):
     }
 
 
+WEIGHTS = {"cells": 4, "w_d": 10.0, "w_r": 1.0, "w_p": 5.0, "c_t": 1.0, "c_p": 1.0}
+
+
 def decide(depth, perimeter, cell, **params):
-    return Logic({"cells": 4, **params}).step(arrays(depth, perimeter, cell), 0.0)[
-        "decider/verdict"
-    ]
+    return Logic({**WEIGHTS, **params}).step(arrays(depth, perimeter, cell), 0.0)["decider/verdict"]
 
 
 def test_target_distance_eq18():
@@ -80,13 +84,13 @@ def test_a_tie_goes_to_the_side_holding_the_target_then_left():
     assert side_of_cell(255, 512) == "left" and side_of_cell(256, 512) == "right"
     # a symmetric field with the target on cell 2 of 4 (the right half): tie broken right
     out = decide([-1, 0, 0, -1], [0, 0, 0, 0], 2, w_p=0.0)
-    assert out["left"] == out["right"] == -15.0 and out["verdict"] == "right"
+    assert out["left"] == out["right"] == -10.0 and out["verdict"] == "right"
 
 
 def test_paper_mode_body_fields():
     out = decide([-0.5, -0.5, -0.1, -0.1], [0, -1, 0, 0], 1)
-    # T = 15 D' + 1 R' + 5 P'; P' = [1/4, 1, 1/4, 1/9]
-    expected = [-7.5 + 1.25, -7.5 - 1 + 5, -1.5 + 1.25, -1.5 + 5 / 9]
+    # T = 10 D' + 1 R' + 5 P'; P' = [1/4, 1, 1/4, 1/9]
+    expected = [-5.0 + 1.25, -5.0 - 1 + 5, -1.0 + 1.25, -1.0 + 5 / 9]
     assert out["total"].tolist() == pytest.approx(expected)
     assert out["left"] == pytest.approx(expected[0] + expected[1])
     assert out["verdict"] == "right" and out["target_cell"] == 1 and out["mode"] == "paper"
@@ -97,7 +101,7 @@ def test_no_subject_no_verdict_and_zero_target():
     out = decide([-1, 0, 0, 0], [0, 0, 0, 0], None)
     assert out["verdict"] is None and out["target_cell"] is None
     assert out["target"].tolist() == [0.0] * 4
-    assert (out["left"], out["right"]) == (-15.0, 0.0)
+    assert (out["left"], out["right"]) == (-10.0, 0.0)
 
 
 def test_missing_inputs_count_as_zero_and_a_wrong_size_is_refused():
@@ -114,7 +118,7 @@ def test_modes_force_or_restrict_the_verdict():
     assert decide(depth, [0] * 4, 3, mode="always-right")["verdict"] == "right"
     target_only = decide(depth, [0] * 4, 0, mode="target-only")
     assert target_only["verdict"] == "left" and target_only["mode"] == "target-only"
-    logic = Logic({"cells": 4})
+    logic = Logic(WEIGHTS)
     logic.reset(overrides={"mode": "always-left"})
     assert logic.step(arrays(depth, [0] * 4, 3), 0.0)["decider/verdict"]["verdict"] == "left"
     assert decide(depth, [0] * 4, None, mode="always-left")["verdict"] is None
@@ -126,11 +130,11 @@ def reference_sums(clutter, seed=3):
     depth = Kinect().step(
         {"kinect/depth": {"image": room_scene(np.random.default_rng(seed), clutter)}}, 0
     )
-    ring = [1200, 2500, 3000, 0, 0, 0, 3000, 2500]  # the block 1.2 m ahead
+    ring = [600, 0, 3250, 2200, 1700, 2200, 3250, 0]  # the block 0.6 m ahead of the ring
     if clutter == "left":
-        ring[1:3] = [1100, 1500]
+        ring[1] = 1350  # the nearest scatter box, seen by the front-left sensor
     if clutter == "right":
-        ring[6:8] = [1500, 1100]
+        ring[7] = 1350
     raw = {"ultrasonic/raw": {"ranges_mm": ring}, "state/turntable": {"angle": 0.0}}
     inputs = {
         "kinect/depth_array": depth["kinect/depth_array"],
@@ -144,6 +148,44 @@ def reference_sums(clutter, seed=3):
 def test_reference_room_sums(clutter):
     out = reference_sums(clutter)
     for side in ("left", "right"):
-        assert -160.0 <= out[side] <= -100.0  # the paper's size
+        assert -165.0 <= out[side] <= -100.0  # the paper's size
     away = {"left": "right", "right": "left"}[clutter]
     assert out[clutter] < out[away] and out["verdict"] == away
+
+
+@pytest.mark.parametrize(
+    ("name", "expected"), [("uniform-scatter-left", "right"), ("uniform-scatter-right", "left")]
+)
+def test_referee_scenes(name, expected):
+    """The whole model on the referee's frames at the moment pathfinding starts."""
+    sensors = pytest.importorskip("services.referee.sensors")
+    from services.airmt.logic import Logic as Airmt
+    from services.locker.logic import Logic as Locker
+    from services.referee.profile import load_profile
+    from services.referee.scenario import parse_scenario
+    from services.referee.world import World
+
+    path = Path(__file__).parents[1] / f"services/referee/scenarios/{name}.toml"
+    scenario = dataclasses.replace(
+        parse_scenario(path.read_text(), str(path)), robot_pose=(1.95, 3.5, 0.0)
+    )
+    profile = load_profile()
+    world, rng = World(scenario, profile, seed=0), np.random.default_rng(0)
+    depth = {"image": sensors.render_depth(world, rng)}
+    raw = {"ranges_mm": sensors.render_ultrasonic(world, rng)}
+    marker = Airmt().step({"airmt/frame": {"image": sensors.render_ir(world, rng)}}, 0)
+    bodies = {"bodies": sensors.BodyTracker(profile).frame(world)}
+    inputs = {
+        "kinect/depth_array": Kinect().step({"kinect/depth": depth}, 0)["kinect/depth_array"],
+        "ultrasonic/ranges": Ultrasonic().step(
+            {"ultrasonic/raw": raw, "state/turntable": {"angle": 0.0}}, 0
+        )["ultrasonic/ranges"],
+        "locker/subject": Locker().step(
+            {"airmt/marker": marker["airmt/marker"], "kinect/bodies": bodies}, 0
+        )["locker/subject"],
+    }
+    assert inputs["locker/subject"]["how"] == "marker"
+    out = Logic().step(inputs, 0)["decider/verdict"]
+    assert out["verdict"] == expected
+    for side in ("left", "right"):
+        assert -165.0 <= out[side] <= -95.0

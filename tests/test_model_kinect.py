@@ -11,8 +11,10 @@ from services.kinect.logic import (
     body_range,
     depth_column_means,
     depth_repulsion,
+    floor_trim_rows,
     normalise_bodies,
 )
+from services.common.params import load_params
 
 
 def test_column_means_leave_out_trims_and_invalid_pixels():
@@ -83,3 +85,10 @@ def test_trims_keep_a_hanging_shelf_out():
     assert means[250] == 3.0
     means = Logic({"top_trim": 0}).step({"kinect/depth": {"image": image}}, 0.0)
     assert means["kinect/depth_array"]["means_m"][250] < 3.0
+
+
+def test_floor_trim_rows_and_the_default_leaves_the_floor_out():
+    # f_v = 212 / tan 30 = 367.2; floor at 4.5 m: v = 212 + 367.2 * 0.9 / 4.5 = 285.4
+    rows = floor_trim_rows(424, math.radians(60.0), 0.9, 4.5)
+    assert rows == 424 - 285
+    assert load_params("kinect")["bottom_trim"] >= rows

@@ -39,32 +39,30 @@ def ray_slopes(width: int, height: int, hfov: float, vfov: float):
 def synthetic_depth(
     rng: np.random.Generator,
     boxes=(),
-    wall_m: float = 4.0,
-    wall_height_m: float = 2.5,
     camera_height_m: float = 0.9,
     noise: float = 0.0015,
     invalid: float = 0.01,
     limits=(0.5, 4.5),
 ) -> np.ndarray:
-    """Depth frame (uint16 mm, 424 x 512) of a wall facing the camera, the floor and boxes.
+    """Depth frame (uint16 mm, 424 x 512) of the floor and boxes; beyond 4.5 m nothing returns.
 
-    `boxes`: (x_left, x_right, z, top) m in the camera frame (x right, z forward): a front
-    face at forward distance z from the floor to `top`. Noise: sigma = noise * z^2 m.
+    `boxes`: (x_left, x_right, z_near, z_far, top) m in the camera frame (x right, z
+    forward): a box from the floor to `top`, its front face and its top surface seen.
+    Noise: sigma = noise * z^2 m; a share `invalid` of the pixels reads 0.
     """
     a, b = ray_slopes(*DEPTH_SIZE, *DEPTH_FOV)
     shape = (DEPTH_SIZE[1], DEPTH_SIZE[0])
-    y_wall = camera_height_m + b * wall_m
-    depth = np.where((y_wall >= 0) & (y_wall <= wall_height_m), wall_m, np.inf) * np.ones(shape)
     with np.errstate(divide="ignore"):
-        floor = np.where(b < 0, camera_height_m / -b, np.inf) * np.ones(shape)
-    depth = np.minimum(depth, floor)
-    for x0, x1, z, top in boxes:
-        y = camera_height_m + b * z
-        face = (a * z >= x0) & (a * z <= x1) & (y >= 0) & (y <= top)
-        depth = np.where(face & (z < depth), z, depth)
-    depth = (
-        depth + rng.normal(0.0, 1.0, shape) * noise * np.where(np.isfinite(depth), depth, 0) ** 2
-    )
+        depth = np.where(b < 0, camera_height_m / -b, np.inf) * np.ones(shape)  # the floor
+        for x0, x1, z0, z1, top in boxes:
+            y = camera_height_m + b * z0
+            face = (a * z0 >= x0) & (a * z0 <= x1) & (y >= 0) & (y <= top)
+            depth = np.where(face & (z0 < depth), z0, depth)
+            z_top = np.where(b < 0, (camera_height_m - top) / -b, np.inf)
+            lid = (z_top >= z0) & (z_top <= z1) & (a * z_top >= x0) & (a * z_top <= x1)
+            depth = np.where(lid & (z_top < depth), z_top, depth)
+    finite = np.where(np.isfinite(depth), depth, 0.0)
+    depth = finite + rng.normal(0.0, 1.0, shape) * noise * finite**2
     valid = (depth >= limits[0]) & (depth <= limits[1]) & (rng.random(shape) >= invalid)
     return np.where(valid, np.round(depth * 1000), 0).astype(np.uint16)
 
@@ -105,16 +103,30 @@ def draw_blob(image: np.ndarray, u: float, v: float, radius: float) -> None:
     image[y0:y1, x0:x1] = np.maximum(patch, level.astype(np.uint8))
 
 
+# A pathfinding moment like the referee's uniform-scatter-left scenario, in the camera frame
+# (x right, z forward, m): (x_left, x_right, z_near, z_far, top)
+BLOCK = (-0.5, 0.5, 0.85, 1.85, 0.6)  # the 0.6 m high block, 0.6 m ahead of the ring
+SCATTER = (
+    (-1.45, -0.95, 1.25, 1.85, 0.8),
+    (-2.2, -1.6, 2.25, 2.85, 1.0),
+    (-1.35, -0.85, 2.9, 3.4, 0.8),
+)
+# the three children: the subject ahead and a decoy on the left at the range limit, a decoy
+# on the right 0.4 m nearer
+PEOPLE = ((-0.15, 0.15, 4.4, 4.7, 1.1), (-0.85, -0.55, 4.4, 4.7, 1.1), (0.55, 0.85, 4.0, 4.3, 1.1))
+
+
+def mirrored(box):
+    """The same box on the other side of the camera's axis."""
+    x0, x1, z0, z1, top = box
+    return (-x1, -x0, z0, z1, top)
+
+
 def room_scene(rng: np.random.Generator, clutter: str | None = None) -> np.ndarray:
-    """A pathfinding moment: a 1 m high block 1.2 m ahead, the back wall at 4 m, and
-    optional scatter (three 0.8 m boxes at 1.6-2.2 m) on the `clutter` side."""
-    boxes = [(-0.5, 0.5, 1.2, 1.0)]
-    side = {"left": -1.0, "right": 1.0}.get(clutter)
-    if side is not None:
-        for offset, z in ((0.7, 1.6), (1.0, 2.0), (1.3, 2.2)):
-            x = side * offset
-            boxes.append((min(x, x + side * 0.35), max(x, x + side * 0.35), z, 0.8))
-    return synthetic_depth(rng, boxes)
+    """The reference pathfinding moment: block ahead, three children, optional scatter
+    (three boxes at 1.3-3.4 m) on the `clutter` side ("left", "right" or None)."""
+    scatter = {"left": SCATTER, "right": tuple(mirrored(b) for b in SCATTER)}.get(clutter, ())
+    return synthetic_depth(rng, (BLOCK, *scatter, *PEOPLE))
 
 
 def timing(samples_ns) -> dict:

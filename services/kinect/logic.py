@@ -9,10 +9,12 @@ its nonzero pixels), not `np.ma`, so a 512 x 424 frame takes well under a millis
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from services.airmt.logic import midpoint_origin, to_midpoint_frame
-from services.common.optics import pixel_to_bearing
+from services.common.optics import focal_px, pixel_to_bearing
 from services.common.params import load_params
 
 
@@ -28,6 +30,17 @@ def depth_column_means(depth_mm: np.ndarray, top: int, bottom: int, far_m: float
     seen = count > 0
     means[seen] = total[seen] / count[seen] / 1000.0
     return means
+
+
+def floor_trim_rows(height: int, vfov: float, camera_height_m: float, far_m: float) -> int:
+    """Bottom rows whose centre sees the floor nearer than far_m (a level camera, pinhole).
+
+    The floor at forward distance z shows at v = H/2 + f_v * h / z; the bottom trim should
+    be at least this, so the column means weigh obstacles, not the floor (paper: trims leave
+    out "objects too low").
+    """
+    first = height / 2.0 + focal_px(height, vfov) * camera_height_m / far_m - 0.5
+    return int(height - math.ceil(first))
 
 
 def cell_edges(columns: int, cells: int) -> np.ndarray:
