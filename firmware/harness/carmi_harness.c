@@ -3,6 +3,7 @@
  * carmi_harness [--lockstep] [--fast] FIRMWARE.elf
  *   Makes its own pty for UART0 and prints "PTY <path>" (so several can run at once).
  *   stdin commands:  R d0 .. d7   echo distances in mm (0 = no echo)
+ *                    E l r        l and r pulses on the wheel encoder pins (50 us high/low)
  *                    S <us>       run that long (lock-step mode), then print "OK ..."
  *                    X            reset the MCU          Q  quit
  *   stdout: "SERVO us=<pulse>", "MOTOR <left|right> duty=<0..255> dir=<0|1>" on change,
@@ -115,6 +116,27 @@ static void on_trigger(struct avr_irq_t *irq, uint32_t v, void *param) {
     avr_cycle_timer_register(avr, us_to_cycles(ECHO_LATENCY_US), echo_rise, param);
 }
 
+/* ---- wheel encoders: "E left right" queues that many pulses on D2 (PE4) / D3 (PE5) ---- */
+/* Open-collector encoders on pull-ups: idle high, a pulse is low then high again (the
+ * rising edge is the one counted). */
+#define ENC_HALF_US 50
+static unsigned enc_pending[2];
+static int enc_level[2] = {1, 1};
+static avr_cycle_count_t enc_tick(avr_t *a, avr_cycle_count_t when, void *param) {
+  int side = (int)(intptr_t)param;
+  enc_level[side] = !enc_level[side];
+  avr_raise_irq(avr_io_getirq(a, AVR_IOCTL_IOPORT_GETIRQ('E'), 4 + side), enc_level[side]);
+  if (enc_level[side] && --enc_pending[side] == 0) return 0;
+  return when + us_to_cycles(ENC_HALF_US);
+}
+static void queue_encoder(int side, unsigned n) {
+  if (!n) return;
+  int idle = enc_pending[side] == 0;
+  enc_pending[side] += n;
+  /* the two wheels out of phase: simultaneous INT4/INT5 edges lost one in simavr 1.6 */
+  if (idle) avr_cycle_timer_register(avr, us_to_cycles(ENC_HALF_US + 25 * side), enc_tick, (void *)(intptr_t)side);
+}
+
 /* ---- servo pulse and motor PWM/direction ---- */
 static void on_servo(struct avr_irq_t *irq, uint32_t v, void *p) {
   (void)p;
@@ -166,6 +188,8 @@ static void uart_flags(void) {
 static void setup_io(void) {
   uart_flags();
   avr_register_vector(avr, &pcint2);
+  for (int side = 0; side < 2; side++)
+    avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('E'), 4 + side), 1);
   for (int i = 0; i < 8; i++) hook('A', i, on_trigger, (void *)(intptr_t)i);
   hook('B', 5, on_servo, NULL);                /* D11 OC1A */
   hook('E', 3, on_pwm, &motors[0]);            /* D5 */
@@ -213,6 +237,9 @@ static int command(const char *line) {
   if (line[0] == 'R' && sscanf(line + 1, "%u %u %u %u %u %u %u %u", &d[0], &d[1], &d[2], &d[3],
                                &d[4], &d[5], &d[6], &d[7]) == 8) {
     memcpy(dist_mm, d, sizeof d);
+  } else if (line[0] == 'E' && sscanf(line + 1, "%u %u", &d[0], &d[1]) == 2) {
+    queue_encoder(0, d[0]);
+    queue_encoder(1, d[1]);
   } else if (line[0] == 'S' && sscanf(line + 1, "%lf", &us) == 1) {
     int state = run_for(us_to_cycles(us));
     if (state != cpu_Running) { printf("CRASHED state=%d\n", state); return 0; }
@@ -220,6 +247,8 @@ static int command(const char *line) {
   } else if (line[0] == 'X') {
     avr_reset(avr);
     uart_flags();
+    enc_pending[0] = enc_pending[1] = 0;
+    enc_level[0] = enc_level[1] = 1;
     printf("RESET t_us=%.0f\n", cycles_to_us(avr->cycle));
   } else if (line[0] == 'Q') {
     return 0;
