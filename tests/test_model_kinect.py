@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from services.common.params import load_params
 from services.kinect.logic import (
     Logic,
     average_cells,
@@ -14,7 +15,6 @@ from services.kinect.logic import (
     floor_trim_rows,
     normalise_bodies,
 )
-from services.common.params import load_params
 
 
 def test_column_means_leave_out_trims_and_invalid_pixels():
