@@ -141,3 +141,21 @@ def test_module_runs_as_a_script():
         [sys.executable, "-m", "services.deploy.router", "--help"], cwd=REPO, capture_output=True
     )
     assert done.returncode == 0 and b"--config" in done.stdout
+
+
+def test_clients_carry_on_after_the_router_restarts(tmp_path):
+    # systemd restarts a failed router; the services' sessions must not need a restart too.
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    dictionary = write_dictionary(tmp_path)
+    proc = start_router(ROUTER_CONFIG, endpoint, dictionary)
+    got = []
+    with client(endpoint, *MONITOR) as watcher, client(endpoint, *SERVICES) as services:
+        watcher.declare_subscriber("carmi/**", lambda s: got.append(s.payload.to_bytes()))
+        assert stop(proc) == 0
+        proc = start_router(ROUTER_CONFIG, endpoint, dictionary)
+        deadline = time.monotonic() + 15
+        while not got and time.monotonic() < deadline:
+            services.put("carmi/carmi/cmd/drive", b"again")
+            time.sleep(0.25)
+    assert stop(proc) == 0
+    assert got and got[0] == b"again"
