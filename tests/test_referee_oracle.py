@@ -1,5 +1,6 @@
 """The oracle in rooms whose shortest route is known by hand."""
 
+import heapq
 import math
 import time
 from pathlib import Path
@@ -214,3 +215,49 @@ def test_the_paper_side_is_the_shorter_route_in_each_layout(name):
         assert chosen == pytest.approx(other, rel=0.02)
     else:
         assert chosen < 0.9 * other
+
+
+def grid_route_length(sc, h=0.1, r=0.25):
+    """Independent reference: 16-connected Dijkstra over free grid cells to a good one.
+
+    It can only be longer than the true shortest (grid directions, snapping), bar a few
+    centimetres of corner cutting between cells checked only at their centres.
+    """
+    world = oracle.body_world(sc)
+    lo, hi = np.min(sc.room, axis=0), np.max(sc.room, axis=0)
+    xs, ys = np.arange(lo[0], hi[0] + h / 2, h), np.arange(lo[1], hi[1] + h / 2, h)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    pts = np.stack([gx.ravel(), gy.ravel()], 1)
+    free = (oracle.point_clearance(world, pts) >= r).reshape(gx.shape)
+    good = oracle.good_standpoints(world, sc, pts, r, (2.0, 3.0), 0.9).reshape(gx.shape)
+    i0 = int(round((sc.robot_pose[0] - lo[0]) / h))
+    j0 = int(round((sc.robot_pose[1] - lo[1]) / h))
+    moves = [(a, b) for a in range(-2, 3) for b in range(-2, 3) if math.gcd(a, b) == 1]
+    dist = {(i0, j0): 0.0}
+    heap = [(0.0, i0, j0)]
+    while heap:
+        d, i, j = heapq.heappop(heap)
+        if good[i, j]:
+            return d
+        for a, b in moves:
+            u, v = i + a, j + b
+            mid = (i + a // 2, j + b // 2) if abs(a) == 2 or abs(b) == 2 else (u, v)
+            inside = 0 <= u < len(xs) and 0 <= v < len(ys)
+            if (
+                inside
+                and free[u, v]
+                and free[mid]
+                and d + h * math.hypot(a, b) < dist.get((u, v), math.inf)
+            ):
+                dist[(u, v)] = d + h * math.hypot(a, b)
+                heapq.heappush(heap, (dist[(u, v)], u, v))
+    return math.inf
+
+
+@pytest.mark.parametrize("name", ["nonuniform-scatter-right", "local-minimum"])
+def test_oracle_is_never_beaten_by_a_grid_search(name):
+    sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
+    best = oracle.oracle_length(sc)
+    grid = grid_route_length(sc)
+    assert best <= grid + 0.05  # nothing shorter was missed
+    assert grid < best * 1.1  # and the grid finds a route of about the same length
