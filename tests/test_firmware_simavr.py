@@ -79,7 +79,9 @@ def run(board, bridge, ms, step_ms=20):
 
 def test_hello_then_ranges_match_distances(board, bridge):
     board.set_ranges(DISTANCES)
-    msgs, _ = run(board, bridge, 320)
+    msgs, state = run(board, bridge, 320)
+    # Watchdog on (WDE, bit 3) with a 500 ms period (WDP2 | WDP0 of WDP3..0 = bits 5, 2..0)
+    assert state["wdtcsr"] & 0x08 and state["wdtcsr"] & 0x27 == 0x05
     assert msgs[0].name == "HELLO"
     assert msgs[0].fields["board_kind"] == p.SPEC["board_kinds"]["arduino_mega"]
     assert msgs[0].fields["proto_version"] == p.SPEC["protocol_version"]

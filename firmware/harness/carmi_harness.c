@@ -7,7 +7,8 @@
  *                    S <us>       run that long (lock-step mode), then print "OK ..."
  *                    X            reset the MCU          Q  quit
  *   stdout: "SERVO us=<pulse>", "MOTOR <left|right> duty=<0..255> dir=<0|1>" on change,
- *           "OK t_us=.. servo_us=.. left_duty=.. left_dir=.. right_duty=.. right_dir=..".
+ *           "OK t_us=.. servo_us=.. left_duty=.. left_dir=.. right_duty=.. right_dir=.. wdtcsr=.."
+ *           (wdtcsr: the MCU's watchdog control register, to check the watchdog is on).
  * Free-running (no --lockstep), the MCU runs at real time (--fast: as fast as it can). */
 #define _GNU_SOURCE
 #include <fcntl.h>
@@ -226,8 +227,9 @@ static int run_for(avr_cycle_count_t cycles) {
   return cpu_Running;
 }
 static void print_ok(void) {
-  printf("OK t_us=%.0f servo_us=%.1f left_duty=%d left_dir=%d right_duty=%d right_dir=%d\n",
-         cycles_to_us(avr->cycle), servo_us, motors[0].duty, motors[0].dir, motors[1].duty, motors[1].dir);
+  printf("OK t_us=%.0f servo_us=%.1f left_duty=%d left_dir=%d right_duty=%d right_dir=%d wdtcsr=%d\n",
+         cycles_to_us(avr->cycle), servo_us, motors[0].duty, motors[0].dir, motors[1].duty, motors[1].dir,
+         avr->data[0x60]);
   fflush(stdout);
 }
 
