@@ -72,6 +72,35 @@ def test_state_lists_each_transition():
     assert len(lines) == 1
 
 
+def test_box_corners_by_hand():
+    # a 2 m x 1 m box centred at (1, 0)
+    flat = monitor.box_corners((1.0, 0.0), (2.0, 1.0), 0.0)
+    assert np.allclose(flat, [[0.0, -0.5], [2.0, -0.5], [2.0, 0.5], [0.0, 0.5]])
+    # turned a quarter left: its length now runs along y
+    turned = monitor.box_corners((1.0, 0.0), (2.0, 1.0), np.pi / 2)
+    assert np.allclose(turned, [[1.5, -1.0], [1.5, 1.0], [0.5, 1.0], [0.5, -1.0]])
+
+
+def test_circle_and_closed_strip():
+    assert np.allclose(
+        monitor.circle_points((0.0, 0.0), 1.0, 4), [[1, 0], [0, 1], [-1, 0], [0, -1]]
+    )
+    strip = monitor.closed_strip([[0, 0], [1, 0], [1, 1]])
+    assert strip.tolist() == [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 0, 0]]
+
+
+def test_room_of_a_shipped_scenario():
+    from services.referee.scenario import load_scenario
+
+    path = REPO / "services" / "referee" / "scenarios" / "uniform-scatter-left.toml"
+    scenario = load_scenario(path)
+    views = dict(monitor.room_views(scenario))
+    assert isinstance(views["world/room/walls"], rr.LineStrips3D)
+    assert ("world/room/obstacles" in views) == bool(scenario.obstacles)
+    outlines = [monitor.obstacle_outline(o) for o in scenario.obstacles]
+    assert all(np.array_equal(o[0], o[-1]) for o in outlines)  # each outline is closed
+
+
 def test_a_bad_message_is_dropped_and_counted():
     recording = rr.RecordingStream("carmi-test")  # no sink: logs go nowhere
     watcher = monitor.Monitor(recording, "carmi")
@@ -153,6 +182,7 @@ def start_monitor(rrd: Path, endpoint: str) -> subprocess.Popen:
     argv = [sys.executable, "-m", "services.deploy.monitor", "--mode", "peer"]
     argv += ["--listen", endpoint, "--cfg", "connect/endpoints:[]", "--save", str(rrd)]
     argv += ["--duration", "60"]  # a bound only: the test stops it with SIGINT
+    argv += ["--scenario", str(REPO / "services/referee/scenarios/uniform-scatter-left.toml")]
     proc = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, text=True)
     ready, _, _ = select.select([proc.stdout], [], [], 30)
     assert ready and "watching carmi/carmi/**" in proc.stdout.readline()
@@ -216,6 +246,7 @@ def test_recording_holds_images_arrays_and_states(recording):
     assert "Points3D:positions" in by_path["/world/truth/persons"]
     assert "Points3D:positions" in by_path["/world/odometry/robot"]
     assert "Points2D:positions" in by_path["/camera/ir/centroid"]
+    assert "LineStrips3D:strips" in by_path["/world/room/walls"]
 
 
 def test_each_tick_is_on_the_stamp_timeline(recording):

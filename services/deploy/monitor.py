@@ -197,19 +197,56 @@ def static_views() -> list[tuple[str, object]]:
     return [("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP)]
 
 
+def box_corners(center, size, yaw: float) -> np.ndarray:
+    """The 4 floor corners (counter-clockwise) of a box of `size` turned by `yaw` about `center`."""
+    half = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * np.asarray(size) / 2.0
+    c, s = np.cos(yaw), np.sin(yaw)
+    return half @ np.array([[c, s], [-s, c]]) + np.asarray(center)
+
+
+def circle_points(center, radius: float, n: int = 24) -> np.ndarray:
+    angles = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    return np.asarray(center) + radius * np.column_stack([np.cos(angles), np.sin(angles)])
+
+
+def closed_strip(points_xy) -> np.ndarray:
+    """A floor polygon as a closed 3-D line strip at z = 0."""
+    xy = np.asarray(points_xy, dtype=float).reshape(-1, 2)
+    xy = np.vstack([xy, xy[:1]])
+    return np.column_stack([xy, np.zeros(len(xy))])
+
+
+def obstacle_outline(obstacle) -> np.ndarray:
+    if obstacle.kind == "box":
+        return closed_strip(box_corners(obstacle.center, obstacle.size, obstacle.yaw))
+    return closed_strip(circle_points(obstacle.center, obstacle.radius))
+
+
+def room_views(scenario) -> list[tuple[str, object]]:
+    """The scenario's walls and obstacles from above, logged once (they do not move)."""
+    outlines = [obstacle_outline(o) for o in scenario.obstacles]
+    views = [("world/room/walls", rr.LineStrips3D([closed_strip(scenario.room)]))]
+    if outlines:
+        views.append(("world/room/obstacles", rr.LineStrips3D(outlines, colors=(200, 80, 60))))
+    return views
+
+
 # ---------------------------------------------------------------- the shell
 
 
 class Monitor:
     """Turns bus samples into Rerun logs on one recording; counts what it drops."""
 
-    def __init__(self, recording: rr.RecordingStream, robot: str = bus.DEFAULT_ROBOT):
+    def __init__(
+        self, recording: rr.RecordingStream, robot: str = bus.DEFAULT_ROBOT, scenario=None
+    ):
         self.recording = recording
         self.robot = robot
         self.lock = threading.Lock()
         self.logged = 0
         self.dropped = 0
-        for path, archetype in static_views():
+        static = static_views() + (room_views(scenario) if scenario is not None else [])
+        for path, archetype in static:
             recording.log(path, archetype, static=True)
 
     def on_sample(self, sample) -> None:
@@ -273,6 +310,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, default=9876, help="port of the --serve server")
     parser.add_argument("--duration", type=float, default=None, help="stop after S seconds")
     parser.add_argument("--recording-id", default=None, help="share one recording id")
+    parser.add_argument("--scenario", metavar="FILE.toml", help="draw this scenario's room")
     parser.add_argument("--log-level", default="INFO")
 
 
@@ -289,6 +327,14 @@ def open_sink(args, recording: rr.RecordingStream):
     return server
 
 
+def load_room(path: str | None):
+    if path is None:
+        return None
+    from services.referee.scenario import load_scenario
+
+    return load_scenario(path)
+
+
 def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=getattr(logging, args.log_level.upper(), logging.INFO))
     stop = threading.Event()
@@ -297,7 +343,7 @@ def run(args: argparse.Namespace) -> int:
     recording = rr.RecordingStream(APP_ID, recording_id=args.recording_id)
     server = open_sink(args, recording)
     try:
-        monitor = Monitor(recording, args.robot)
+        monitor = Monitor(recording, args.robot, load_room(args.scenario))
         with bus.open_session(bus.config_from_args(args)) as session:
             session.declare_subscriber(f"carmi/{args.robot}/**", monitor.on_sample)
             print(f"carmi monitor: watching carmi/{args.robot}/**", flush=True)
