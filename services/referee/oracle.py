@@ -9,9 +9,11 @@ The robot is a disc. It collides with walls, with people (cylinders at their fin
 positions) and with obstacles whose z range meets ``[0, ROBOT_TOP_M]``. The route is found
 on a visibility graph: the start and points on small polygons around every convex corner
 of the configuration space (box corners, cylinders, people, reflex room corners), every edge
-checked exactly against the inflated geometry, then a last straight leg to a dense sampling
-of the goal set. Arcs are replaced by circumscribed polygons, so the length is at most a
-fraction of a percent above the true shortest, plus the goal sampling step.
+checked exactly against the inflated geometry, then a last straight leg to a sampling (every
+GOAL_STEP_M) of the goal set's boundary. Arcs are replaced by circumscribed polygons, so the
+length is at most a fraction of a percent above the true shortest, plus about the sampling
+step. ``side_oracle_length`` closes one side of the first blocking obstacle with a virtual
+wall, giving the best route that passes it on the other side.
 
 All geometry here is plain numpy on (..., 2) arrays; the same helpers serve the generator
 and the report.
