@@ -26,6 +26,7 @@ from pathlib import Path
 import msgpack
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 
 from services.common import bus, codec
 
@@ -231,6 +232,29 @@ def room_views(scenario) -> list[tuple[str, object]]:
     return views
 
 
+def blueprint() -> rrb.Blueprint:
+    """The layout a viewer opens with: room, cameras, the decider's arrays, plots, states."""
+    arrays = [rrb.BarChartView(origin=f"decider/{name}", name=name) for name in ARRAYS]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial3DView(origin="world", name="room from above"),
+                rrb.TextLogView(origin="statemachine", name="state machines"),
+            ),
+            rrb.Vertical(
+                rrb.Spatial2DView(origin="camera/depth", name="depth"),
+                rrb.Spatial2DView(origin="camera/ir", name="IR"),
+            ),
+            rrb.Vertical(
+                rrb.Tabs(*arrays, name="tendency arrays"),
+                rrb.TimeSeriesView(origin="plots/decider", name="L, R, verdict"),
+                rrb.TimeSeriesView(origin="plots/statemachine", name="states"),
+            ),
+        ),
+        collapse_panels=False,
+    )
+
+
 # ---------------------------------------------------------------- the shell
 
 
@@ -317,12 +341,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def open_sink(args, recording: rr.RecordingStream):
     """Attach the sink; the server process (if any) is returned for the caller to stop."""
     if args.save:
-        recording.save(args.save)
+        recording.save(args.save, default_blueprint=blueprint())
         return None
     server = start_server(args.bind, args.port)
     wait_port(args.bind, args.port)
     host = "127.0.0.1" if args.bind in ("0.0.0.0", "::") else args.bind
-    recording.connect_grpc(f"rerun+http://{host}:{args.port}/proxy")
+    recording.connect_grpc(f"rerun+http://{host}:{args.port}/proxy", default_blueprint=blueprint())
     print(f"carmi monitor: viewers connect with `rerun rerun+http://{host}:{args.port}/proxy`")
     return server
 
