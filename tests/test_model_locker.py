@@ -81,8 +81,12 @@ def test_target_cell_at_the_first_and_last_cell():
 
 
 def test_marker_locks_the_nearest_body():
-    # default s = (512/640, 424/480), m_0 = 0: marker (100, 0) -> m_k (80, 0) -> body 2
-    out = lock(Logic(), [100.0, 0.0], [body(1, 256.0), body(2, 336.0, position=(1, 0, 3))])
+    # s = (0.8, 0.5), m_0 = 0: marker (100, 0) -> m_k (80, 0) -> body 2
+    out = lock(
+        Logic({"scale": [0.8, 0.5]}),
+        [100.0, 0.0],
+        [body(1, 256.0), body(2, 336.0, position=(1, 0, 3))],
+    )
     assert out["locked"] and out["how"] == "marker" and out["id"] == 2
     assert out["offset"] == [80.0, 0.0] and out["pixel"] == [336.0, 212.0]
     assert out["distance_px"] == 0.0 and out["cell"] == 336
@@ -90,12 +94,29 @@ def test_marker_locks_the_nearest_body():
     assert out["range_m"] == pytest.approx(math.sqrt(10.0))
 
 
-def test_gate_refuses_a_body_far_from_the_marker():
+def test_gate_refuses_a_body_far_from_the_marker_in_pixels():
+    params = {"scale": [0.8, 0.5], "gate_px": 60.0, "gate_m": 10.0}
     # m_k = (-160, 0): nearest body 160 px away > gate 60 px
-    out = lock(Logic(), [-200.0, 0.0], [body(1, 256.0), body(2, 336.0)])
+    out = lock(Logic(params), [-200.0, 0.0], [body(1, 256.0), body(2, 336.0)])
     assert not out["locked"] and out["how"] == "gated" and out["distance_px"] == 160.0
     assert out["id"] is None and out["cell"] is None and out["marker_visible"]
-    assert lock(Logic({"gate_px": 200.0}), [-200.0, 0.0], [body(1, 256.0)])["how"] == "marker"
+    wide = {**params, "gate_px": 200.0}
+    assert lock(Logic(wide), [-200.0, 0.0], [body(1, 256.0)])["how"] == "marker"
+
+
+def test_gate_in_metres_depends_on_the_bodys_range():
+    params = {"scale": [1.0, 1.0], "gate_px": 1000.0, "gate_m": 0.28}
+    # 40 px off: 40 * 5 / 361.35 = 0.55 m at 5 m (gated), 0.11 m at 1 m (locked)
+    far = [body(1, 296.0, position=(0.0, 0.0, 5.0))]
+    near = [body(1, 296.0, position=(0.0, 0.0, 1.0))]
+    assert lock(Logic(params), [0.0, 0.0], far)["how"] == "gated"
+    assert lock(Logic(params), [0.0, 0.0], near)["how"] == "marker"
+
+
+def test_default_scale_is_the_focal_length_ratio():
+    f_k_v = 212 / math.tan(math.radians(30.0))
+    f_a_v = 240 / math.tan(math.radians(24.0))
+    assert Logic().scale.tolist() == pytest.approx([F_K / F_A, f_k_v / f_a_v])
 
 
 def test_no_body_and_no_marker():
@@ -198,3 +219,32 @@ def test_reset_clears_the_hold():
     logic.reset(seed=1)
     assert lock(logic, None, [body(4, 256.0)], t=0.1)["how"] == "none"
     assert np.isinf(logic.held_t)
+
+
+def test_referee_frames_lock_the_subject_not_a_decoy():
+    sensors = pytest.importorskip("services.referee.sensors")
+    import dataclasses
+    from pathlib import Path
+
+    from services.airmt.logic import Logic as Airmt
+    from services.referee.profile import load_profile
+    from services.referee.scenario import parse_scenario
+    from services.referee.world import World
+
+    path = Path(__file__).parents[1] / "services/referee/scenarios/empty.toml"
+    scenario = parse_scenario(path.read_text(), str(path))
+    profile = load_profile()
+    for x, y in ((1.0, 2.5), (1.0, 4.5), (3.0, 3.5), (4.5, 3.0)):  # 5.5 m off to 2 m
+        world = World(dataclasses.replace(scenario, robot_pose=(x, y, 0.0)), profile, 0)
+        rng = np.random.default_rng(0)
+        marker = Airmt().step({"airmt/frame": {"image": sensors.render_ir(world, rng)}}, 0)
+        tracker = sensors.BodyTracker(profile)
+        inputs = {
+            "airmt/marker": marker["airmt/marker"],
+            "kinect/bodies": {"bodies": tracker.frame(world)},
+        }
+        out = Logic().step(inputs, 0.0)["locker/subject"]
+        if out["locked"]:
+            assert tracker.person_of(out["id"]) == "child"
+        else:  # at 5.5 m the subject is beyond body tracking range: a decoy is refused
+            assert out["how"] == "gated" and x == 1.0

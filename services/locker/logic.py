@@ -1,7 +1,9 @@
 """Subject locking: the IR marker mapped into the depth view, the nearest body (eq 4-8).
 
 Beyond the paper (MODEL.md section 1): a gate (no lock when the nearest body is farther
-than `gate_px` from the mapped marker: how = "gated"), a hold (while the marker is hidden,
+than `gate_px` from the mapped marker, or farther than `gate_m` metres across the line of
+sight at that body's range: how = "gated"; pixels alone cannot separate a subject close by
+from a decoy 0.7 m beside her far away), a hold (while the marker is hidden,
 the same tracking id stays locked for up to `hold_s` after the last marker lock: how =
 "hold"; a body with a new id needs the marker again) and the `angular` mapping mode.
 
@@ -51,6 +53,16 @@ def locked_subject(distances) -> int | None:
     return None if distances.size == 0 else int(np.argmin(distances))
 
 
+def gap_metres(distance_px: float, range_m: float, focal: float) -> float:
+    """A pixel gap in the depth view as metres across the line of sight at range_m."""
+    return float(distance_px) * float(range_m) / focal
+
+
+def gated(distance_px: float, range_m: float, focal: float, gate_px: float, gate_m: float) -> bool:
+    """No lock: the nearest body is too far from the marker, in pixels or in metres."""
+    return distance_px > gate_px or gap_metres(distance_px, range_m, focal) > gate_m
+
+
 def target_cell(u: float, width: float, cells: int) -> int:
     """Decider cell p of continuous depth column u: floor(u * n / W_k), clipped to [0, n-1]."""
     return int(min(max(math.floor(u * cells / width), 0), cells - 1))
@@ -74,8 +86,21 @@ def subject_body(body: dict | None, how: str, marker_visible: bool, distance, ce
 
 
 def default_scale(p: dict) -> list[float]:
-    """s when neither a calibration nor `scale` is given: the ratio of the view sizes."""
-    return [p["depth_width"] / p["ir_width"], p["depth_height"] / p["ir_height"]]
+    """s without a calibration or `scale`: the focal-length ratio f_k / f_a per axis.
+
+    With two pinholes on one axis this is what eq 5 measures; it equals the size ratio
+    W_k / W_a only when both fields of view are the same.
+    """
+    fov = {
+        k: math.radians(p[k])
+        for k in ("ir_hfov_deg", "ir_vfov_deg", "depth_hfov_deg", "depth_vfov_deg")
+    }
+    return [
+        focal_px(p["depth_width"], fov["depth_hfov_deg"])
+        / focal_px(p["ir_width"], fov["ir_hfov_deg"]),
+        focal_px(p["depth_height"], fov["depth_vfov_deg"])
+        / focal_px(p["ir_height"], fov["ir_vfov_deg"]),
+    ]
 
 
 class Logic:
@@ -121,7 +146,8 @@ class Logic:
         if j is None:
             return self._out(None, "none", True)
         distance = distances[j]
-        if distance > self.p["gate_px"]:
+        focal = focal_px(self.depth_size[0], self.depth_fov[0])
+        if gated(distance, bodies[j]["range_m"], focal, self.p["gate_px"], self.p["gate_m"]):
             return self._out(None, "gated", True, distance)
         self.held_id, self.held_t = bodies[j]["id"], t
         return self._out(bodies[j], "marker", True, distance)
