@@ -234,17 +234,21 @@ def test_referee_frames_lock_the_subject_not_a_decoy():
     path = Path(__file__).parents[1] / "services/referee/scenarios/empty.toml"
     scenario = parse_scenario(path.read_text(), str(path))
     profile = load_profile()
-    for x, y in ((1.0, 2.5), (1.0, 4.5), (3.0, 3.5), (4.5, 3.0)):  # 5.5 m off to 2 m
-        world = World(dataclasses.replace(scenario, robot_pose=(x, y, 0.0)), profile, 0)
+    cases = [  # robot x, y, head; how: subject 5.5 m off is beyond body tracking, a decoy not
+        (1.0, 2.5, 0.2, "gated"),
+        (1.0, 4.5, -0.2, "gated"),
+        (1.0, 3.5, 0.0, "marker"),
+        (3.0, 3.5, 0.0, "marker"),
+        (4.5, 3.0, 0.2, "marker"),
+    ]
+    for x, y, head, how in cases:
+        pose = dataclasses.replace(scenario, robot_pose=(x, y, 0.0), robot_head=head)
+        world = World(pose, profile, 0)
         rng = np.random.default_rng(0)
         marker = Airmt().step({"airmt/frame": {"image": sensors.render_ir(world, rng)}}, 0)
         tracker = sensors.BodyTracker(profile)
-        inputs = {
-            "airmt/marker": marker["airmt/marker"],
-            "kinect/bodies": {"bodies": tracker.frame(world)},
-        }
-        out = Logic().step(inputs, 0.0)["locker/subject"]
-        if out["locked"]:
-            assert tracker.person_of(out["id"]) == "child"
-        else:  # at 5.5 m the subject is beyond body tracking range: a decoy is refused
-            assert out["how"] == "gated" and x == 1.0
+        bodies = {"bodies": tracker.frame(world)}
+        out = Logic().step({"airmt/marker": marker["airmt/marker"], "kinect/bodies": bodies}, 0)
+        assert out["locker/subject"]["how"] == how
+        if how == "marker":
+            assert tracker.person_of(out["locker/subject"]["id"]) == "child"
