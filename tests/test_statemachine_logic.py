@@ -187,13 +187,6 @@ HEAD_CASES = [
         {"locked": False, "marker": True},
         "locked",
     ),
-    (
-        "escape-holds-longer",
-        "locked",
-        {"last_seen_t": T - 30.0, "extended": True},
-        {"locked": False},
-        "locked",
-    ),
 ]
 
 
@@ -205,6 +198,14 @@ def test_head_row(head, memory, overrides, expected):
     out = logic.step(inputs(**overrides), T)
     assert out["statemachine/state"]["head"] == expected
     assert len({(r.state, r.event, r.next) for r in HEAD_TABLE}) == len(HEAD_TABLE)
+
+
+@pytest.mark.parametrize("base,expected", [("approach", "scan"), ("maneuver", "locked")])
+def test_going_round_an_obstruction_waits_longer_for_her(base, expected):
+    # unseen 30 s: beyond lost_s (6 s), within occluded_lost_s (40 s)
+    logic = prime(base, last_seen_t=T - 30.0, side=1, phase="turn", maneuver_t0=T)
+    out = logic.step(inputs(locked=False), T)
+    assert out["statemachine/state"]["head"] == expected
 
 
 def test_head_tracks_proportionally_with_the_rate_limit():

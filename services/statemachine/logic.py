@@ -73,6 +73,7 @@ class Logic:
 
     def step(self, inputs: dict, t: float) -> dict:
         ctx = self.context(inputs, t)
+        ctx.base = self.base.state
         transitions = []
         head = self.head.fire(head_event(ctx.subject), ctx)
         if head.changed:

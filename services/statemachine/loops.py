@@ -59,6 +59,7 @@ class Ctx:
     t: float
     p: dict
     mem: Memory
+    base: str = "halted"  # loop 2's state as this tick begins
     subject: dict | None = None
     verdict: dict | None = None
     ranges: np.ndarray = field(default_factory=lambda: np.full(8, np.nan))
@@ -83,12 +84,15 @@ class Ctx:
 # ---------------------------------------------------------------- loop 1 guards and actions
 
 
+GOING_ROUND = ("pathfinding", "maneuver", "reset")
+
+
 def lost_too_long(ctx: Ctx) -> bool:
-    """The subject has been unseen for longer than `lost_s` (`escape_lost_s` while escaping:
-    the way out of a trap may lead away from her, beyond the head's reach or the camera's)."""
+    """The subject has been unseen for longer than `lost_s`, or `occluded_lost_s` while the
+    base goes round an obstruction: that is when she is expected to be hidden behind it (or
+    beyond the head's reach on a way out of a trap), and dead reckoning still knows where."""
     m = ctx.mem
-    escaping = m.extended or m.returning
-    limit = ctx.p["escape_lost_s"] if escaping else ctx.p["lost_s"]
+    limit = ctx.p["occluded_lost_s"] if ctx.base in GOING_ROUND else ctx.p["lost_s"]
     return m.last_seen_t is None or ctx.t - m.last_seen_t > limit
 
 
