@@ -79,3 +79,46 @@ def test_board_tests_under_micropython():
     assert r.returncode == 0, r.stdout + r.stderr
     assert "MicroPython v1." in r.stdout  # the real interpreter, not CPython
     assert "14 passed, 0 failed" in r.stdout
+
+
+def _mpy_board():
+    sys.path.insert(0, str(ROOT / "firmware" / "harness"))
+    from micropython_board import MicroPythonBoard
+
+    return MicroPythonBoard()
+
+
+def _drain(bridge):
+    out = []
+    while got := bridge.poll(0.0):
+        out += got
+    return out
+
+
+def test_lockstep_micropython_board_with_bridge():
+    from services.ultrasonic import protocol as p
+    from services.ultrasonic.serial_bridge import SerialBridge
+
+    board = _mpy_board()
+    bridge = SerialBridge("mpy", open_serial=board.open_serial)
+    dist = [1000, 0, 250, 3999, 500, 1500, 3000, 100]
+    board.set_ranges(dist)  # pair 0+4 was fired at start: the 2nd ring cycle has them all
+    board.step(200_000)
+    msgs = _drain(bridge)
+    assert msgs[0].name == "HELLO" and msgs[0].fields["board_kind"] == 2
+    got = bridge.ranges_body()["ranges_mm"]
+    assert all(abs(g - w) <= 1 for g, w in zip(got, dist, strict=True))
+    bridge.send_wheels(500, 500)
+    state = board.step(100_000)
+    assert state["left_duty"] == 127
+    state = board.step(200_000)  # 300 ms after the DRIVE: deadman
+    assert state["left_duty"] == 0
+    faults = [m for m in _drain(bridge) if m.name == "FAULT"]
+    assert faults and faults[0].fields["raised"] == p.FAULT_BITS["deadman"]
+    board.reset()
+    board.step(20_000)
+    _drain(bridge)
+    assert bridge.resets == 1 and bridge.ranges_body() is None
+    board.step(100_000)
+    _drain(bridge)
+    assert bridge.ranges_valid
