@@ -12,6 +12,7 @@ from services.airmt.logic import (
     blob_filter,
     blob_radius,
     cluster_radius,
+    find_components,
     largest_cluster,
     link_groups,
     marker_centroid,
@@ -174,6 +175,23 @@ def test_the_referees_vest_is_found_within_half_a_pixel():
         truth = np.mean([s[:2] for s in referee.ir_spots(world)], axis=0) - [320, 240]
         m = marker(image)
         assert m["count"] == 4 and np.linalg.norm(np.array(m["centroid"]) - truth) < 0.5
+
+
+def component_key(found):
+    stats, centres = found
+    return sorted(zip(stats[:, 4].tolist(), centres.round(6).tolist(), strict=True))
+
+
+def test_coarse_labelling_finds_the_same_components_as_the_whole_frame():
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        image = rng.integers(0, 60, (480, 640), dtype=np.uint8)
+        for _ in range(int(rng.integers(0, 15))):
+            centre = (int(rng.integers(0, 640)), int(rng.integers(0, 480)))
+            cv2.circle(image, centre, int(rng.integers(0, 9)), 255, -1)
+        whole, coarse = find_components(image, 80, 0), find_components(image, 80, 8)
+        assert component_key(whole) == component_key(coarse)
+        assert np.array_equal(np.sort(whole[0], axis=0), np.sort(coarse[0], axis=0))
 
 
 def test_roi_box_is_clipped_to_the_image():

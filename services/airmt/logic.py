@@ -41,11 +41,45 @@ def marker_centroid(points) -> np.ndarray | None:
     return points.mean(axis=0)
 
 
-def find_components(image: np.ndarray, threshold: int):
-    """Connected bright regions: (stats (k, 5) [x, y, w, h, area], centres (k, 2) continuous)."""
-    _, binary = cv2.threshold(image, threshold, 255, cv2.THRESH_BINARY)
+def label_components(binary: np.ndarray, x0: int = 0, y0: int = 0):
+    """Components of a binary image: (stats [x, y, w, h, area], centres continuous), offset."""
     _, _, stats, centres = cv2.connectedComponentsWithStats(binary, connectivity=8)
-    return stats[1:], centres[1:] + 0.5
+    stats, centres = stats[1:].copy(), centres[1:] + 0.5
+    stats[:, 0] += x0
+    stats[:, 1] += y0
+    return stats, centres + [x0, y0]
+
+
+def coarse_boxes(binary: np.ndarray, step: int) -> np.ndarray:
+    """Boxes (x, y, w, h) of the step x step cells holding bright pixels, grouped (8-connected).
+
+    Every full-resolution component lies inside exactly one box, so labelling each box
+    alone finds the same components as labelling the whole image, much faster on a dark frame.
+    """
+    height, width = binary.shape
+    small = cv2.resize(binary, (width // step, height // step), interpolation=cv2.INTER_AREA)
+    _, _, stats, _ = cv2.connectedComponentsWithStats((small > 0).view(np.uint8), connectivity=8)
+    return stats[1:, :4] * step
+
+
+def find_components(image: np.ndarray, threshold: int, step: int = 0):
+    """Connected bright regions: (stats (k, 5) [x, y, w, h, area], centres (k, 2) continuous).
+
+    `step` > 1 labels only the cells of a coarse grid that hold bright pixels (the image's
+    sides must be multiples of step; otherwise the whole image is labelled).
+    """
+    _, binary = cv2.threshold(image, threshold, 255, cv2.THRESH_BINARY)
+    height, width = binary.shape
+    if step <= 1 or height % step or width % step:
+        return label_components(binary)
+    parts = [
+        label_components(binary[y : y + h, x : x + w], x, y)
+        for x, y, w, h in coarse_boxes(binary, step)
+    ]
+    if not parts:
+        return np.zeros((0, 5), dtype=np.int32), np.zeros((0, 2))
+    stats, centres = zip(*parts, strict=True)
+    return np.concatenate(stats), np.concatenate(centres)
 
 
 def bbox_peaks(image: np.ndarray, stats: np.ndarray) -> np.ndarray:
@@ -147,7 +181,7 @@ def size_outliers(areas, k: float, min_median: float) -> np.ndarray:
 
 def select_vest(image: np.ndarray, p: dict, prefer=None) -> tuple[np.ndarray, np.ndarray, int]:
     """(centres (k, 2) raw px, radii (k,), rejected) of the vest's blobs in `image`."""
-    stats, centres = find_components(image, p["threshold"])
+    stats, centres = find_components(image, p["threshold"], p["coarse_step"])
     real = stats[:, 4] >= p["min_area"]  # specks of sensor noise are not blobs at all
     stats, centres = stats[real], centres[real]
     peaks = bbox_peaks(image, stats)
