@@ -185,3 +185,37 @@ def test_no_port_no_crash():
     bridge, _ = make_bridge([])
     assert bridge.poll(0.0) == []
     assert not bridge.send_drive(0.1, 0.0)
+
+
+def test_bus_outputs_and_commands():
+    port = FakeSerial()
+    bridge, _ = make_bridge([port])
+    head = dict(angle_cdeg=-9000, target_cdeg=0, rate_cdeg_s=0, board_ms=5)
+    odom = dict(left_ticks=0, right_ticks=0, left_mm_s=-100, right_mm_s=-100, board_ms=5)
+    port.rx += p.encode_frame("HELLO", 0, HELLO) + p.encode_frame("RANGES", 1, RANGES)
+    port.rx += p.encode_frame("HEAD", 2, head) + p.encode_frame("ODOM", 3, odom)
+    out = bridge.bus_outputs(bridge.poll(0.0))
+    assert set(out) == {"ultrasonic/raw", "state/turntable", "state/odometry"}
+    assert out["ultrasonic/raw"]["ranges_mm"] == RANGES["ranges_mm"]
+    assert out["state/turntable"] == pytest.approx({"angle": -math.pi / 2, "rate": 0.0})
+    assert out["state/odometry"] == pytest.approx({"x": 0, "y": 0, "yaw": 0, "v": -0.1, "w": 0})
+    assert bridge.handle_command("cmd/drive", {"v": 0.1, "w": 0.0})
+    assert bridge.handle_command("cmd/turntable", {"angle": 0.0, "rate": 1.0})
+    sent = p.Decoder("pc_to_board").feed(bytes(port.tx))
+    assert [m.name for m in sent] == ["DRIVE", "TURNTABLE"]
+    assert sent[0].fields == {"left_mm_s": 100, "right_mm_s": 100}
+    assert sent[1].fields["rate_cdeg_s"] == round(math.degrees(1.0) * 100)
+    with pytest.raises(KeyError):
+        bridge.handle_command("cmd/other", {})
+
+
+def test_reset_forgets_head_state():
+    port = FakeSerial()
+    bridge, _ = make_bridge([port])
+    head = dict(angle_cdeg=4500, target_cdeg=4500, rate_cdeg_s=0, board_ms=5)
+    port.rx += p.encode_frame("HELLO", 0, HELLO) + p.encode_frame("HEAD", 1, head)
+    bridge.poll(0.0)
+    assert bridge.turntable_body()["angle"] == pytest.approx(math.pi / 4)
+    port.rx += p.encode_frame("HELLO", 0, HELLO)
+    assert bridge.bus_outputs(bridge.poll(0.0)) == {}
+    assert bridge.turntable_body() is None

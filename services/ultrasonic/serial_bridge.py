@@ -149,6 +149,11 @@ class SerialBridge:
     def dropped(self) -> dict[str, int]:
         return dict(self.decoder.dropped)
 
+    def open(self) -> bool:
+        """Open the port now (poll and send also open it lazily); True if open."""
+        self._next_try = 0.0
+        return self._connect()
+
     def _connect(self) -> bool:
         if self._ser is not None:
             return True
@@ -246,6 +251,7 @@ class SerialBridge:
         self.hello = dict(msg.fields)
         self._ranges_at = None
         self.latest.pop("RANGES", None)
+        self.latest.pop("HEAD", None)  # the head restarts at 0 with the board
         self.odometry.rebase()
 
     # ---- bus bodies ----
@@ -263,6 +269,26 @@ class SerialBridge:
 
     def odometry_body(self) -> dict | None:
         return self._odom_body if self.connected else None
+
+    def bus_outputs(self, msgs: list[p.Message]) -> dict[str, dict]:
+        """What to publish for the messages one poll returned: topic -> body."""
+        out: dict[str, dict] = {}
+        for msg in msgs:
+            if msg.name == "RANGES" and self.ranges_valid:
+                out["ultrasonic/raw"] = ranges_body(msg)
+            elif msg.name == "HEAD":
+                out["state/turntable"] = turntable_body(msg)
+            elif msg.name == "ODOM" and self._odom_body is not None:
+                out["state/odometry"] = dict(self._odom_body)
+        return out
+
+    def handle_command(self, topic: str, body: dict) -> bool:
+        """`cmd/drive` {v, w} or `cmd/turntable` {angle, rate} to the board."""
+        if topic == "cmd/drive":
+            return self.send_drive(body["v"], body["w"])
+        if topic == "cmd/turntable":
+            return self.send_turntable(body["angle"], body["rate"])
+        raise KeyError(f"not a board command: {topic}")
 
     # ---- commands ----
     def _send(self, name: str, values: dict | None = None) -> bool:
