@@ -94,10 +94,11 @@ class ServiceShell:
         finished = threading.Event()
         self._queue.put(("__reset__", request, finished))
         finished.wait(30.0)
-        query.reply(query.key_expr, msgpack.packb({"ok": finished.is_set(), "service": self.name}))
+        reply = {"ok": finished.is_set(), "service": self.name}
+        query.reply(key(self.robot, f"{self.name}/reset"), msgpack.packb(reply))
 
     def _on_status(self, query: zenoh.Query) -> None:
-        query.reply(query.key_expr, msgpack.packb(self.status()))
+        query.reply(key(self.robot, f"{self.name}/status"), msgpack.packb(self.status()))
 
     def status(self) -> dict:
         return {
@@ -106,6 +107,7 @@ class ServiceShell:
             "steps": self.steps,
             "received": dict(self.received),
             "dropped": dict(self.dropped),
+            "matched": {t: pub.matching_status.matching for t, pub in self._publishers.items()},
         }
 
     # ------------------------------------------------------------ working

@@ -48,7 +48,7 @@ def scenario_files(args) -> list[Path]:
 
 def run_command(args) -> int:
     from services.referee import runner
-    from services.referee.engine import Engine
+    from services.referee.engine import Engine, TrialError
     from services.referee.local import services_up
 
     try:
@@ -62,6 +62,11 @@ def run_command(args) -> int:
     options = runner.RunOptions(args.trials, args.seed, not args.no_alternate, args.decider_mode)
     with services_up(args.processes, args.robot) as (session, codes):
         engine = Engine(session, args.robot, args.timeout)
+        try:
+            engine.wait_ready(scenarios[0])
+        except TrialError as e:
+            print(f"carmi referee: {e}", file=sys.stderr)
+            return 1
         doc, runs = runner.run_suite(engine, scenarios, options, runner.print_progress)
         engine.close()
     write_outputs(doc, runs, args)

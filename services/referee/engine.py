@@ -34,6 +34,15 @@ SENSOR_TOPICS = (
 )
 
 
+def still_walking(person, t: float) -> bool:
+    """True while a person has not yet reached the end of its path (truth, for the judge)."""
+    if not person.path:
+        return False
+    points = np.array([person.pose[:2], *person.path], dtype=float)
+    length = float(np.hypot(*np.diff(points, axis=0).T).sum())
+    return t < person.start_s + length / person.speed
+
+
 class TrialError(RuntimeError):
     """A trial that could not run: the message names the service and why."""
 
@@ -74,6 +83,29 @@ class Engine:
             session.declare_subscriber(key(robot, t), self._watcher(t)) for t in sorted(watched)
         ]
 
+    def wait_ready(self, scenario, attempts: int = 30, probe_timeout_s: float = 1.0) -> None:
+        """Run probe ticks until one goes round the whole graph.
+
+        Liveliness says a service is up, but in a mesh of processes the links between
+        services come a moment later, and a tick published before them is lost. A tick
+        only completes when every service got every input, so one completed probe tick
+        proves every wire of the topology. Each failed probe is cleared by a reset.
+        """
+        profile = load_profile(scenario.robot_profile)
+        for _ in range(attempts):
+            self.reset_services(0, -1, {})
+            world = World(scenario, profile, 0)
+            tick = self.tick
+            self.tick += 1
+            tracker = sensors.BodyTracker(profile)
+            self._publish_sensors(world, np.random.default_rng(0), tracker.frame(world), tick, 0)
+            try:
+                self._wait_answers(tick, probe_timeout_s)
+                return
+            except TrialError:
+                continue
+        raise TrialError(self._who_is_late(self.tick - 1))
+
     # ------------------------------------------------------------ receiving
 
     def _receiver(self, topic: str):
@@ -100,8 +132,8 @@ class Engine:
 
         return on_sample
 
-    def _wait_answers(self, tick: int) -> dict:
-        deadline = time.monotonic() + self.timeout
+    def _wait_answers(self, tick: int, timeout: float | None = None) -> dict:
+        deadline = time.monotonic() + (timeout or self.timeout)
         with self._cond:
             while len(self._answers.get(tick, {})) < len(self.spec.inputs):
                 left = deadline - time.monotonic()
@@ -189,7 +221,7 @@ class Engine:
                 "ranges_mm": [int(r) for r in sensors.render_ultrasonic(world, rng)],
                 "board_ms": int(stamp_ns // 1_000_000),
             },
-            "state/turntable": {"angle": float(world.head), "rate": 0.0},
+            "state/turntable": {"angle": float(world.head), "rate": float(world.head_rate)},
             "state/odometry": {"x": x, "y": y, "yaw": yaw, "v": v, "w": w},
         }
         for topic in SENSOR_TOPICS:
@@ -243,6 +275,7 @@ class Engine:
             "range_m": float(np.hypot(chest[0] - eye[0], chest[1] - eye[1])),
             "line_of_sight": world.line_of_sight(eye, chest, ignore=(subject["id"],)),
             "cmd": [answers["cmd/drive"]["v"], answers["cmd/drive"]["w"]],
+            "subject_moving": still_walking(world.scenario.subject, world.t),
         }
 
     def event(self, body: dict) -> None:

@@ -3,6 +3,9 @@
 import contextlib
 import time
 
+import msgpack
+import zenoh
+
 from services.common import bus
 from services.common.launch import (
     free_ports,
@@ -28,6 +31,33 @@ def wait_alive(session, robot: str, names, timeout: float = 30.0) -> list[str]:
         if missing:
             time.sleep(0.1)
     return missing
+
+
+def wait_connected(session, robot: str, names, timeout: float = 30.0) -> list[str]:
+    """Wait until every service's outputs reach a subscriber; return the services still not.
+
+    Liveliness only says a service is up; in a mesh of processes the links between the
+    services come a moment later, and a tick published before them would be lost.
+    """
+    deadline = time.monotonic() + timeout
+    waiting = list(names)
+    while waiting and time.monotonic() < deadline:
+        replies = session.get(
+            bus.key(robot, "*/status"),
+            target=zenoh.QueryTarget.ALL,
+            consolidation=zenoh.ConsolidationMode.NONE,
+            timeout=2.0,
+        )
+        ready = set()
+        for r in replies:
+            if r.ok is not None:
+                status = msgpack.unpackb(r.ok.payload.to_bytes())
+                if all(status.get("matched", {}).values()):
+                    ready.add(status["service"])
+        waiting = [n for n in names if n not in ready]
+        if waiting:
+            time.sleep(0.05)
+    return waiting
 
 
 @contextlib.contextmanager

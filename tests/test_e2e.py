@@ -1,0 +1,96 @@
+"""End to end: the referee drives every service in lock-step, in one process and as processes."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from services.referee import runner
+from services.referee.engine import Engine
+from services.referee.local import services_up
+from services.referee.scenario import load_scenario
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "services" / "referee" / "scenarios"
+
+
+def run_empty(processes: bool):
+    scenario = load_scenario(SCENARIOS / "empty.toml")
+    with services_up(processes) as (session, codes):
+        engine = Engine(session)
+        engine.wait_ready(scenario)
+        run = runner.run_scenario(engine, scenario, runner.RunOptions(trials=1, alternate=False))
+        engine.close()
+    return run, codes
+
+
+def trajectory(run) -> list[str]:
+    """Every tick's pose and command, to the last digit."""
+    return [repr((r["t"], *r["robot"], r["head"], *r["cmd"])) for r in run.records[0]]
+
+
+def test_one_process_and_processes_give_the_same_trajectory():
+    single, _ = run_empty(processes=False)
+    multi, codes = run_empty(processes=True)
+    assert single.result["trials"][0]["outcome"] == "success"
+    assert len(trajectory(single)) > 20
+    assert trajectory(single) == trajectory(multi)
+    assert codes == [0] * 6  # every service process exited cleanly on SIGTERM
+
+
+def test_referee_run_cli_writes_the_result_document(tmp_path):
+    out = tmp_path / "r.json"
+    cmd = [
+        sys.executable,
+        "-m",
+        "services.cli",
+        "referee",
+        "run",
+        str(SCENARIOS / "empty.toml"),
+        "--trials",
+        "1",
+        "--json",
+        str(out),
+    ]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    doc = json.loads(out.read_text())
+    assert doc["version"] == 1 and doc["summary"]["trials"] == 1
+    trial = doc["scenarios"][0]["trials"][0]
+    assert set(trial) >= {
+        "trial",
+        "seed",
+        "outcome",
+        "first_verdict",
+        "verdicts",
+        "distance_m",
+        "elapsed_s",
+        "collisions",
+        "min_clearance_m",
+        "final_range_m",
+        "line_of_sight",
+        "lock",
+        "alternate",
+        "oracle_m",
+        "wall_s",
+    }
+    assert "empty trial 0" in done.stderr  # each trial is printed as it ends
+
+
+@pytest.mark.parametrize("field,text", [("time_limit_s", '"long"'), ("speling", "1")])
+def test_bad_scenario_is_refused_with_exit_2_naming_file_and_field(tmp_path, field, text):
+    src = (SCENARIOS / "empty.toml").read_text()
+    bad = tmp_path / "bad.toml"
+    if field == "time_limit_s":
+        src = "\n".join(
+            f"time_limit_s = {text}" if line.startswith("time_limit_s") else line
+            for line in src.splitlines()
+        )
+    else:
+        src = f"{field} = {text}\n" + src
+    bad.write_text(src)
+    cmd = [sys.executable, "-m", "services.cli", "referee", "run", str(bad)]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert str(bad) in done.stderr and field in done.stderr
