@@ -380,3 +380,19 @@ def test_invalid_event_raises():
     logic = Logic()
     with pytest.raises(InvalidEvent, match="'sense' is not valid in state 'scan'"):
         logic.head.fire("sense", None)
+
+
+def test_a_hold_lock_far_from_her_last_place_is_not_her():
+    logic = prime("idle", subject_xy=(2.5, 0.0))
+    hold = inputs(range_m=2.5, bearing=0.0)
+    hold["locker/subject"]["how"] = "hold"
+    logic.step(hold, T)
+    assert logic.mem.last_seen_t == T  # 0 m from where she was: accepted
+    far = inputs(range_m=2.5, bearing=0.5)  # 2 * 2.5 * sin(0.25) = 1.24 m away: refused
+    far["locker/subject"]["how"] = "hold"
+    logic.step(far, T + 0.1)
+    assert logic.mem.last_seen_t == T
+    marker = inputs(range_m=2.5, bearing=0.5)
+    marker["locker/subject"]["how"] = "marker"  # the marker itself may move her anywhere
+    logic.step(marker, T + 0.2)
+    assert logic.mem.last_seen_t == T + 0.2

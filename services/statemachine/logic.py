@@ -45,11 +45,22 @@ def subject_seen(subject: dict | None) -> bool:
     return bool(subject and subject.get("locked") and subject.get("bearing") is not None)
 
 
-def head_event(subject: dict | None) -> str:
+def head_event(seen: bool, subject: dict | None) -> str:
     """`seen` (locked), `glimpsed` (her marker in view, no body locked) or `unseen`."""
-    if subject_seen(subject):
+    if seen:
         return "seen"
     return "glimpsed" if subject and subject.get("marker_visible") else "unseen"
+
+
+def implausible_hold(subject: dict, pose, head: float, known_xy, jump_m: float) -> bool:
+    """A lock held without the marker (`hold`) on a body far from where she was: the depth
+    camera re-used a tracking id for someone else; only a marker lock may move her that far."""
+    if subject.get("how") != "hold" or known_xy is None or pose is None:
+        return False
+    if subject.get("range_m") is None:
+        return False
+    xy = sensing.subject_world(pose, head, float(subject["bearing"]), float(subject["range_m"]))
+    return math.dist(xy, known_xy) > jump_m
 
 
 class Logic:
@@ -75,7 +86,7 @@ class Logic:
         ctx = self.context(inputs, t)
         ctx.base = self.base.state
         transitions = []
-        head = self.head.fire(head_event(ctx.subject), ctx)
+        head = self.head.fire(head_event(ctx.seen, ctx.subject), ctx)
         if head.changed:
             transitions.append(self.record("head", head, ctx))
         ctx.note = ""
@@ -97,7 +108,9 @@ class Logic:
         turntable = inputs.get("state/turntable")
         ctx.head = float(turntable["angle"]) if turntable else m.head_target
         self.read_odometry(ctx, inputs.get("state/odometry"))
-        ctx.seen = subject_seen(ctx.subject)
+        ctx.seen = subject_seen(ctx.subject) and not implausible_hold(
+            ctx.subject, ctx.pose, ctx.head, m.subject_xy, self.p["hold_jump_m"]
+        )
         self.locate_subject(ctx)
         return ctx
 
