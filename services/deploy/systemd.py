@@ -113,7 +113,7 @@ def common_service_settings(command: str) -> list[tuple[str, str]]:
         ("NotifyAccess", "main"),
         ("ExecStart", command),
         ("EnvironmentFile", f"{CONFIG_DIR}/carmi.env"),
-        ("Environment", "PYTHONUNBUFFERED=1 RERUN_ANALYTICS=0"),
+        ("Environment", "PYTHONUNBUFFERED=1"),
         ("Restart", "on-failure"),
         ("RestartSec", str(RESTART_S)),
         ("WatchdogSec", str(WATCHDOG_S)),
