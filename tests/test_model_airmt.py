@@ -11,6 +11,7 @@ from services.airmt.logic import (
     Logic,
     blob_filter,
     blob_radius,
+    camera_from_params,
     cluster_radius,
     find_components,
     largest_cluster,
@@ -218,6 +219,11 @@ def test_open_camera_passes_an_index_or_a_path():
     assert open_camera("/dev/video2", factory=FakeCapture).device == "/dev/video2"
     with pytest.raises(RuntimeError):
         open_camera("1", factory=lambda d: FakeCapture(d, opened=False))
+
+
+def test_camera_from_params_opens_only_a_named_device():
+    assert camera_from_params({"device": ""}, factory=FakeCapture) is None
+    assert camera_from_params({"device": "0"}, factory=FakeCapture).device == 0
 
 
 def test_read_ir_frame_gives_grey_uint8_of_the_configured_size():

@@ -75,6 +75,8 @@ def test_verdict_eq22_with_the_papers_logged_sums():
     assert verdict(-133.5, -113.4, 300, 512) == "right"  # non-uniform, scatter left
     # the paper reports "right" for -109.1 vs -109.4: eq 22 says left (recorded contradiction)
     assert verdict(-109.1, -109.4, 300, 512) == "left"
+    # and "left" for -155.8 vs -108.2 (non-uniform, scatter right): eq 22 says right
+    assert verdict(-155.8, -108.2, 300, 512) == "right"
 
 
 def test_a_tie_goes_to_the_side_holding_the_target_then_left():

@@ -243,6 +243,12 @@ def open_camera(device: str, factory=None):
     return capture
 
 
+def camera_from_params(params: dict, factory=None):
+    """The real camera named by the `device` param, or None when it names none ("")."""
+    device = str(params.get("device", ""))
+    return open_camera(device, factory) if device else None
+
+
 def read_ir_frame(capture, width: int, height: int) -> np.ndarray | None:
     """One frame from `capture` as uint8 (height, width) grey, or None when it gave none."""
     ok, frame = capture.read()

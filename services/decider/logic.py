@@ -9,6 +9,11 @@ are still published, as the paper's logs keep them).
 Modes (per trial, `reset(overrides={"mode": ...})`): `paper` (eq 20-22), `always-left`,
 `always-right` (the sums as in `paper`, the verdict forced), `target-only` (D' and R'
 weighted 0: only P' decides).
+
+Recorded contradiction (MODEL.md section 2): two of the paper's logs disagree with its own
+eq 22 (non-uniform clear, L = -109.1 vs R = -109.4 reported as "right"; non-uniform right,
+-155.8 vs -108.2 reported as "left"). Eq 22 is the rule here: those sums give "left" and
+"right" (tests/test_model_decider.py::test_verdict_eq22_with_the_papers_logged_sums).
 """
 
 from __future__ import annotations
