@@ -110,3 +110,24 @@ def test_systemd_analyze_verify_catches_a_bad_unit(tmp_path):
     bad.write_text("[Service]\nType=notify\nExecStart=/bin/true\nWatchdogSecs=5\n")
     done = subprocess.run([ANALYZE, "verify", "--man=no", str(bad)], capture_output=True, text=True)
     assert "WatchdogSecs" in done.stderr
+
+
+@pytest.mark.skipif(not os.access(ANALYZE, os.X_OK), reason="systemd-analyze not installed")
+def test_every_unit_is_well_hardened(tmp_path):
+    # systemd's exposure score runs 0 (locked down) .. 10 (unprotected); 2.0 is "OK".
+    stub = tmp_path / "python"
+    stub.write_text("#!/bin/sh\n")
+    stub.chmod(0o755)
+    units = systemd.render_units(systemd.load_topology(), python=str(stub))
+    paths = systemd.write_units(tmp_path / "units", units)
+    for path in paths:
+        if path.suffix != ".service":
+            continue
+        done = subprocess.run(
+            [ANALYZE, "security", "--offline=yes", "--threshold=20", "--no-pager", str(path)],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        score = done.stdout.strip().splitlines()[-1]
+        assert done.returncode == 0, score

@@ -32,6 +32,8 @@ HEADER = (
 )
 
 # Everything a Python process that only talks Zenoh and reads its config needs, no more.
+# Left out on purpose: MemoryDenyWriteExecute (libffi closures in Python extensions may need
+# W+X pages), ProcSubset=pid (numerical libraries read /proc/cpuinfo), PrivateNetwork.
 HARDENING = (
     ("NoNewPrivileges", "yes"),
     ("ProtectSystem", "strict"),
@@ -51,12 +53,14 @@ HARDENING = (
     ("RestrictSUIDSGID", "yes"),
     ("LockPersonality", "yes"),
     ("RemoveIPC", "yes"),
+    ("PrivateMounts", "yes"),
     ("SystemCallArchitectures", "native"),
     ("SystemCallFilter", "@system-service"),
+    ("SystemCallFilter", "~@privileged @resources"),
     ("SystemCallErrorNumber", "EPERM"),
     ("CapabilityBoundingSet", ""),
     ("AmbientCapabilities", ""),
-    ("UMask", "0027"),
+    ("UMask", "0077"),
 )
 
 
