@@ -177,12 +177,13 @@ PAPER_SIDES = {
 
 
 def shipped():
-    return sorted(SCENARIO_DIR.glob("*.toml"))
+    return sorted(SCENARIO_DIR.rglob("*.toml"))
 
 
 def test_every_paper_scenario_is_shipped_with_its_side():
-    names = {p.stem for p in shipped()}
-    assert set(PAPER_SIDES) | {"calibration", "moving-subject"} <= names
+    assert {p.stem for p in SCENARIO_DIR.glob("*.toml")} == set(PAPER_SIDES)  # the paper suite
+    extra = {p.stem for p in (SCENARIO_DIR / "extra").glob("*.toml")}
+    assert extra >= {"calibration", "moving-subject"}
     for name, side in PAPER_SIDES.items():
         sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
         assert sc.name == name

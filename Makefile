@@ -1,0 +1,56 @@
+# carmi: two commands on a fresh machine.
+#   make run   creates the environment, installs, runs the paper's scenario suite with every
+#              service as its own process, and writes the report (its folder is printed last)
+#   make test  installs everything the tests need (Debian packages too) and runs the suite
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+SUDO := $(shell [ "$$(id -u)" -eq 0 ] || echo sudo)
+APT_FILES := $(wildcard firmware/apt.txt deploy/apt.txt)
+OUT ?= out/paper-suite
+TRIALS ?= 5
+
+.PHONY: run test lint format apt venv firmware systemd flash-arduino flash-micropython clean
+
+$(BIN)/.installed: pyproject.toml
+	@[ -x $(BIN)/python ] || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --disable-pip-version-check -e '.[test]'
+	touch $@
+
+venv: $(BIN)/.installed
+
+# Install the Debian packages the tests need, only those missing.
+apt:
+	@missing=$$(for p in $$(cat $(APT_FILES) | sort -u); do \
+		dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q 'ok installed' || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+		echo "installing Debian packages: $$missing"; \
+		$(SUDO) apt-get update -qq && \
+		DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $$missing; \
+	fi
+
+firmware: apt venv
+	$(MAKE) -s -f firmware/firmware.mk build host-test harness mpy-check mpy-test
+
+lint: venv
+	$(BIN)/ruff check .
+
+test: apt venv firmware lint
+	RERUN_ANALYTICS=false $(BIN)/python -m pytest -q -p no:cacheprovider tests
+
+run: venv
+	RERUN_ANALYTICS=false $(BIN)/carmi referee suite services/referee/scenarios --processes \
+		--trials $(TRIALS) --json $(OUT)/result.json --report $(OUT)
+	@echo "report: $(abspath $(OUT))/report.md"
+
+systemd: venv
+	$(BIN)/python -m services.deploy.systemd deploy/systemd
+
+flash-arduino flash-micropython: venv
+	$(MAKE) -f firmware/firmware.mk $@ PORT=$(PORT)
+
+format: venv
+	$(BIN)/ruff format .
+
+clean:
+	rm -rf build out
