@@ -159,3 +159,20 @@ def test_clients_carry_on_after_the_router_restarts(tmp_path):
             time.sleep(0.25)
     assert stop(proc) == 0
     assert got and got[0] == b"again"
+
+
+@pytest.mark.parametrize(
+    "name", ["router.json5", "router-tls.json5", "zenoh.json5", "monitor.json5"]
+)
+def test_every_deploy_config_parses_with_zenohs_strict_schema(name):
+    # zenoh's config crate (shared by zenoh-python and zenohd) refuses unknown keys and values
+    conf = zenoh.Config.from_file(str(REPO / "deploy" / "zenoh" / name))
+    assert conf.get_json("scouting/multicast/enabled") == "false"
+    assert conf.get_json("scouting/gossip/enabled") == "false"
+
+
+def test_the_strict_schema_does_refuse_a_wrong_key(tmp_path):
+    bad = tmp_path / "bad.json5"
+    bad.write_text('{ mode: "router", acess_control: { enabled: true } }')
+    with pytest.raises(zenoh.ZError):
+        zenoh.Config.from_file(str(bad))
