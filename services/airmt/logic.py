@@ -11,8 +11,15 @@ round, or dimmer than an LED's saturated core) and reflections (single spots awa
 vest). The first kind is refused blob by blob (`blob_filter`); the second by keeping only
 the vest's cluster: blobs linked by single linkage within a radius that scales with the
 blob size, since both the LED spacing and the blob size shrink with distance
-(`largest_cluster`), then refusing cluster members far from the cluster's median
-(`reject_outliers`). Every refused blob counts in `rejected`.
+(`largest_cluster`), then refusing cluster members whose size is off the others'
+(`size_outliers`: a far-away wall spot beside a near vest), that stand off the LED grid
+(`neighbour_outliers`: every LED has a partner one spacing away) or that lie far from the
+cluster's median (`reject_outliers`). A cluster of fewer than `min_blobs` (default 2) is
+not the vest: on the referee's frames a lone spot is far more often a stray than the one
+LED left in view. Every refused blob counts in `rejected`.
+
+Speed: `find_components` labels only the cells of a coarse grid that hold bright pixels,
+and `Logic` searches an ROI around the last cluster first.
 """
 
 from __future__ import annotations
