@@ -76,7 +76,10 @@ class Logic:
         force = overrides.pop("force_first_verdict", None) or None
         if force not in (None, "left", "right"):
             raise ValueError(f"force_first_verdict must be left, right or null, not {force!r}")
-        self.p = load_params("statemachine", {**self.base_params, **overrides})
+        unknown = sorted(set(overrides) - set(self.base_params))
+        if unknown:  # a typo must not pass silently
+            raise KeyError(f"overrides: unknown parameter(s) for statemachine: {unknown}")
+        self.p = {**self.base_params, **overrides}
         self.mem = Memory(force_first=force or (self.p["force_first_verdict"] or None))
         self.head = Machine("head", HEAD_TABLE, "scan")
         self.base = Machine("base", BASE_TABLE, "halted")

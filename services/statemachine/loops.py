@@ -417,6 +417,8 @@ def wander(ctx: Ctx) -> None:
     """One tick of the maneuver: its phase decides what to do (see docs/statemachine.md)."""
     m = ctx.mem
     m.travel += ctx.moved
+    if m.phase not in PHASES:
+        m.phase, m.sweep = "turn", 0.0
     PHASES[m.phase](ctx)
 
 
