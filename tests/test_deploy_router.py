@@ -26,6 +26,7 @@ from services.deploy.testing import (
     stop,
     write_dictionary,
 )
+from services.deploy.zconfig import credentials as credentials_for
 from services.deploy.zconfig import listen_endpoints
 
 SETTLE_S = 0.5  # declarations crossing the router
@@ -176,3 +177,21 @@ def test_the_strict_schema_does_refuse_a_wrong_key(tmp_path):
     bad.write_text('{ mode: "router", acess_control: { enabled: true } }')
     with pytest.raises(zenoh.ZError):
         zenoh.Config.from_file(str(bad))
+
+
+def test_why_the_services_are_clients_of_the_router(router):
+    # With gossip off a router does not broker between two peers (it would for clients):
+    # deploy/zenoh/zenoh.json5 makes the robot's services clients for this reason.
+    def hears(mode: str) -> list:
+        got = []
+        cfg = (*credentials_for(*SERVICES), "connect/timeout_ms:1000")
+        confs = [build_config(mode=mode, connect=[router], cfg=cfg) for _ in range(2)]
+        with zenoh.open(confs[0]) as sub, zenoh.open(confs[1]) as pub:
+            sub.declare_subscriber(DRIVE, lambda s: got.append(s.payload.to_bytes()))
+            time.sleep(SETTLE_S)
+            pub.put(DRIVE, b"x")
+            time.sleep(SETTLE_S)
+        return got
+
+    assert hears("client") == [b"x"]
+    assert hears("peer") == []
