@@ -56,11 +56,6 @@ def test_a_locked_tick_passes_every_schema():
     assert out["decider/verdict"]["total"].shape == (512,)
 
 
-@pytest.mark.xfail(
-    raises=TypeError,
-    strict=True,
-    reason="services/common/codec.py _compile_array checks len() of a null ['array', 'null']",
-)
 def test_an_empty_tick_with_a_trimmed_perimeter_passes_every_schema():
     image = np.full((480, 640), 10, dtype=np.uint8)
     out = pipeline(image, math.radians(100), [0] * 8, {"bodies": []})

@@ -129,6 +129,8 @@ def _compile_object(s):
     closed = s.get("additionalProperties", True) is False
 
     def check(value, path):
+        if not isinstance(value, dict):
+            return value  # the type check let a null through
         for name in required:
             if name not in value:
                 raise MessageError(f"{path}.{name}" if path else name, "missing")
@@ -150,6 +152,8 @@ def _compile_array(s):
     lo, hi = s.get("minItems"), s.get("maxItems")
 
     def check(value, path):
+        if not isinstance(value, list | tuple):
+            return value  # the type check let a null through
         if (lo is not None and len(value) < lo) or (hi is not None and len(value) > hi):
             raise MessageError(path, f"length {len(value)} outside [{lo}, {hi}]")
         if item is not None:
