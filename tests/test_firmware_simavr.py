@@ -315,3 +315,26 @@ def test_two_boards_at_once_free_running(built):
             br.close()
         for b in boards:
             b.close()
+
+
+def _scripted_run(built) -> list:
+    board = SimavrBoard()
+    bridge = SerialBridge(board.pty)
+    try:
+        assert bridge.open()
+        board.set_ranges(DISTANCES)
+        msgs, _ = run(board, bridge, 200, step_ms=50)
+        bridge.send_drive(0.2, 0.5)
+        bridge.send_turntable(-0.5, 1.0)
+        more, _ = run(board, bridge, 400, step_ms=50)
+        return [(m.name, m.seq, m.fields) for m in msgs + more]
+    finally:
+        bridge.close()
+        board.close()
+
+
+def test_lockstep_runs_are_identical(built):
+    # The same inputs at the same steps give the same frames, field for field.
+    first, second = _scripted_run(built), _scripted_run(built)
+    assert len(first) >= 30  # 600 ms: HELLO, 6 RANGES, 12 HEAD + ODOM, FAULT, HEARTBEAT
+    assert first == second

@@ -243,6 +243,7 @@ static int command(const char *line) {
     queue_encoder(0, d[0]);
     queue_encoder(1, d[1]);
   } else if (line[0] == 'S' && sscanf(line + 1, "%lf", &us) == 1) {
+    pty_read(); /* bytes the PC wrote before this step enter at its start */
     int state = run_for(us_to_cycles(us));
     if (state != cpu_Running) { printf("CRASHED state=%d\n", state); return 0; }
     print_ok();
