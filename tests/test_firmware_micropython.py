@@ -81,11 +81,16 @@ def test_board_tests_under_micropython():
     assert "14 passed, 0 failed" in r.stdout
 
 
-def _mpy_board():
+def _mpy_board(engine):
     sys.path.insert(0, str(ROOT / "firmware" / "harness"))
-    from micropython_board import MicroPythonBoard
+    import micropython_board as mb
 
-    return MicroPythonBoard()
+    if engine == "node":
+        why = _node_ready()
+        if why:
+            pytest.skip(why)
+        return mb.NodeMicroPythonBoard()
+    return mb.MicroPythonBoard()
 
 
 def _drain(bridge):
@@ -95,12 +100,20 @@ def _drain(bridge):
     return out
 
 
-def test_lockstep_micropython_board_with_bridge():
+@pytest.mark.parametrize("engine", ["cpython", "node"])
+def test_lockstep_micropython_board_with_bridge(engine):
     from services.ultrasonic import protocol as p
     from services.ultrasonic.serial_bridge import SerialBridge
 
-    board = _mpy_board()
-    bridge = SerialBridge("mpy", open_serial=board.open_serial)
+    board = _mpy_board(engine)
+    try:
+        bridge = SerialBridge("mpy", open_serial=board.open_serial)
+        _lockstep_scenario(board, bridge, p)
+    finally:
+        board.close()
+
+
+def _lockstep_scenario(board, bridge, p):
     dist = [1000, 0, 250, 3999, 500, 1500, 3000, 100]
     board.set_ranges(dist)  # pair 0+4 was fired at start: the 2nd ring cycle has them all
     board.step(200_000)
@@ -110,11 +123,14 @@ def test_lockstep_micropython_board_with_bridge():
     assert all(abs(g - w) <= 1 for g, w in zip(got, dist, strict=True))
     bridge.send_wheels(500, 500)
     state = board.step(100_000)
-    assert state["left_duty"] == 127
+    assert state["left_duty"] == 127 and state["left_dir"] == 1
     state = board.step(200_000)  # 300 ms after the DRIVE: deadman
     assert state["left_duty"] == 0
     faults = [m for m in _drain(bridge) if m.name == "FAULT"]
     assert faults and faults[0].fields["raised"] == p.FAULT_BITS["deadman"]
+    bridge.send_turntable(0.7853981633974483, 3.0)
+    state = board.step(500_000)
+    assert abs(state["servo_us"] - (1500 + 4500 * 1000 / 17000)) < 1e-6
     board.reset()
     board.step(20_000)
     _drain(bridge)

@@ -1,25 +1,28 @@
-"""The MicroPython board (firmware/micropython/board.py) in lock-step under CPython.
+"""The MicroPython board (firmware/micropython/board.py) in lock-step, serial in memory.
 
-Same driving interface as SimavrBoard, but the serial line is in memory:
+Same driving interface as SimavrBoard, two engines:
 
-    board = MicroPythonBoard()
+    board = MicroPythonBoard()        # board.py under CPython (fast)
+    board = NodeMicroPythonBoard()    # board.py under the real MicroPython (WebAssembly, node)
     bridge = SerialBridge("mpy", open_serial=board.open_serial)
     board.set_ranges([1000] * 8); board.pulse_encoders(12, 10)
-    state = board.step(100_000)    # {"t_us", "servo_us", "left_duty", "left_dir", ...}
+    state = board.step(100_000)       # {"t_us", "servo_us", "left_duty", "left_dir", ...}
+    board.reset(); board.close()
 
-board.py runs unchanged (the same file the MicroPython tests run under the real
-interpreter); only its HAL is simulated: time advances 1 ms per main-loop pass, an echo
-lasts 2 d / 343 m/s for the distance given, commands arrive at 115200 baud.
+Only the HAL is simulated (firmware/micropython/test/sim_hal.py): time advances 1 ms per
+main-loop pass, an echo lasts 2 d / 343 m/s, commands arrive at 115200 baud. Bytes the PC
+writes before a step enter the board at that step's start.
 """
 
 from __future__ import annotations
 
+import subprocess
 import sys
+import threading
 from pathlib import Path
 
 MPY_DIR = Path(__file__).resolve().parents[1] / "micropython"
-LOOP_US = 1000
-BYTE_US = 10 * 1_000_000 / 115200  # start + 8 data + stop bits
+SERVER = MPY_DIR / "test" / "board_server.mjs"
 
 
 class LoopbackSerial:
@@ -48,113 +51,118 @@ class LoopbackSerial:
         self.is_open = False
 
 
-class SimHal:
-    """The board's HAL over simulated time (the methods of firmware/micropython/hal.py)."""
+def _firmware_modules():
+    for d in (MPY_DIR, MPY_DIR / "test"):
+        if str(d) not in sys.path:
+            sys.path.insert(0, str(d))
+    import board  # noqa: PLC0415 - the firmware's own modules, on their own path
+    import sim_hal  # noqa: PLC0415
 
-    def __init__(self, line: LoopbackSerial, cause: int):
-        self.t_us = 0
-        self.line = line
-        self.cause = cause
-        self.dist_mm = [0] * 8
-        self.width = [0] * 8
-        self.servo = 0.0
-        self.motors = [(0, True), (0, True)]
-        self.enc = [0, 0]
-        self.rx_credit_us = 0.0
-
-    def ticks_ms(self) -> int:
-        return self.t_us // 1000
-
-    def ticks_diff(self, a: int, b: int) -> int:
-        return a - b
-
-    def fire(self, sensors) -> None:
-        for i in sensors:
-            self.width[i] = self.dist_mm[i] * 2000 // 343 if self.dist_mm[i] else 0
-
-    def echo_us(self, i: int) -> int:
-        return self.width[i]
-
-    def servo_us(self, us: float) -> None:
-        self.servo = us
-
-    def motor(self, side: int, duty: int, forward: bool) -> None:
-        self.motors[side] = (duty, forward)
-
-    def encoder_count(self, side: int) -> int:
-        return self.enc[side]
-
-    def uart_read(self) -> bytes:
-        # Only as many bytes as the baud rate lets through since the last pass.
-        n = min(len(self.line.to_board), int(self.rx_credit_us / BYTE_US))
-        self.rx_credit_us = 0.0 if n == len(self.line.to_board) else self.rx_credit_us - n * BYTE_US
-        out = bytes(self.line.to_board[:n])
-        del self.line.to_board[:n]
-        return out
-
-    def uart_write(self, data: bytes) -> None:
-        self.line.to_pc += data
-
-    def reset_cause(self) -> int:
-        return self.cause
-
-    def wdt_start(self) -> None:
-        pass
-
-    def wdt_feed(self) -> None:
-        pass
-
-
-def _board_module():
-    if str(MPY_DIR) not in sys.path:
-        sys.path.insert(0, str(MPY_DIR))
-    import board  # noqa: PLC0415 - the firmware's own module, found on its own path
-
-    return board
+    return board, sim_hal
 
 
 class MicroPythonBoard:
-    def __init__(self):
-        self.serial = LoopbackSerial()
-        self._dist = [0] * 8
-        self._start(cause=1)
+    """board.py under CPython."""
 
-    def _start(self, cause: int) -> None:
-        self.hal = SimHal(self.serial, cause)
-        self.hal.dist_mm = list(self._dist)
-        self.board = _board_module().Board(self.hal)
-        self.board.start()
+    def __init__(self):
+        board, sim_hal = _firmware_modules()
+        self.sim = sim_hal.SimBoard(board)
+        self.serial = LoopbackSerial()
 
     def open_serial(self, port: str, baud: int) -> LoopbackSerial:
         return self.serial
 
     def set_ranges(self, mm: list[int]) -> None:
-        self._dist = [int(d) for d in mm]
-        self.hal.dist_mm = list(self._dist)
+        self.sim.set_ranges(mm)
 
     def pulse_encoders(self, left: int, right: int) -> None:
-        self.hal.enc[0] += int(left)
-        self.hal.enc[1] += int(right)
+        self.sim.pulse_encoders(left, right)
 
     def step(self, us: float) -> dict:
-        end = self.hal.t_us + int(us)
-        while self.hal.t_us < end:
-            self.hal.t_us += LOOP_US
-            self.hal.rx_credit_us += LOOP_US
-            self.board.step()
-        (ld, lf), (rd, rf) = self.hal.motors
-        return {
-            "t_us": self.hal.t_us,
-            "servo_us": self.hal.servo,
-            "left_duty": ld,
-            "left_dir": int(lf),
-            "right_duty": rd,
-            "right_dir": int(rf),
-        }
+        self.sim.line.to_board += self.serial.to_board
+        self.serial.to_board.clear()
+        state = self.sim.step(us)
+        self.serial.to_pc += self.sim.line.to_pc
+        self.sim.line.to_pc = bytearray()
+        return state
 
     def reset(self) -> None:
-        """As the reset button: the board starts again (clock from 0) and says HELLO."""
-        self._start(cause=2)
+        self.sim.reset()
 
     def close(self) -> None:
         self.serial.close()
+
+
+class NodeMicroPythonBoard(MicroPythonBoard):
+    """board.py under the real MicroPython interpreter (needs node and the npm package in
+    firmware/micropython/test/node_modules: `make -f firmware/firmware.mk mpy-test`)."""
+
+    def __init__(self, timeout_s: float = 20.0):
+        self.serial = LoopbackSerial()
+        self.timeout_s = timeout_s
+        self.proc = subprocess.Popen(
+            ["node", str(SERVER)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+            bufsize=1,
+        )
+        if self._line() != "READY":
+            raise RuntimeError("board_server.mjs did not start")
+
+    def _line(self) -> str:
+        box: list[str] = []
+        t = threading.Thread(target=lambda: box.append(self.proc.stdout.readline()), daemon=True)
+        t.start()
+        t.join(self.timeout_s)
+        if not box or not box[0]:
+            raise RuntimeError("board_server.mjs gave no answer")
+        return box[0].strip()
+
+    def _send(self, line: str) -> None:
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+
+    def set_ranges(self, mm: list[int]) -> None:
+        self._send("R " + " ".join(str(int(d)) for d in mm))
+
+    def pulse_encoders(self, left: int, right: int) -> None:
+        self._send(f"E {int(left)} {int(right)}")
+
+    def step(self, us: float) -> dict:
+        if self.serial.to_board:
+            self._send("W " + bytes(self.serial.to_board).hex())
+            self.serial.to_board.clear()
+        self._send(f"S {us:.0f}")
+        while True:
+            kind, _, rest = self._line().partition(" ")
+            if kind == "U":
+                self.serial.to_pc += bytes.fromhex(rest)
+            elif kind == "OK":
+                return {
+                    k: float(v) if "." in v else int(v)
+                    for k, v in (w.split("=") for w in rest.split())
+                }
+            elif kind in ("CRASHED", "ERR"):
+                raise RuntimeError(rest)
+
+    def reset(self) -> None:
+        self._send("X")
+        while self._line() != "RESET":
+            pass
+
+    def close(self) -> None:
+        self.serial.close()
+        if self.proc.poll() is None:
+            try:
+                self._send("Q")
+                self.proc.wait(timeout=5)
+            except (OSError, subprocess.TimeoutExpired):
+                self.proc.kill()
+                self.proc.wait()
+        for pipe in (self.proc.stdin, self.proc.stdout):
+            try:
+                pipe.close()
+            except OSError:
+                pass
