@@ -219,3 +219,25 @@ def test_reset_forgets_head_state():
     port.rx += p.encode_frame("HELLO", 0, HELLO)
     assert bridge.bus_outputs(bridge.poll(0.0)) == {}
     assert bridge.turntable_body() is None
+
+
+def test_bodies_pass_the_bus_schemas():
+    from services.common import codec
+
+    port = FakeSerial()
+    bridge, _ = make_bridge([port])
+    head = dict(angle_cdeg=-9000, target_cdeg=0, rate_cdeg_s=300, board_ms=5)
+    odom = dict(left_ticks=0, right_ticks=10, left_mm_s=-100, right_mm_s=100, board_ms=5)
+    port.rx += p.encode_frame("HELLO", 0, HELLO) + p.encode_frame("RANGES", 1, RANGES)
+    port.rx += p.encode_frame("HEAD", 2, head) + p.encode_frame("ODOM", 3, odom)
+    port.rx += p.encode_frame("ODOM", 4, dict(odom, right_ticks=20))
+    out = bridge.bus_outputs(bridge.poll(0.0))
+    schemas = {
+        "ultrasonic/raw": "ultrasonic.raw",
+        "state/turntable": "state.turntable",
+        "state/odometry": "state.odometry",
+    }
+    for topic, body in out.items():
+        wire = codec.encode(schemas[topic], body, stamp_ns=0, tick=-1, seq=0, sender="t")
+        back = codec.decode(wire, schemas[topic])
+        assert {k: back[k] for k in body} == body
