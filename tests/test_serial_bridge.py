@@ -1,6 +1,7 @@
 """SerialBridge and its conversions, against an in-memory serial port (no hardware)."""
 
 import math
+import time
 
 import pytest
 import serial
@@ -241,3 +242,18 @@ def test_bodies_pass_the_bus_schemas():
         wire = codec.encode(schemas[topic], body, stamp_ns=0, tick=-1, seq=0, sender="t")
         back = codec.decode(wire, schemas[topic])
         assert {k: back[k] for k in body} == body
+
+
+def test_frozen_sim_clock_does_not_hang_poll():
+    # In lock-step the clock is the sim's and stands still during a poll.
+    port = FakeSerial()
+    bridge, clock = make_bridge([port])
+    t0 = time.monotonic()
+    assert bridge.poll(0.05) == []
+    assert time.monotonic() - t0 < 1.0
+    port.rx += p.encode_frame("RANGES", 1, RANGES)
+    bridge.poll(0.0)
+    clock.t = 0.4
+    assert bridge.ranges_valid
+    clock.t = 0.6  # the sim moved on past stale_s without new ranges
+    assert not bridge.ranges_valid

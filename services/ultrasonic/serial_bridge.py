@@ -107,7 +107,9 @@ class SerialBridge:
 
     open_serial(port, baud) -> a pyserial-like object (read, write, in_waiting, timeout,
     close); tests pass a wrapper. Ranges are invalid (ranges_body() is None) from a
-    disconnect or a board reset until the next RANGES frame, and when older than stale_s.
+    disconnect or a board reset until the next RANGES frame, and when older than stale_s
+    by `clock` (time.monotonic by default; in lock-step pass the sim clock). Blocking in
+    poll and reconnect pacing always use wall time.
     """
 
     def __init__(
@@ -157,7 +159,7 @@ class SerialBridge:
     def _connect(self) -> bool:
         if self._ser is not None:
             return True
-        now = self._clock()
+        now = time.monotonic()
         if now < self._next_try:
             return False
         self._next_try = now + self.reconnect_s
@@ -202,10 +204,10 @@ class SerialBridge:
 
     def poll(self, timeout: float = 0.0) -> list[p.Message]:
         """Messages received within `timeout` s (returns early once some arrived)."""
-        deadline = self._clock() + timeout
+        deadline = time.monotonic() + timeout  # wall time: how long this call may block
         out: list[p.Message] = []
         while True:
-            left = deadline - self._clock()
+            left = deadline - time.monotonic()
             if not self._connect():
                 if left > 0:
                     time.sleep(min(left, self.reconnect_s))
@@ -219,7 +221,7 @@ class SerialBridge:
             for msg in self.decoder.feed(data):
                 self._take(msg)
                 out.append(msg)
-            if (out and not data) or (self._clock() >= deadline and not data):
+            if (out and not data) or (time.monotonic() >= deadline and not data):
                 return out
 
     def _take(self, msg: p.Message) -> None:
