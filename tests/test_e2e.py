@@ -94,3 +94,42 @@ def test_bad_scenario_is_refused_with_exit_2_naming_file_and_field(tmp_path, fie
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert done.returncode == 2
     assert str(bad) in done.stderr and field in done.stderr
+
+
+def test_referee_service_answers_a_run_query_from_another_process(tmp_path):
+    from services.common.launch import free_ports
+
+    (port,) = free_ports(1)
+    up = subprocess.Popen(
+        [sys.executable, "-m", "services.cli", "up", "--listen", f"tcp/127.0.0.1:{port}"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        out = tmp_path / "r.json"
+        cmd = [
+            sys.executable,
+            "-m",
+            "services.cli",
+            "referee",
+            "run",
+            str(SCENARIOS / "empty.toml"),
+            "--trials",
+            "1",
+            "--json",
+            str(out),
+            "--connect",
+            f"tcp/127.0.0.1:{port}",
+        ]
+        for _ in range(3):  # the first attempt may come before `carmi up` listens
+            done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+            if done.returncode == 0:
+                break
+        assert done.returncode == 0, done.stderr
+        doc = json.loads(out.read_text())
+        assert doc["scenarios"][0]["trials"][0]["outcome"] == "success"
+        assert "empty trial 0" in done.stderr  # progress came over referee/progress
+    finally:
+        up.terminate()
+        _, err = up.communicate(timeout=30)
+    assert up.returncode == 0, err[-2000:]

@@ -11,7 +11,7 @@ from services.common.launch import (
     spawn_processes,
     stop_processes,
 )
-from services.common.topology import SERVICE_ORDER, load_topology, mermaid
+from services.common.topology import ALL_SERVICES, load_topology, mermaid
 
 
 def add_parser(sub) -> None:
@@ -31,7 +31,7 @@ def up_command(args) -> int:
     configure_logging(args.log_level)
     stop = install_stop_handlers()
     if args.processes:
-        procs = spawn_processes(list(SERVICE_ORDER), free_ports(len(SERVICE_ORDER)), args.robot)
+        procs = spawn_processes(list(ALL_SERVICES), free_ports(len(ALL_SERVICES)), args.robot)
         stop.wait()
         codes = stop_processes(procs)
         return 0 if all(c == 0 for c in codes) else 1
@@ -39,8 +39,8 @@ def up_command(args) -> int:
     if not (args.listen or args.connect or args.zenoh_config):
         conf = bus.isolated_config()
     with bus.open_session(conf) as session:
-        shells = run_all_in_process(session, args.robot)
-        print(f"carmi up: {', '.join(SERVICE_ORDER)} on one session", file=sys.stderr)
+        shells = run_all_in_process(session, args.robot, ALL_SERVICES)
+        print(f"carmi up: {', '.join(ALL_SERVICES)} on one session", file=sys.stderr)
         stop.wait()
         for shell in shells:
             shell.close()

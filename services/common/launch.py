@@ -23,12 +23,14 @@ def make_logic(name: str, params: dict | None = None):
 
 
 def start_shell(session, name: str, args: argparse.Namespace | None = None, **kw) -> ServiceShell:
-    """A service's shell on a session. The referee and ultrasonic have their own."""
-    module = importlib.import_module(f"services.{name}")
-    factory = getattr(module, "make_shell", None)
-    if factory is not None:
-        return factory(session, args, **kw)
-    return ServiceShell(session, name, make_logic(name), **kw)
+    """A service's shell on a session; a package with a `service.make_shell` has its own."""
+    try:
+        module = importlib.import_module(f"services.{name}.service")
+    except ModuleNotFoundError as e:
+        if e.name != f"services.{name}.service":
+            raise
+        return ServiceShell(session, name, make_logic(name), **kw)
+    return module.make_shell(session, args, **kw)
 
 
 def install_stop_handlers() -> threading.Event:

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from functools import cache
 
 SERVICE_ORDER = ("airmt", "kinect", "ultrasonic", "locker", "decider", "statemachine")
+ALL_SERVICES = (*SERVICE_ORDER, "referee")
 
 
 @dataclass(frozen=True)

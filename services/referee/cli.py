@@ -29,6 +29,13 @@ def add_parser(sub) -> None:
         )
         r.add_argument("--robot", default="carmi")
         r.add_argument("--timeout", type=float, default=10.0, help="service answer limit, s")
+        r.add_argument(
+            "--connect",
+            action="append",
+            default=[],
+            metavar="ENDPOINT",
+            help="ask a running referee service there instead of starting one",
+        )
         r.set_defaults(func=run_command)
     g = rsub.add_parser("generate", help="write random rooms in the scenario format")
     g.add_argument("outdir")
@@ -59,6 +66,8 @@ def run_command(args) -> int:
     except OSError as e:
         print(f"carmi referee: {e}", file=sys.stderr)
         return 2
+    if args.connect:
+        return ask_running_referee(args, scenarios)
     options = runner.RunOptions(args.trials, args.seed, not args.no_alternate, args.decider_mode)
     with services_up(args.processes, args.robot) as (session, codes):
         engine = Engine(session, args.robot, args.timeout)
@@ -94,3 +103,57 @@ def generate_command(args) -> int:
     for path in generate_rooms(Path(args.outdir), args.count, args.seed):
         print(path)
     return 0
+
+
+def ask_running_referee(args, scenarios) -> int:
+    """Client mode: each scenario as a query to `referee/run`; progress printed as it comes."""
+    import msgpack
+
+    from services.common import bus
+    from services.referee import judge
+
+    if args.report:
+        print(
+            "carmi referee: --report needs the per-tick logs: run without --connect",
+            file=sys.stderr,
+        )
+        return 2
+    docs = []
+    with bus.open_session(connect=args.connect, cfg=["listen/endpoints:[]"]) as session:
+        progress = session.declare_subscriber(
+            bus.key(args.robot, "referee/progress"),
+            lambda s: print(s.payload.to_bytes().decode(), file=sys.stderr, flush=True),
+        )
+        for sc in scenarios:
+            request = {
+                "toml": Path(sc.file).read_text(),
+                "file": str(sc.file),
+                "alternate": not args.no_alternate,
+            }
+            for name in ("trials", "seed", "decider_mode"):
+                if getattr(args, name) is not None:
+                    request[name] = getattr(args, name)
+            replies = list(
+                session.get(
+                    bus.key(args.robot, "referee/run"),
+                    payload=msgpack.packb(request),
+                    timeout=24 * 3600,
+                )
+            )
+            if not replies or replies[0].ok is None:
+                why = (
+                    replies[0].err.payload.to_bytes().decode() if replies else "no referee answered"
+                )
+                print(f"carmi referee: {why}", file=sys.stderr)
+                return 1
+            docs.append(json.loads(replies[0].ok.payload.to_bytes()))
+        progress.undeclare()
+    scenario_results = [sc for d in docs for sc in d["scenarios"]]
+    doc = judge.result_document(
+        scenario_results,
+        sim_s=sum(d["summary"]["sim_s"] for d in docs),
+        wall_s=sum(d["summary"]["wall_s"] for d in docs),
+    )
+    write_outputs(doc, None, args)
+    print(json.dumps(doc["summary"]))
+    return 1 if doc["summary"]["error"] else 0
