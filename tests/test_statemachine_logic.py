@@ -396,3 +396,14 @@ def test_a_hold_lock_far_from_her_last_place_is_not_her():
     marker["locker/subject"]["how"] = "marker"  # the marker itself may move her anywhere
     logic.step(marker, T + 0.2)
     assert logic.mem.last_seen_t == T + 0.2
+
+
+def test_hidden_in_the_zone_still_closes_in_slowly():
+    # seen at 2.6 m: in the inner zone, stand; hidden at the same place: v_min = 0.05 m/s on
+    logic = prime("approach")
+    out = logic.step(inputs(range_m=2.6, pose=(0.0, 0.0, 0.0)), T)
+    assert out["statemachine/state"]["base"] == "idle"
+    logic = prime("approach", subject_xy=(2.6, 0.0), theta=0.0)
+    out = logic.step(inputs(locked=False, pose=(0.0, 0.0, 0.0)), T)
+    assert out["statemachine/state"]["base"] == "approach"
+    assert out["cmd/drive"]["v"] == pytest.approx(0.05)

@@ -194,7 +194,7 @@ def blocked_ahead(ctx: Ctx) -> bool:
     p, r = ctx.p, ctx.range_m
     if r is None or ctx.theta is None or abs(ctx.theta) >= p["drive_align_rad"]:
         return False
-    if control.approach_speed(r, p) <= 0.0:
+    if approach_target_speed(ctx) <= 0.0:
         return False
     front = front_range(ctx)
     near = front < min(p["obstacle_m"], r - p["subject_clear_m"])
@@ -294,6 +294,18 @@ def _realign_w(ctx: Ctx) -> float:
     return control.turn_rate(ctx.theta, ctx.p) if ctx.theta is not None else 0.0
 
 
+def approach_target_speed(ctx: Ctx) -> float:
+    """The speed profile on her range; while she is hidden (dead reckoning) and not too near,
+    at least `v_min` ahead: standing still in the zone without line of sight gains nothing."""
+    p, r = ctx.p, ctx.range_m
+    if r is None:
+        return 0.0
+    v = control.approach_speed(r, p)
+    if not ctx.seen and r > p["follow_min_m"] + p["zone_margin_m"]:
+        v = max(v, p["v_min"])
+    return v
+
+
 def drive_approach(ctx: Ctx) -> None:
     """Align the body to the subject; forward when too far, back when too near."""
     p = ctx.p
@@ -301,7 +313,7 @@ def drive_approach(ctx: Ctx) -> None:
     if ctx.range_m is None or ctx.theta is None:
         ctx.v = 0.0
         return
-    v = control.approach_speed(ctx.range_m, p) * control.alignment_factor(ctx.theta, p)
+    v = approach_target_speed(ctx) * control.alignment_factor(ctx.theta, p)
     if v > 0.0:
         v = min(v, control.obstacle_speed_cap(front_range(ctx), p))
     ctx.v = v
