@@ -67,6 +67,7 @@ class Engine:
         self.timeout = service_timeout_s
         self.tick = 0
         self._answers: dict[int, dict] = {}
+        self.arrivals: dict[int, dict[str, int]] = {}  # tick -> topic -> perf_counter_ns
         self._seen: dict[str, int] = {}
         self._cond = threading.Condition()
         self._seq = 0
@@ -100,7 +101,7 @@ class Engine:
             tracker = sensors.BodyTracker(profile)
             self._publish_sensors(world, np.random.default_rng(0), tracker.frame(world), tick, 0)
             try:
-                self._wait_answers(tick, probe_timeout_s)
+                self.wait_answers(tick, probe_timeout_s)
                 return
             except TrialError:
                 continue
@@ -117,8 +118,10 @@ class Engine:
             except codec.MessageError as e:
                 log.warning("referee: dropped %s: field %s: %s", topic, e.field, e.reason)
                 return
+            arrived_ns = time.perf_counter_ns()
             with self._cond:
                 self._answers.setdefault(msg["header"]["tick"], {})[topic] = msg
+                self.arrivals.setdefault(msg["header"]["tick"], {})[topic] = arrived_ns
                 self._seen[topic] = max(self._seen.get(topic, -1), msg["header"]["tick"])
                 self._cond.notify_all()
 
@@ -132,7 +135,7 @@ class Engine:
 
         return on_sample
 
-    def _wait_answers(self, tick: int, timeout: float | None = None) -> dict:
+    def wait_answers(self, tick: int, timeout: float | None = None) -> dict:
         deadline = time.monotonic() + (timeout or self.timeout)
         with self._cond:
             while len(self._answers.get(tick, {})) < len(self.spec.inputs):
@@ -140,6 +143,7 @@ class Engine:
                 if left <= 0:
                     raise TrialError(self._who_is_late(tick))
                 self._cond.wait(left)
+            self.arrivals.pop(tick - 1, None)  # kept one tick for the pipeline benchmark
             return self._answers.pop(tick)
 
     def _who_is_late(self, tick: int) -> str:
@@ -198,7 +202,7 @@ class Engine:
             self.tick += 1
             bodies = tracker.frame(world)
             self._publish_sensors(world, rng, bodies, tick, stamp_ns)
-            answers = self._wait_answers(tick)
+            answers = self.wait_answers(tick)
             record = self._record(world, tracker, bodies, answers)
             run.records.append(record)
             outcome = judge.trial_outcome(record, scenario.time_limit_s)
@@ -209,23 +213,30 @@ class Engine:
             world.step(drive["v"], drive["w"], head["angle"], head["rate"], dt)
         run.outcome = "timeout"
 
-    def _publish_sensors(self, world, rng, bodies, tick: int, stamp_ns: int) -> None:
+    def render_sensors(self, world, rng, bodies, stamp_ns: int) -> dict:
+        """Every sensor message of this instant, as the hardware would give it."""
         x, y, yaw, v, w = world.odometry()
-        bodies_msg = [{k: b[k] for k in ("id", "pixel", "position")} for b in bodies]
-        bodies_out = {"bodies": bodies_msg}
-        messages = {
+        ranges = sensors.render_ultrasonic(world, rng)
+        return {
             "airmt/frame": {"image": sensors.render_ir(world, rng)},
             "kinect/depth": {"image": sensors.render_depth(world, rng)},
-            "kinect/bodies": bodies_out,
+            "kinect/bodies": {
+                "bodies": [{k: b[k] for k in ("id", "pixel", "position")} for b in bodies]
+            },
             "ultrasonic/raw": {
-                "ranges_mm": [int(r) for r in sensors.render_ultrasonic(world, rng)],
+                "ranges_mm": [int(r) for r in ranges],
                 "board_ms": int(stamp_ns // 1_000_000),
             },
             "state/turntable": {"angle": float(world.head), "rate": float(world.head_rate)},
             "state/odometry": {"x": x, "y": y, "yaw": yaw, "v": v, "w": w},
         }
+
+    def publish_frames(self, frames: dict, tick: int, stamp_ns: int) -> None:
         for topic in SENSOR_TOPICS:
-            self._put(topic, messages[topic], tick, stamp_ns)
+            self._put(topic, frames[topic], tick, stamp_ns)
+
+    def _publish_sensors(self, world, rng, bodies, tick: int, stamp_ns: int) -> None:
+        self.publish_frames(self.render_sensors(world, rng, bodies, stamp_ns), tick, stamp_ns)
         truth = world.truth()
         truth["tick"] = tick
         self._truth.put(msgpack.packb(truth))
