@@ -26,7 +26,8 @@ Each row of a table is `(state, event) -> (next, guard, action)`. Rows of one
 writes this tick's commands. An edge below reads `event [guard] / action`; an edge
 without a guard is the default of its group. An event a state has no row for raises.
 
-Loop 1 (the head) gets `seen` when the locker holds the subject this tick, else
+Loop 1 (the head) gets `seen` when the locker holds the subject this tick, `glimpsed`
+when only her marker is in view (no body locked: creep toward it), else
 `unseen`. Loop 2 (the base) gets `lost` while loop 1 scans and `sense` while it is
 locked. Safety is outside the tables and applies after them in every state: zero
 velocity while an input the state needs is stale (`safety` = `stale: <keys>`), and zero
@@ -96,6 +97,22 @@ side is taken: `{left, right, verdict, decider, why}` with `why` one of `decider
 )
 
 
+BEYOND = """\
+## Beyond the paper, besides the escape
+
+- Dead reckoning of the subject: each sighting is stored as a point in the odometry frame;
+  while she is unseen the head points there and the base steers by it, for up to `lost_s`
+  (or `occluded_lost_s` while going round an obstruction, where she is expected to be
+  hidden), before loop 1 falls back to `scan`.
+- A lock the locker holds without the marker (`how = hold`) that lands more than
+  `hold_jump_m` from her dead-reckoned place counts as unseen: a re-used tracking id.
+- While scanning, her marker in view without a body (beyond the depth camera's body range)
+  stops the sweep and creeps ahead at `creep_v` until the body is found or the front is
+  near (then the sweep goes on).
+- Hidden inside the zone, approach still closes in at `v_min`: idle needs line of sight.
+"""
+
+
 def parameters_table() -> str:
     """Every parameter with its default and its comment from config.toml."""
     defaults = load_params("statemachine")
@@ -119,6 +136,7 @@ def render_markdown() -> str:
         "```mermaid\n" + mermaid(BASE_TABLE, "halted") + "```\n",
         f"States reported in `statemachine/state.base`: {', '.join(loops.BASE_STATES)}.\n",
         MANEUVER,
+        BEYOND,
         "## Parameters (`services/statemachine/config.toml`)\n",
         parameters_table(),
     ]

@@ -1,11 +1,12 @@
 """The two concurrent loops of the paper's Figure 6 as transition tables.
 
-Loop 1 (head) gets one event per tick: `seen` when the locker holds the subject this tick,
-`unseen` otherwise. Loop 2 (base) gets `lost` while loop 1 scans (it halts) and `sense`
-while loop 1 is locked. Guards are named functions of the tick's context; actions write
-the tick's commands (`ctx.v`, `ctx.w`, `ctx.head_target`, `ctx.head_rate`) and the memory
-that outlives a tick (`ctx.mem`). Exactly one row fires per loop per tick, so every tick
-has commands.
+Loop 1 (head) gets one event per tick: `seen` when the locker holds the subject this
+tick, `glimpsed` when only her marker is in view (no body locked), `unseen` otherwise.
+Loop 2 (base) gets `lost` while loop 1 scans (it halts) and `sense` while loop 1 is
+locked. Guards are named functions of the tick's context; actions write the tick's
+commands (`ctx.v`, `ctx.w`, `ctx.head_target`, `ctx.head_rate`) and the memory that
+outlives a tick (`ctx.mem`). Exactly one row fires per loop per tick, so every tick has
+commands.
 """
 
 import math
@@ -138,10 +139,6 @@ def start_scan(ctx: Ctx) -> None:
         ctx.mem.scan_dir = LEFT if ctx.mem.theta >= 0 else RIGHT
     ctx.mem.subject_xy = None
     sweep(ctx)
-
-
-def subject_seen(ctx: Ctx) -> bool:
-    return ctx.seen
 
 
 HEAD_TABLE = (
