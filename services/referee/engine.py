@@ -209,9 +209,13 @@ class Engine:
             if outcome:
                 run.outcome = outcome
                 return
-            drive, head = answers["cmd/drive"], answers["cmd/turntable"]
-            world.step(drive["v"], drive["w"], head["angle"], head["rate"], dt)
+            self.actuate(world, answers, dt)
         run.outcome = "timeout"
+
+    def actuate(self, world, answers: dict, dt: float) -> None:
+        """Step the world under this tick's commands (a board in the loop overrides this)."""
+        drive, head = answers["cmd/drive"], answers["cmd/turntable"]
+        world.step(drive["v"], drive["w"], head["angle"], head["rate"], dt)
 
     def render_sensors(self, world, rng, bodies, stamp_ns: int) -> dict:
         """Every sensor message of this instant, as the hardware would give it."""
