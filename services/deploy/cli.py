@@ -1,6 +1,12 @@
 """`carmi router` and `carmi monitor` (registered by services/cli.py)."""
 
-from services.deploy import monitor, router
+from services.deploy import monitor_args, router
+
+
+def run_monitor(args) -> int:
+    from services.deploy import monitor  # imports Rerun: only when the command runs
+
+    return monitor.run(args)
 
 
 def add_parser(sub) -> None:
@@ -8,5 +14,5 @@ def add_parser(sub) -> None:
     router.add_arguments(r)
     r.set_defaults(func=router.run)
     m = sub.add_parser("monitor", help="watch a robot in Rerun: --save FILE.rrd or --serve")
-    monitor.add_arguments(m)
-    m.set_defaults(func=monitor.run)
+    monitor_args.add_arguments(m)
+    m.set_defaults(func=run_monitor)

@@ -29,6 +29,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from services.common import bus, codec
+from services.deploy.monitor_args import add_arguments  # noqa: F401  (re-exported)
 
 log = logging.getLogger("carmi.monitor")
 TIMELINE = "stamp"
@@ -323,19 +324,6 @@ def wait_port(host: str, port: int, timeout_s: float = 15.0) -> None:
                 return
         time.sleep(0.1)
     raise TimeoutError(f"rerun server not listening on {host}:{port}")
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    bus.add_session_args(parser)
-    sink = parser.add_mutually_exclusive_group(required=True)
-    sink.add_argument("--save", metavar="FILE.rrd", help="write the recording to a file")
-    sink.add_argument("--serve", action="store_true", help="serve it to viewers (rerun gRPC)")
-    parser.add_argument("--bind", default="127.0.0.1", help="address of the --serve server")
-    parser.add_argument("--port", type=int, default=9876, help="port of the --serve server")
-    parser.add_argument("--duration", type=float, default=None, help="stop after S seconds")
-    parser.add_argument("--recording-id", default=None, help="share one recording id")
-    parser.add_argument("--scenario", metavar="FILE.toml", help="draw this scenario's room")
-    parser.add_argument("--log-level", default="INFO")
 
 
 def open_sink(args, recording: rr.RecordingStream):
