@@ -43,6 +43,12 @@ def still_walking(person, t: float) -> bool:
     return t < person.start_s + length / person.speed
 
 
+def decision_arrays(verdict: dict) -> dict:
+    """What the decider saw when a path decision was taken (for offline weight tuning)."""
+    keep = ("depth", "perimeter", "target", "target_cell", "left", "right", "verdict")
+    return {k: verdict[k] for k in keep}
+
+
 class TrialError(RuntimeError):
     """A trial that could not run: the message names the service and why."""
 
@@ -281,6 +287,7 @@ class Engine:
             "R": verdict["right"],
             "verdict": verdict["verdict"],
             "decision": state["decision"],
+            "decision_arrays": decision_arrays(verdict) if state["decision"] else None,
             "locked_is_subject": None
             if locked is None
             else tracker.person_of(locked) == subject["id"],

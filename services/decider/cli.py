@@ -1,0 +1,100 @@
+"""`carmi tune` (the decider's weights) and `carmi compare` (deciders side by side)."""
+
+import json
+import tempfile
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    t = sub.add_parser(
+        "tune", help="search the decider's weights on generated rooms, check on others"
+    )
+    t.add_argument("--count", type=int, default=30, help="rooms in each of the two sets")
+    t.add_argument("--train-seed", type=int, default=7)
+    t.add_argument("--check-seed", type=int, default=8)
+    t.add_argument(
+        "--out",
+        default="decider-weights.toml",
+        help="weights file, written only if the check set improves",
+    )
+    t.add_argument("--processes", action="store_true")
+    t.set_defaults(func=tune_command)
+    c = sub.add_parser(
+        "compare", help="paper decider vs always-left vs target-only on generated rooms"
+    )
+    c.add_argument("--count", type=int, default=100)
+    c.add_argument(
+        "--seed", type=int, default=2026, help="generator seed (one you did not tune on)"
+    )
+    c.add_argument("--json", metavar="OUT")
+    c.add_argument("--processes", action="store_true")
+    c.set_defaults(func=compare_command)
+
+
+def drive_rooms(count: int, seed: int, processes: bool) -> tuple[list, list]:
+    """Generate `count` rooms and drive each both ways; (rooms, per-room outcomes)."""
+    from services.decider import tune
+    from services.referee.engine import Engine
+    from services.referee.generate import generate_rooms
+    from services.referee.local import services_up
+    from services.referee.scenario import load_scenario
+
+    with tempfile.TemporaryDirectory() as tmp:
+        scenarios = [load_scenario(p) for p in generate_rooms(Path(tmp), count, seed)]
+    rooms = []
+    with services_up(processes) as (session, _):
+        engine = Engine(session)
+        engine.wait_ready(scenarios[0])
+        for k, sc in enumerate(scenarios):
+            room = tune.drive_room(engine, sc, sc.seed)
+            rooms.append((room, sc))
+            sides = ", ".join(f"{s} {room.outcome[s]} {room.distance[s]:.2f} m" for s in tune.SIDES)
+            tune.log(
+                f"room {k + 1}/{count} {sc.name}: {sides}, "
+                f"{'decided' if room.arrays else 'no decision'}"
+            )
+        engine.close()
+    return [r for r, _ in rooms], [sc for _, sc in rooms]
+
+
+def paper_outcomes(rooms, weights) -> dict:
+    from services.decider.tune import side_of_mode
+
+    outcomes = []
+    for r in rooms:
+        side = side_of_mode(r.arrays, "paper", weights) if r.arrays else "left"
+        outcomes.append(r.outcome[side])
+    return {k: outcomes.count(k) for k in ("success", "collision", "timeout", "error")}
+
+
+def compare_command(args) -> int:
+    from services.decider import tune
+
+    weights = tune.current_weights()
+    rooms, _ = drive_rooms(args.count, args.seed, args.processes)
+    result = {
+        "seed": args.seed,
+        "weights": weights,
+        **tune.rooms_summary(rooms, weights),
+        "paper_outcomes": paper_outcomes(rooms, weights),
+    }
+    result["success_rate"] = result["paper_outcomes"]["success"] / len(rooms)
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=1) + "\n")
+    print(json.dumps(result))
+    return 0
+
+
+def tune_command(args) -> int:
+    from services.decider import tune
+
+    current = tune.current_weights()
+    train, _ = drive_rooms(args.count, args.train_seed, args.processes)
+    check, _ = drive_rooms(args.count, args.check_seed, args.processes)
+    report = tune.tune(train, check, current)
+    improved = (report["best"]["check"] or 0.0) > (report["current"]["check"] or 0.0)
+    report["written"] = str(Path(args.out).resolve()) if improved else None
+    if improved:
+        tune.write_weights(Path(args.out), report["best"]["weights"], report)
+    print(json.dumps(report))
+    return 0

@@ -1,0 +1,80 @@
+"""Offline judging of deciders on recorded decisions, and the weight search."""
+
+import numpy as np
+
+from services.decider import tune
+from services.decider.logic import target_attraction
+
+N = 512
+
+
+def arrays(clutter_side: str, target_cell: int = 256) -> dict:
+    """A decision where the depth array is more repulsive on one side."""
+    depth = np.full(N, -0.2)
+    half = slice(0, N // 2) if clutter_side == "left" else slice(N // 2, N)
+    depth[half] = -0.3
+    return {
+        "depth": depth,
+        "perimeter": np.full(N, -0.05),
+        "target": target_attraction(N, target_cell),
+        "target_cell": target_cell,
+    }
+
+
+def room(clutter_side: str, d_left: float, d_right: float) -> tune.Room:
+    return tune.Room(
+        "r",
+        arrays(clutter_side),
+        {"left": "success", "right": "success"},
+        {"left": d_left, "right": d_right},
+    )
+
+
+W = {"w_d": 10.0, "w_r": 1.0, "w_p": 5.0, "c_t": 1.0}
+
+
+def test_paper_decider_avoids_the_cluttered_side():
+    assert tune.side_with(arrays("left"), W) == "right"
+    assert tune.side_with(arrays("right"), W) == "left"
+
+
+def test_target_only_follows_the_target_cell():
+    assert tune.side_of_mode(arrays("left", target_cell=10), "target-only", W) == "left"
+    assert tune.side_of_mode(arrays("left", target_cell=500), "target-only", W) == "right"
+
+
+def test_shorter_side_rate_counts_only_rooms_with_both_routes():
+    rooms = [room("left", 5.0, 3.0), room("right", 3.0, 5.0), room("left", 3.0, 5.0)]
+    failed = tune.Room(
+        "f", arrays("left"), {"left": "timeout", "right": "success"}, {"left": 1, "right": 2}
+    )
+    undecided = tune.Room(
+        "u", None, {"left": "success", "right": "success"}, {"left": 2, "right": 2}
+    )
+    rooms += [failed, undecided]
+    assert tune.shorter_side_rate(rooms, lambda a: tune.side_with(a, W)) == 2 / 3
+    assert tune.shorter_side_rate(rooms, lambda a: "left") == 2 / 3
+    summary = tune.rooms_summary(rooms, W)
+    assert summary["decided"] == 3 and summary["rooms"] == 5
+
+
+def test_tune_prefers_weights_that_pick_the_shorter_side():
+    # here the cluttered side is always the SHORTER route: weights that ignore depth and
+    # follow the target (placed on the cluttered side) win
+    train = [room("left", 3.0, 5.0) for _ in range(3)]
+    for r in train:
+        r.arrays = arrays("left", target_cell=20)
+    check = [room("left", 3.0, 5.0)]
+    check[0].arrays = arrays("left", target_cell=20)
+    report = tune.tune(train, check, W)
+    assert report["current"]["train"] == 0.0
+    assert report["best"]["train"] == 1.0 and report["best"]["check"] == 1.0
+    assert report["best"]["weights"]["w_p"] > 0
+
+
+def test_write_weights_writes_a_loadable_params_file(tmp_path):
+    path = tmp_path / "w.toml"
+    tune.write_weights(path, W, {"x": 1})
+    from services.common.params import load_params
+
+    assert load_params("decider", path=path)["w_p"] == 5.0
