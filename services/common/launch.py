@@ -9,6 +9,8 @@ import socket
 import subprocess
 import sys
 import threading
+import tomllib
+from pathlib import Path
 
 from services.common import bus
 from services.common.runtime import ServiceShell
@@ -22,6 +24,13 @@ def make_logic(name: str, params: dict | None = None):
     return importlib.import_module(f"services.{name}.logic").Logic(params)
 
 
+def params_file(path: str | None) -> dict | None:
+    """The [params] table of a service's config file (e.g. /etc/carmi/<service>.toml)."""
+    if not path:
+        return None
+    return tomllib.loads(Path(path).read_text()).get("params", {})
+
+
 def start_shell(session, name: str, args: argparse.Namespace | None = None, **kw) -> ServiceShell:
     """A service's shell on a session; a package with a `service.make_shell` has its own."""
     try:
@@ -29,7 +38,8 @@ def start_shell(session, name: str, args: argparse.Namespace | None = None, **kw
     except ModuleNotFoundError as e:
         if e.name != f"services.{name}.service":
             raise
-        return ServiceShell(session, name, make_logic(name), **kw)
+        params = params_file(getattr(args, "config", None))
+        return ServiceShell(session, name, make_logic(name, params), **kw)
     return module.make_shell(session, args, **kw)
 
 
@@ -50,6 +60,9 @@ def service_parser(name: str) -> argparse.ArgumentParser:
         "--realtime", action="store_true", help="free-running: newest input with age check"
     )
     p.add_argument("--max-ticks", type=int, default=None, help="exit after this many steps")
+    p.add_argument(
+        "--config", metavar="FILE", help="TOML file whose [params] override the defaults"
+    )
     p.add_argument("--log-level", default="INFO")
     return p
 

@@ -27,6 +27,13 @@ def add_parser(sub) -> None:
         r.add_argument(
             "--decider-mode", choices=["paper", "always-left", "always-right", "target-only"]
         )
+        r.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="SERVICE.PARAM=JSON",
+            help="a service parameter for every trial, e.g. locker.calibration='\"cal.json\"'",
+        )
         r.add_argument("--robot", default="carmi")
         r.add_argument("--timeout", type=float, default=10.0, help="service answer limit, s")
         r.add_argument(
@@ -42,6 +49,22 @@ def add_parser(sub) -> None:
     g.add_argument("--count", type=int, default=10)
     g.add_argument("--seed", type=int, default=0)
     g.set_defaults(func=generate_command)
+
+
+def parse_sets(items: list[str]) -> dict:
+    """["locker.gate_px=80", ...] -> {"locker": {"gate_px": 80}} (values are JSON, else text)."""
+    out: dict = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        service, dot, param = name.partition(".")
+        if not sep or not dot:
+            raise ValueError(f"{item!r}: expected SERVICE.PARAM=VALUE")
+        try:
+            parsed = json.loads(value)
+        except json.JSONDecodeError:
+            parsed = value
+        out.setdefault(service, {})[param] = parsed
+    return out
 
 
 def scenario_files(args) -> list[Path]:
@@ -68,7 +91,14 @@ def run_command(args) -> int:
         return 2
     if args.connect:
         return ask_running_referee(args, scenarios)
-    options = runner.RunOptions(args.trials, args.seed, not args.no_alternate, args.decider_mode)
+    try:
+        overrides = parse_sets(args.set)
+    except ValueError as e:
+        print(f"carmi referee: --set: {e}", file=sys.stderr)
+        return 2
+    options = runner.RunOptions(
+        args.trials, args.seed, not args.no_alternate, args.decider_mode, overrides
+    )
     with services_up(args.processes, args.robot) as (session, codes):
         engine = Engine(session, args.robot, args.timeout)
         try:

@@ -19,6 +19,7 @@ class RunOptions:
     seed: int | None = None  # None: the scenario's own seed
     alternate: bool = True
     decider_mode: str | None = None  # None: the decider's configured mode
+    overrides: dict = field(default_factory=dict)  # service -> {param: value}, every trial
 
 
 @dataclass
@@ -32,9 +33,10 @@ class ScenarioRun:
 
 
 def _overrides(options: RunOptions, force: str | None = None) -> dict:
-    overrides: dict = {"statemachine": {"force_first_verdict": force}}
+    overrides = {name: dict(params) for name, params in options.overrides.items()}
+    overrides.setdefault("statemachine", {})["force_first_verdict"] = force
     if options.decider_mode:
-        overrides["decider"] = {"mode": options.decider_mode}
+        overrides.setdefault("decider", {})["mode"] = options.decider_mode
     return overrides
 
 
