@@ -16,6 +16,9 @@ class ServiceSpec:
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
     stale_s: float
+    # a service that can front a device instead (the ultrasonic service and its board)
+    board_inputs: tuple[str, ...] = ()
+    board_outputs: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -47,7 +50,9 @@ def parse_topology(text: str) -> Topology:
     keys = dict(raw["keys"])
     services = {}
     for name, spec in raw["service"].items():
-        for topic in (*spec["inputs"], *spec["outputs"]):
+        board_inputs = tuple(spec.get("board_inputs", ()))
+        board_outputs = tuple(spec.get("board_outputs", ()))
+        for topic in (*spec["inputs"], *spec["outputs"], *board_inputs, *board_outputs):
             if topic not in keys:
                 raise ValueError(f"topology: service {name}: key {topic!r} has no schema in [keys]")
         services[name] = ServiceSpec(
@@ -56,6 +61,8 @@ def parse_topology(text: str) -> Topology:
             inputs=tuple(spec["inputs"]),
             outputs=tuple(spec["outputs"]),
             stale_s=float(spec.get("stale_s", 0.3)),
+            board_inputs=board_inputs,
+            board_outputs=board_outputs,
         )
     return Topology(keys=keys, services=services)
 

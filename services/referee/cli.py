@@ -1,5 +1,6 @@
 """`carmi referee run|suite|generate`: the referee's commands (SCENARIOS.md)."""
 
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -33,6 +34,12 @@ def add_parser(sub) -> None:
             default=[],
             metavar="SERVICE.PARAM=JSON",
             help="a service parameter for every trial, e.g. locker.calibration='\"cal.json\"'",
+        )
+        r.add_argument(
+            "--board",
+            choices=["sim", "simavr", "micropython"],
+            default="sim",
+            help="sensor board: simulated (default), or its firmware emulated in the loop",
         )
         r.add_argument("--robot", default="carmi")
         r.add_argument("--timeout", type=float, default=10.0, help="service answer limit, s")
@@ -99,8 +106,18 @@ def run_command(args) -> int:
     options = runner.RunOptions(
         args.trials, args.seed, not args.no_alternate, args.decider_mode, overrides
     )
-    with services_up(args.processes, args.robot) as (session, codes):
-        engine = Engine(session, args.robot, args.timeout)
+    with contextlib.ExitStack() as stack:
+        board = board_for(args, stack)  # --board: the emulated board, closed at the end
+        port = board.port if board is not None else None
+        session, codes = stack.enter_context(
+            services_up(args.processes, args.robot, board_port=port)
+        )
+        if board is None:
+            engine = Engine(session, args.robot, args.timeout)
+        else:
+            from services.referee.board import BoardEngine
+
+            engine = BoardEngine(session, board, args.robot, args.timeout)
         try:
             engine.wait_ready(scenarios[0])
         except TrialError as e:
@@ -114,6 +131,21 @@ def run_command(args) -> int:
         print(f"carmi referee: a service exited with {codes}", file=sys.stderr)
         return 1
     return 1 if doc["summary"]["error"] else 0
+
+
+def board_for(args, stack):
+    """--board simavr|micropython: the started emulated board (closed by stack), else None."""
+    if args.board == "sim":
+        return None
+    from services.referee.board import open_board
+
+    try:
+        board = open_board(args.board)
+    except RuntimeError as e:
+        print(f"carmi referee: {e}", file=sys.stderr)
+        raise SystemExit(2) from e
+    stack.callback(board.close)
+    return board
 
 
 def write_outputs(doc: dict, runs, args) -> None:

@@ -1,6 +1,8 @@
 """Bring the services up for a referee run: in this process, or each as its own process."""
 
 import contextlib
+import subprocess
+import sys
 import time
 
 import msgpack
@@ -12,6 +14,7 @@ from services.common.launch import (
     mesh_endpoints,
     run_all_in_process,
     spawn_processes,
+    start_shell,
     stop_processes,
 )
 from services.common.topology import SERVICE_ORDER
@@ -60,13 +63,48 @@ def wait_connected(session, robot: str, names, timeout: float = 30.0) -> list[st
     return waiting
 
 
+# ---- the sensor board in the loop (--board): the ultrasonic service on the board's port
+
+
+def board_shells(session, robot: str, names, board_port: str) -> list:
+    """Every service in this process, the ultrasonic one reading the board on board_port."""
+    return [
+        start_shell(
+            session, n, None, robot=robot, **({"port": board_port} if n == "ultrasonic" else {})
+        )
+        for n in names
+    ]
+
+
+def spawn_board_processes(names, ports, robot: str, board_port: str) -> list:
+    """spawn_processes (same full mesh), but the ultrasonic process reads the board."""
+    procs = []
+    for i, name in enumerate(names):
+        board = ["--port", board_port] if name == "ultrasonic" else []
+        module = "services.ultrasonic.service" if board else f"services.{name}"
+        listen, connect = mesh_endpoints(ports, i)
+        argv = [sys.executable, "-m", module, "--robot", robot, *board]
+        argv += [a for ep in listen for a in ("--listen", ep)]
+        argv += [a for ep in connect for a in ("--connect", ep)]
+        procs.append(subprocess.Popen(argv))
+    return procs
+
+
 @contextlib.contextmanager
-def services_up(processes: bool, robot: str = "carmi", names=SERVICE_ORDER):
-    """A session on which every service answers; yields (session, exit_codes list)."""
+def services_up(
+    processes: bool, robot: str = "carmi", names=SERVICE_ORDER, board_port: str | None = None
+):
+    """A session on which every service answers; yields (session, exit_codes list).
+
+    board_port: the ultrasonic service fronts the sensor board on that serial port.
+    """
     codes: list[int] = []
     if not processes:
         with bus.open_session(bus.isolated_config()) as session:
-            shells = run_all_in_process(session, robot, names)
+            if board_port:
+                shells = board_shells(session, robot, names, board_port)
+            else:
+                shells = run_all_in_process(session, robot, names)
             try:
                 yield session, codes
             finally:
@@ -74,7 +112,10 @@ def services_up(processes: bool, robot: str = "carmi", names=SERVICE_ORDER):
                     shell.close()
         return
     ports = free_ports(len(names) + 1)
-    procs = spawn_processes(list(names), ports, robot)
+    if board_port:
+        procs = spawn_board_processes(list(names), ports, robot, board_port)
+    else:
+        procs = spawn_processes(list(names), ports, robot)
     try:
         listen, connect = mesh_endpoints(ports, len(names))
         with bus.open_session(listen=listen, connect=connect) as session:
