@@ -208,8 +208,9 @@ class Engine:
             self.tick += 1
             bodies = tracker.frame(world)
             self._publish_sensors(world, rng, bodies, tick, stamp_ns)
+            record = self._world_record(world, tracker, bodies)  # while the services work
             answers = self.wait_answers(tick)
-            record = self._record(world, tracker, bodies, answers)
+            record.update(self._answers_record(answers, tracker))
             run.records.append(record)
             outcome = judge.trial_outcome(record, scenario.time_limit_s)
             if outcome:
@@ -223,30 +224,38 @@ class Engine:
         drive, head = answers["cmd/drive"], answers["cmd/turntable"]
         world.step(drive["v"], drive["w"], head["angle"], head["rate"], dt)
 
-    def render_sensors(self, world, rng, bodies, stamp_ns: int) -> dict:
-        """Every sensor message of this instant, as the hardware would give it."""
-        x, y, yaw, v, w = world.odometry()
+    def sensor_stream(self, world, rng, bodies, stamp_ns: int):
+        """(topic, body) of every sensor at this instant, as the hardware would give them.
+
+        The IR frame comes first: its chain (airmt, locker, decider, state machine) is the
+        longest, so it runs on the services' cores while the depth image renders here.
+        """
+        yield "airmt/frame", {"image": sensors.render_ir(world, rng)}
+        yield (
+            "kinect/bodies",
+            {"bodies": [{k: b[k] for k in ("id", "pixel", "position")} for b in bodies]},
+        )
         ranges = sensors.render_ultrasonic(world, rng)
-        return {
-            "airmt/frame": {"image": sensors.render_ir(world, rng)},
-            "kinect/depth": {"image": sensors.render_depth(world, rng)},
-            "kinect/bodies": {
-                "bodies": [{k: b[k] for k in ("id", "pixel", "position")} for b in bodies]
-            },
-            "ultrasonic/raw": {
-                "ranges_mm": [int(r) for r in ranges],
-                "board_ms": int(stamp_ns // 1_000_000),
-            },
-            "state/turntable": {"angle": float(world.head), "rate": float(world.head_rate)},
-            "state/odometry": {"x": x, "y": y, "yaw": yaw, "v": v, "w": w},
-        }
+        yield (
+            "ultrasonic/raw",
+            {"ranges_mm": [int(r) for r in ranges], "board_ms": int(stamp_ns // 1_000_000)},
+        )
+        yield "state/turntable", {"angle": float(world.head), "rate": float(world.head_rate)}
+        x, y, yaw, v, w = world.odometry()
+        yield "state/odometry", {"x": x, "y": y, "yaw": yaw, "v": v, "w": w}
+        yield "kinect/depth", {"image": sensors.render_depth(world, rng)}
+
+    def render_sensors(self, world, rng, bodies, stamp_ns: int) -> dict:
+        """Every sensor message of this instant, by topic."""
+        return dict(self.sensor_stream(world, rng, bodies, stamp_ns))
 
     def publish_frames(self, frames: dict, tick: int, stamp_ns: int) -> None:
         for topic in SENSOR_TOPICS:
             self._put(topic, frames[topic], tick, stamp_ns)
 
     def _publish_sensors(self, world, rng, bodies, tick: int, stamp_ns: int) -> None:
-        self.publish_frames(self.render_sensors(world, rng, bodies, stamp_ns), tick, stamp_ns)
+        for topic, body in self.sensor_stream(world, rng, bodies, stamp_ns):
+            self._put(topic, body, tick, stamp_ns)
         truth = world.truth()
         truth["tick"] = tick
         self._truth.put(msgpack.packb(truth))
@@ -263,24 +272,36 @@ class Engine:
         self._seq += 1
         self._pubs[topic].put(payload)
 
-    def _record(self, world, tracker, bodies, answers: dict) -> dict:
-        """One tick as the judge reads it (judge.py documents every field)."""
-        truth = world.truth()
-        subject = next(p for p in truth["persons"] if p["role"] == "subject")
+    def _world_record(self, world, tracker, bodies) -> dict:
+        """The truth half of a tick's record (judge.py documents every field)."""
+        subject = world.scenario.subject
+        people = {p.id: [x, y] for p, x, y, _ in world.persons_now()}
+        eye = world.depth_camera_pose()[:3]
+        chest = world.subject_chest()
+        self._subject_id = subject.id
+        return {
+            "t": round(world.t, 6),
+            "robot": [world.x, world.y, world.yaw],
+            "head": world.head,
+            "subject": people[subject.id],
+            "people": people,
+            "subject_visible": any(tracker.person_of(b["id"]) == subject.id for b in bodies),
+            "collision": world.collisions(),
+            "clearance_m": world.clearance(),
+            "range_m": float(np.hypot(chest[0] - eye[0], chest[1] - eye[1])),
+            "line_of_sight": world.line_of_sight(eye, chest, ignore=(subject.id,)),
+            "subject_moving": still_walking(subject, world.t),
+        }
+
+    def _answers_record(self, answers: dict, tracker) -> dict:
+        """The services' half of a tick's record."""
         state, verdict, lock = (
             answers["statemachine/state"],
             answers["decider/verdict"],
             answers["locker/subject"],
         )
-        eye = world.depth_camera_pose()[:3]
-        chest = world.subject_chest()
         locked = lock["id"] if lock["locked"] else None
         return {
-            "t": round(world.t, 6),
-            "robot": [world.x, world.y, world.yaw],
-            "head": world.head,
-            "subject": [subject["x"], subject["y"]],
-            "people": {p["id"]: [p["x"], p["y"]] for p in truth["persons"]},
             "head_state": state["head"],
             "base_state": state["base"],
             "L": verdict["left"],
@@ -290,14 +311,8 @@ class Engine:
             "decision_arrays": decision_arrays(verdict) if state["decision"] else None,
             "locked_is_subject": None
             if locked is None
-            else tracker.person_of(locked) == subject["id"],
-            "subject_visible": any(tracker.person_of(b["id"]) == subject["id"] for b in bodies),
-            "collision": world.collisions(),
-            "clearance_m": world.clearance(),
-            "range_m": float(np.hypot(chest[0] - eye[0], chest[1] - eye[1])),
-            "line_of_sight": world.line_of_sight(eye, chest, ignore=(subject["id"],)),
+            else tracker.person_of(locked) == self._subject_id,
             "cmd": [answers["cmd/drive"]["v"], answers["cmd/drive"]["w"]],
-            "subject_moving": still_walking(world.scenario.subject, world.t),
         }
 
     def event(self, body: dict) -> None:
