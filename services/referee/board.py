@@ -268,18 +268,26 @@ class BoardEngine(Engine):
         self._boot = True
         super().reset_services(seed, trial, overrides)
 
-    def render_sensors(self, world, rng, bodies, stamp_ns: int) -> dict:
-        frames = super().render_sensors(world, rng, bodies, stamp_ns)
+    def sensor_stream(self, world, rng, bodies, stamp_ns: int):
+        """Engine's stream in its order (same noise draws as --board sim), but the ranges feed
+        the board, whose step comes before the marker; head and odometry come from the board."""
+        for topic, body in super().sensor_stream(world, rng, bodies, stamp_ns):
+            if topic == "ultrasonic/raw":
+                body = dict(body, board_ms=self.step_tick(world, body["ranges_mm"]))
+            if topic in BOARD_TOPICS:
+                yield topic, body
+
+    def step_tick(self, world, ranges_mm) -> int:
+        """Feed the board this tick's ranges and last tick's wheel motion, run one tick of
+        its clock (after a reset one more first); its clock in ms."""
         self.head_max_dps = world.profile["head"]["max_rate_dps"]
         tick_us = world.profile["control"]["tick_s"] * 1e6
-        self.board.set_ranges(frames["ultrasonic/raw"]["ranges_mm"])
+        self.board.set_ranges(ranges_mm)
         if self._boot:  # the board's first ranges come one ring cycle after its start
             self._step_board(tick_us)
             self._boot = False
         self.board.pulse_encoders(*self.encoders.take())
-        pins = self._step_board(tick_us)
-        frames["ultrasonic/raw"]["board_ms"] = int(pins["t_us"] // 1000)
-        return frames
+        return int(self._step_board(tick_us)["t_us"] // 1000)
 
     def publish_frames(self, frames: dict, tick: int, stamp_ns: int) -> None:
         for topic in BOARD_TOPICS:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import os
 import sys
 import threading
 import time
@@ -104,7 +105,7 @@ class BoardShell(ServiceShell):
         # Set before the base class starts the worker thread, which may use them at once.
         self.bridge, self.poll_s = bridge, poll_s
         self._sim_t = 0.0
-        self._commands: dict[int, set] = {}
+        self._commands: dict[int, dict] = {}  # tick -> commands held until all are in
         self.sent_ticks = 0
         topology = board_topology(topology or load_topology())
         super().__init__(session, "ultrasonic", logic, topology=topology, **kw)
@@ -144,20 +145,28 @@ class BoardShell(ServiceShell):
                 self.publish(topic, outputs[topic], stamp_ns=stamp_ns, tick=tick)
 
     def _command(self, topic: str, msg: dict) -> None:
+        """Real time: to the board at once. Lock-step: once every command of the tick is in,
+        all of them in the topology's order (the order bytes reach the MCU shifts its timing)."""
+        tick = msg["header"]["tick"]
+        if tick < 0:
+            self._send(topic, msg)
+            return
+        held = self._commands.setdefault(tick, {})
+        held[topic] = msg
+        if len(held) < len(self._board_inputs) - 1:
+            return
+        del self._commands[tick]
+        for old in [k for k in self._commands if k < tick - self.join_window]:
+            del self._commands[old]
+        for name in self._board_inputs[1:]:
+            self._send(name, held[name])
+        self.sent_ticks += 1
+        self._sent.put(msgpack.packb({"tick": tick}))
+
+    def _send(self, topic: str, msg: dict) -> None:
         body = {k: v for k, v in msg.items() if k != "header"}
         if not self.bridge.handle_command(topic, body):
             log.warning("ultrasonic: %s not sent: board not connected", topic)
-        tick = msg["header"]["tick"]
-        if tick < 0:
-            return
-        got = self._commands.setdefault(tick, set())
-        got.add(topic)
-        if got >= set(self._board_inputs[1:]):
-            del self._commands[tick]
-            for old in [k for k in self._commands if k < tick - self.join_window]:
-                del self._commands[old]
-            self.sent_ticks += 1
-            self._sent.put(msgpack.packb({"tick": tick}))
 
     def _reset(self, request: dict) -> None:
         super()._reset(request)
@@ -225,6 +234,58 @@ def board_status(bridge: SerialBridge, sent_ticks: int = 0) -> dict:
     }
 
 
+class TtyReadFirst:
+    """A pyserial port whose `in_waiting` first reads the tty itself.
+
+    A read of a tty that finds nothing waits for the bytes the kernel is still moving to it
+    (a pty hands them over in a worker), which TIOCINQ, behind `in_waiting`, does not see.
+    In lock-step that makes 'all the board said during the step' exact.
+    """
+
+    def __init__(self, ser):
+        self.ser, self.buf = ser, bytearray()
+
+    def _pull(self) -> None:
+        while True:
+            try:
+                chunk = os.read(self.ser.fd, 4096)
+            except BlockingIOError:
+                return
+            if not chunk:
+                return
+            self.buf += chunk
+
+    @property
+    def in_waiting(self) -> int:
+        self._pull()
+        return len(self.buf)
+
+    def read(self, n: int = 1) -> bytes:
+        if not self.buf:
+            return self.ser.read(n)  # pyserial's own wait (its timeout)
+        out = bytes(self.buf[:n])
+        del self.buf[:n]
+        return out
+
+    @property
+    def timeout(self):
+        return self.ser.timeout
+
+    @timeout.setter
+    def timeout(self, value) -> None:
+        self.ser.timeout = value
+
+    def write(self, data: bytes) -> int:
+        return self.ser.write(data)
+
+    def close(self) -> None:
+        self.ser.close()
+
+
+def open_read_first(port: str, baud: int) -> TtyReadFirst:
+    return TtyReadFirst(open_pyserial(port, baud))
+
+
 def make_bridge(settings: dict, open_serial=None, clock=None) -> SerialBridge:
     kw = {"open_serial": open_serial or open_pyserial}
     if clock is not None:
@@ -251,7 +312,7 @@ def make_shell(
     holder: list[BoardShell] = []
     realtime = kw.get("realtime", False)
     clock = None if realtime else (lambda: holder[0].sim_clock() if holder else 0.0)
-    bridge = make_bridge(settings, open_serial, clock)
+    bridge = make_bridge(settings, open_serial or (None if realtime else open_read_first), clock)
     bridge.open()  # before the first board step, so nothing the board says is lost
     shell = BoardShell(session, bridge, Logic(), **kw)
     holder.append(shell)
