@@ -1,0 +1,106 @@
+"""Subject locking on the referee's rendered sensors: decoys nearer, crossing, marker hidden."""
+
+import numpy as np
+
+from services.airmt.logic import Logic as Airmt
+from services.locker.logic import Logic as Locker
+from services.referee import sensors
+from services.referee.profile import load_profile
+from services.referee.scenario import parse_scenario
+from services.referee.world import World
+
+ROOM = """
+name = "lock"
+time_limit_s = 30
+[room]
+polygon = [[0, 0], [9, 0], [9, 7], [0, 7]]
+[robot]
+pose = [1.5, 3.5, 0.0]
+[[person]]
+id = "child"
+role = "subject"
+pose = [5.5, 3.5, 3.1416]
+"""
+
+
+def locks(text: str, seconds: float) -> list[tuple[str | None, str]]:
+    """Per frame: (person locked or None, how), the robot and its head holding still."""
+    scenario = parse_scenario(ROOM + text, "<test>")
+    profile = load_profile()
+    world, rng = World(scenario, profile, 0), np.random.default_rng(0)
+    tracker, airmt, locker = sensors.BodyTracker(profile), Airmt(), Locker()
+    out = []
+    dt = profile["control"]["tick_s"]
+    for _ in range(int(seconds / dt)):
+        marker = airmt.step({"airmt/frame": {"image": sensors.render_ir(world, rng)}}, world.t)
+        bodies = {"bodies": tracker.frame(world)}
+        inputs = {"airmt/marker": marker["airmt/marker"], "kinect/bodies": bodies}
+        subject = locker.step(inputs, world.t)["locker/subject"]
+        who = tracker.person_of(subject["id"]) if subject["locked"] else None
+        out.append((who, subject["how"]))
+        world.step(0.0, 0.0, 0.0, 0.0, dt)
+    return out
+
+
+def test_picks_the_subject_among_two_decoys_who_stand_nearer():
+    frames = locks(
+        """
+[[person]]
+id = "decoy-left"
+role = "decoy"
+pose = [4.3, 4.1, 3.1416]
+[[person]]
+id = "decoy-right"
+role = "decoy"
+pose = [4.3, 2.9, 3.1416]
+""",
+        3.0,
+    )
+    assert {who for who, _ in frames} == {"child"}
+
+
+def test_keeps_her_when_decoys_cross_in_front():
+    frames = locks(
+        """
+[[person]]
+id = "decoy-a"
+role = "decoy"
+pose = [4.0, 5.0, -1.5708]
+path = [[4.0, 2.0]]
+speed = 0.6
+[[person]]
+id = "decoy-b"
+role = "decoy"
+pose = [4.6, 2.0, 1.5708]
+path = [[4.6, 5.0]]
+speed = 0.6
+""",
+        6.0,
+    )
+    assert "child" in {who for who, _ in frames}
+    assert {who for who, _ in frames} <= {"child", None}  # hidden a moment at most, never a decoy
+
+
+def test_does_not_jump_to_a_decoy_while_her_marker_is_hidden():
+    # she walks behind a tall cabinet; a decoy stands in plain view the whole time
+    frames = locks(
+        """
+path = [[5.5, 5.4]]
+speed = 0.5
+start_s = 1.0
+[[person]]
+id = "decoy"
+role = "decoy"
+pose = [4.5, 2.6, 3.1416]
+[[obstacle]]
+kind = "box"
+center = [4.6, 5.0]
+size = [0.6, 1.2]
+z = [0.0, 1.9]
+""",
+        8.0,
+    )
+    hows = [how for _, how in frames]
+    assert frames[0][0] == "child"
+    assert "decoy" not in {who for who, _ in frames}
+    assert frames[-1] == (None, frames[-1][1]) and hows[-1] != "marker"
