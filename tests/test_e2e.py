@@ -133,3 +133,40 @@ def test_referee_service_answers_a_run_query_from_another_process(tmp_path):
         up.terminate()
         _, err = up.communicate(timeout=30)
     assert up.returncode == 0, err[-2000:]
+
+
+class Silent:
+    """A decider that stops answering after a few ticks (a hung service)."""
+
+    def __init__(self, after: int):
+        from services.decider.logic import Logic
+
+        self.inner, self.after, self.steps = Logic(), after, 0
+
+    def reset(self, seed=0, overrides=None):
+        self.inner.reset(seed, overrides)
+
+    def step(self, inputs, t):
+        self.steps += 1
+        return {} if self.steps > self.after else self.inner.step(inputs, t)
+
+
+def test_a_service_that_stops_answering_ends_the_trial_as_error_naming_it():
+    from services.common import bus
+    from services.common.launch import run_all_in_process
+    from services.common.runtime import ServiceShell
+
+    scenario = load_scenario(SCENARIOS / "empty.toml")
+    with bus.open_session(bus.isolated_config()) as session:
+        names = ("airmt", "kinect", "ultrasonic", "locker", "statemachine")
+        shells = run_all_in_process(session, "carmi", names)
+        shells.append(ServiceShell(session, "decider", Silent(after=30)))
+        engine = Engine(session, service_timeout_s=1.0)
+        engine.wait_ready(scenario)
+        run = engine.run_trial(scenario, 1)
+        engine.close()
+        for shell in shells:
+            shell.close()
+    assert run.outcome == "error"
+    assert run.error.startswith("service decider did not answer tick")
+    assert len(run.records) >= 20  # it ran until the decider went quiet
