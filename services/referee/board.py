@@ -33,9 +33,13 @@ import tty
 from pathlib import Path
 
 import msgpack
+import numpy as np
 
 from services.common import bus
+from services.referee import sensors
 from services.referee.engine import SENSOR_TOPICS, Engine, TrialError
+from services.referee.profile import load_profile
+from services.referee.world import World
 from services.ultrasonic.serial_bridge import body_speed
 from services.ultrasonic.service import SENT_TOPIC, serial_settings
 
@@ -298,6 +302,24 @@ class BoardEngine(Engine):
         v, w = pins_drive(self.pins, self.track_m)
         world.step(v, w, servo_angle(self.pins["servo_us"]), math.radians(self.head_max_dps), dt)
         self.encoders.add(world.v, world.w, dt)
+
+    def drive_ticks(self, scenario, ticks: int, answer_timeout_s: float, seed: int = 0):
+        """Run the world through the board for `ticks` ticks whatever the services answer
+        (a missing answer is None: the board keeps its last commands, then its deadman
+        stops it); yields (world, answers, pins) after each tick. For fault tests."""
+        profile = load_profile(scenario.robot_profile)
+        world, rng = World(scenario, profile, seed), np.random.default_rng(seed)
+        tracker, dt = sensors.BodyTracker(profile), profile["control"]["tick_s"]
+        self.reset_services(seed, 0, {})
+        for _ in range(ticks):
+            tick, self.tick = self.tick, self.tick + 1
+            self._publish_sensors(world, rng, tracker.frame(world), tick, round(world.t * 1e9))
+            try:
+                answers = self.wait_answers(tick, answer_timeout_s)
+            except TrialError:
+                answers = None
+            self.actuate(world, answers, dt)
+            yield world, answers, self.pins
 
     def close(self) -> None:
         self._sent_sub.undeclare()
