@@ -293,6 +293,24 @@ def scenario_toml(name: str, seed: int, room: Room) -> str:
     return "\n".join(lines)
 
 
+def seen_from_start(sc) -> bool:
+    """The subject is in sight of the depth camera from the robot's start, once it turns.
+
+    The paper's robot halts and scans in place until it finds her; it has no search. A
+    room where she is hidden from the start tests a search the model does not have.
+    """
+    from services.referee.profile import load_profile
+    from services.referee.world import World
+
+    profile = load_profile(sc.robot_profile)
+    world = World(sc, profile, 0)
+    eye = world.depth_camera_pose()[:3]
+    chest = world.subject_chest()
+    reach = profile["depth"].get("body_max_range_m", profile["depth"]["max_range_m"])
+    near = math.dist(eye[:2], chest[:2]) <= reach
+    return near and world.line_of_sight(eye, chest, ignore=(sc.subject.id,))
+
+
 def draw_room(seed: int, k: int) -> str:
     """The text of room k for this seed: drawn until it validates and can be solved."""
     rng = np.random.default_rng([seed, k])
@@ -309,7 +327,7 @@ def draw_room(seed: int, k: int) -> str:
             sc = parse_scenario(text, file=f"{name}.toml")
         except ScenarioError:
             continue
-        if math.isfinite(oracle.oracle_length(sc)):
+        if seen_from_start(sc) and math.isfinite(oracle.oracle_length(sc)):
             return text
     raise RuntimeError(f"{name}: no solvable room in {TRIES} draws")
 
