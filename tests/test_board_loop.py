@@ -1,6 +1,7 @@
 """The sensor board in the loop: the ultrasonic service on the board's serial line, and
 `carmi referee run --board simavr|micropython` against `--board sim`."""
 
+import argparse
 import itertools
 import json
 import math
@@ -38,8 +39,9 @@ from services.ultrasonic.service import (
     TtyReadFirst,
     board_topology,
     make_shell,
+    serial_settings,
 )
-from tests.busutil import Collector
+from tests.busutil import Collector, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 EMPTY = ROOT / "services" / "referee" / "scenarios" / "empty.toml"
@@ -183,6 +185,48 @@ def test_board_service_in_lockstep_publishes_the_board_and_sends_commands():
             for c in (*outs.values(), sent):
                 c.close()
             shell.close()
+
+
+def test_serial_settings_shipped_then_config_file_then_command_line(tmp_path):
+    assert serial_settings()["port"] == ""  # shipped: no board, the plain service
+    conf = tmp_path / "ultrasonic.toml"
+    conf.write_text('[serial]\nport = "/dev/carmi-board"\nticks_per_m = 2000.0\n')
+    args = argparse.Namespace(config=str(conf), port=None, baud=None)
+    settings = serial_settings(args)
+    assert settings["port"] == "/dev/carmi-board" and settings["ticks_per_m"] == 2000.0
+    assert settings["track_m"] == 0.30  # kept from the shipped table
+    args.port, args.baud = "/dev/ttyUSB1", 57600
+    assert serial_settings(args)["port"] == "/dev/ttyUSB1"
+    assert serial_settings(args)["baud"] == 57600
+
+
+def test_board_service_in_real_time_publishes_as_frames_come_and_forwards_commands():
+    board = MicroPythonBoard()
+    topo = load_topology()
+    with bus.open_session(bus.isolated_config()) as session:
+        ranges = Collector(session, bus.key("carmi", "ultrasonic/ranges"), "ultrasonic.ranges")
+        shell = make_shell(session, None, port="mpy", open_serial=board.open_serial, realtime=True)
+        try:
+            board.set_ranges([0, 0, 800, 0, 0, 0, 0, 0])
+            board.step(200_000)
+            msg = ranges.get()
+            assert msg["header"]["tick"] == -1
+            assert msg["ranges_m"][2] == pytest.approx(0.8, abs=0.002)
+            payload = codec.encode(
+                topo.schema_of("cmd/drive"),
+                {"v": -0.2, "w": 0.0},
+                stamp_ns=0,
+                tick=-1,
+                seq=0,
+                sender="test",
+            )
+            session.put(bus.key("carmi", "cmd/drive"), payload)
+            assert wait_until(lambda: board.serial.to_board)  # written as it came
+            pins = board.step(100_000)
+            assert pins["left_duty"] == 51 and pins["left_dir"] == 0  # 200 of 1000 mm/s back
+        finally:
+            shell.close()
+            ranges.close()
 
 
 # ---------------------------------------------------------------- the referee with a board

@@ -32,7 +32,9 @@ from pathlib import Path
 
 import msgpack
 
+from services.common import bus, launch
 from services.common.bus import key
+from services.common.launch import params_file
 from services.common.runtime import ServiceShell
 from services.common.topology import Topology, load_topology
 from services.ultrasonic.logic import Logic
@@ -41,12 +43,14 @@ from services.ultrasonic.serial_bridge import SerialBridge, open_pyserial
 log = logging.getLogger("carmi.ultrasonic")
 CONFIG = Path(__file__).with_name("config.toml")
 SENT_TOPIC = "ultrasonic/board/sent"  # lock-step acknowledgement, outside the topology's keys
-COMMANDS = ("cmd/drive", "cmd/turntable")
 
 
 def serial_settings(args: argparse.Namespace | None = None, path: Path = CONFIG) -> dict:
-    """The [serial] table, with the command line's --port / --baud over it."""
+    """The shipped [serial] table, then the --config file's, then --port / --baud."""
     settings = dict(tomllib.loads(path.read_text()).get("serial", {}))
+    config = getattr(args, "config", None)
+    if config:
+        settings.update(tomllib.loads(Path(config).read_text()).get("serial", {}))
     for name in ("port", "baud"):
         value = getattr(args, name, None) if args is not None else None
         if value:
@@ -307,14 +311,15 @@ def make_shell(
     settings = serial_settings(args)
     if port:
         settings["port"] = port
+    params = params_file(getattr(args, "config", None))
     if not settings.get("port"):
-        return ServiceShell(session, "ultrasonic", Logic(), **kw)
+        return ServiceShell(session, "ultrasonic", Logic(params), **kw)
     holder: list[BoardShell] = []
     realtime = kw.get("realtime", False)
     clock = None if realtime else (lambda: holder[0].sim_clock() if holder else 0.0)
     bridge = make_bridge(settings, open_serial or (None if realtime else open_read_first), clock)
     bridge.open()  # before the first board step, so nothing the board says is lost
-    shell = BoardShell(session, bridge, Logic(), **kw)
+    shell = BoardShell(session, bridge, Logic(params), **kw)
     holder.append(shell)
     return shell
 
@@ -328,8 +333,6 @@ def add_args(parser: argparse.ArgumentParser) -> None:
 def main(argv: list[str] | None = None) -> int:
     """`python -m services.ultrasonic.service [--port DEV]`: launch.service_main, plus the
     board options (until service_main lets a service add its own)."""
-    from services.common import bus, launch  # noqa: PLC0415 - only this entry point needs them
-
     parser = launch.service_parser("ultrasonic")
     add_args(parser)
     args = parser.parse_args(argv)
@@ -339,7 +342,8 @@ def main(argv: list[str] | None = None) -> int:
         shell = make_shell(
             session, args, robot=args.robot, realtime=args.realtime, max_ticks=args.max_ticks
         )
-        log.info("ultrasonic: up (board %s)", getattr(shell, "bridge", None) and args.port)
+        board = f" on the board at {shell.bridge.port}" if isinstance(shell, BoardShell) else ""
+        log.info("ultrasonic: up%s", board)
         launch.notify("READY=1")
         while not stop.is_set() and not shell.done.is_set():
             stop.wait(0.5)
