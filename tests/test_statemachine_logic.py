@@ -200,10 +200,14 @@ def test_head_row(head, memory, overrides, expected):
     assert len({(r.state, r.event, r.next) for r in HEAD_TABLE}) == len(HEAD_TABLE)
 
 
-@pytest.mark.parametrize("base,expected", [("approach", "scan"), ("maneuver", "locked")])
-def test_going_round_an_obstruction_waits_longer_for_her(base, expected):
-    # unseen 30 s: beyond lost_s (6 s), within occluded_lost_s (40 s)
-    logic = prime(base, last_seen_t=T - 30.0, side=1, phase="turn", maneuver_t0=T)
+@pytest.mark.parametrize(
+    "base,side,expected",
+    [("approach", None, "scan"), ("maneuver", 1, "locked"), ("approach", 1, "locked")],
+)
+def test_going_round_an_obstruction_waits_longer_for_her(base, side, expected):
+    # unseen 30 s: beyond lost_s (6 s), within occluded_lost_s (40 s); a committed side
+    # means the encounter is not over even in approach
+    logic = prime(base, last_seen_t=T - 30.0, side=side, phase="turn", maneuver_t0=T)
     out = logic.step(inputs(locked=False), T)
     assert out["statemachine/state"]["head"] == expected
 
@@ -396,6 +400,16 @@ def test_a_hold_lock_far_from_her_last_place_is_not_her():
     marker["locker/subject"]["how"] = "marker"  # the marker itself may move her anywhere
     logic.step(marker, T + 0.2)
     assert logic.mem.last_seen_t == T + 0.2
+
+
+def test_idle_needs_her_marker_not_a_held_body():
+    held = inputs(range_m=2.5)
+    held["locker/subject"]["how"] = "hold"
+    logic = prime("approach")
+    assert logic.step(held, T)["statemachine/state"]["base"] == "approach"
+    marker = inputs(range_m=2.5)
+    marker["locker/subject"]["how"] = "marker"
+    assert logic.step(marker, T + 0.1)["statemachine/state"]["base"] == "idle"
 
 
 def test_hidden_in_the_zone_still_closes_in_slowly():

@@ -93,7 +93,8 @@ def lost_too_long(ctx: Ctx) -> bool:
     base goes round an obstruction: that is when she is expected to be hidden behind it (or
     beyond the head's reach on a way out of a trap), and dead reckoning still knows where."""
     m = ctx.mem
-    limit = ctx.p["occluded_lost_s"] if ctx.base in GOING_ROUND else ctx.p["lost_s"]
+    going_round = ctx.base in GOING_ROUND or m.side is not None  # an encounter not yet over
+    limit = ctx.p["occluded_lost_s"] if going_round else ctx.p["lost_s"]
     return m.last_seen_t is None or ctx.t - m.last_seen_t > limit
 
 
@@ -166,9 +167,11 @@ def diagonal_range(ctx: Ctx) -> float:
 
 
 def in_zone(ctx: Ctx) -> bool:
-    """Subject seen this tick (line of sight) and well inside the follow zone."""
+    """Subject seen this tick by her marker (line of sight; a marker-less `hold` lock may be
+    a re-used tracking id) and well inside the follow zone."""
     lo, hi = control.inner_zone(ctx.p)
-    return ctx.seen and ctx.range_m is not None and lo <= ctx.range_m <= hi
+    by_marker = ctx.subject is not None and ctx.subject.get("how", "marker") == "marker"
+    return ctx.seen and by_marker and ctx.range_m is not None and lo <= ctx.range_m <= hi
 
 
 def out_of_zone(ctx: Ctx) -> bool:
