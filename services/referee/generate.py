@@ -3,8 +3,9 @@
 ``generate_rooms(out_dir, count, seed)`` writes ``room-<seed>-<k>.toml`` for k < count:
 a rectangular or L-shaped room of 6-10 m, the subject (sometimes walking a short way),
 0-3 decoys, the robot 3.5-6 m from her, 0-8 obstacles (blocks, long bars, cylinders and
-tables, one often across the way), every spawn clear of the rest. A room is drawn again
-when it does not validate or when the oracle finds no reachable standpoint. Room k depends
+hanging shelves, one often across the way), every spawn clear of the rest, the subject in
+sight from the start. A room is drawn again when it does not validate, when she is hidden
+from the start, or when the oracle finds no reachable standpoint. Room k depends
 only on (seed, k), so the same seed always gives the same files.
 """
 
@@ -165,18 +166,25 @@ def draw_decoys(rng, room: Room) -> None:
 
 
 def draw_obstacle(rng, centre) -> dict:
-    """One piece of furniture at ``centre``: block, long bar, cylinder or table."""
-    kind = rng.choice(["block", "bar", "cylinder", "table"], p=[0.4, 0.15, 0.15, 0.3])
+    """One piece of furniture at ``centre``: block, long bar, cylinder or hanging shelf.
+
+    No mid-air table tops: a top at 0.4-0.75 m with no legs is seen by no sensor of this
+    robot once it is near (the ring beams at 0.2 m, the depth array is trimmed to leave the
+    floor out), so such a room would test the sensor suite, not the navigation. Shelves
+    hang above the body (the robot passes under them; the depth camera's top trim must
+    leave them out, as the paper's trims intend).
+    """
+    kind = rng.choice(["block", "bar", "cylinder", "shelf"], p=[0.4, 0.15, 0.15, 0.3])
     yaw = float(rng.choice([0.0, math.pi / 2, rng.uniform(-math.pi, math.pi)]))
     c = (float(centre[0]), float(centre[1]))
     if kind == "cylinder":
         top = float(rng.uniform(0.5, 1.2))
         return {"kind": "cylinder", "center": c, "radius": float(rng.uniform(0.15, 0.4)),
                 "z": (0.0, top)}  # fmt: skip
-    if kind == "table":
-        size = (float(rng.uniform(0.8, 1.6)), float(rng.uniform(0.5, 1.0)))
-        top = float(rng.choice([0.45, 0.75]))
-        return {"kind": "box", "center": c, "size": size, "yaw": yaw, "z": (top - 0.05, top)}
+    if kind == "shelf":
+        size = (float(rng.uniform(0.8, 1.6)), float(rng.uniform(0.3, 0.6)))
+        bottom = float(rng.uniform(1.3, 1.6))
+        return {"kind": "box", "center": c, "size": size, "yaw": yaw, "z": (bottom, bottom + 0.3)}
     if kind == "bar":
         size = (float(rng.uniform(0.4, 0.8)), float(rng.uniform(2.0, 3.0)))
     else:
