@@ -227,9 +227,7 @@ class BoardEngine(Engine):
         serial = serial_settings()
         self.track_m = float(serial["track_m"])
         self.encoders = EncoderFeed(self.track_m, float(serial["ticks_per_m"]))
-        self.pins: dict | None = None
-        self.head_max_dps = 1000.0
-        self.board_ms = 0
+        self.pins: dict | None = None  # the board's pins at the end of its last step
         self._answered = -1  # newest tick whose commands the services sent
         self._sent = -1  # newest tick the ultrasonic service wrote to the board
         self._boot = True
@@ -284,7 +282,6 @@ class BoardEngine(Engine):
     def step_tick(self, world, ranges_mm) -> int:
         """Feed the board this tick's ranges and last tick's wheel motion, run one tick of
         its clock (after a reset one more first); its clock in ms."""
-        self.head_max_dps = world.profile["head"]["max_rate_dps"]
         tick_us = world.profile["control"]["tick_s"] * 1e6
         self.board.set_ranges(ranges_mm)
         if self._boot:  # the board's first ranges come one ring cycle after its start
@@ -300,7 +297,8 @@ class BoardEngine(Engine):
     def actuate(self, world, answers: dict | None, dt: float) -> None:
         """One tick under the board's pins (answers only tell which commands went out)."""
         v, w = pins_drive(self.pins, self.track_m)
-        world.step(v, w, servo_angle(self.pins["servo_us"]), math.radians(self.head_max_dps), dt)
+        head_rate = math.radians(world.profile["head"]["max_rate_dps"])  # the servo is there
+        world.step(v, w, servo_angle(self.pins["servo_us"]), head_rate, dt)
         self.encoders.add(world.v, world.w, dt)
 
     def drive_ticks(self, scenario, ticks: int, answer_timeout_s: float, seed: int = 0):

@@ -96,6 +96,9 @@ def run_command(args) -> int:
     except OSError as e:
         print(f"carmi referee: {e}", file=sys.stderr)
         return 2
+    if args.connect and args.board != "sim":
+        print("carmi referee: --board runs the services here: not with --connect", file=sys.stderr)
+        return 2
     if args.connect:
         return ask_running_referee(args, scenarios)
     try:
