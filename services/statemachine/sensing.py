@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-FRONT, BACK = 0, 4  # sensor i sits at body bearing i * 45 deg
+FRONT = 0  # sensor i sits at body bearing i * 45 deg (an 8-ring)
 
 
 def wrap(angle: float) -> float:
