@@ -97,7 +97,7 @@ def band_slopes(z_in, z_out, lo, hi):
     top face out to z_out; wholly above (lo > 0), its bottom face. inf z_in: an empty band.
     """
     below, above = hi < 0, lo > 0
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"):  # z_out = 0: a face at the camera
         s_hi = np.where(below, hi / z_out, hi / z_in)
         s_lo = np.where(above, lo / z_out, lo / z_in)
     hit = np.isfinite(z_in)
