@@ -232,8 +232,9 @@ def test_board_service_in_real_time_publishes_as_frames_come_and_forwards_comman
 # ---------------------------------------------------------------- the referee with a board
 
 
-def run_empty(kind: str, processes: bool = False):
-    """One trial of empty.toml: (trial result, records, exit codes)."""
+def run_empty(kind: str, processes: bool = False, repeat: bool = False):
+    """One trial of empty.toml: (trial result, records, exit codes); with repeat, the
+    records of the same trial run again on the same board are appended to the tuple."""
     scenario = load_scenario(EMPTY)
     board = open_board(kind) if kind != "sim" else None
     try:
@@ -241,14 +242,16 @@ def run_empty(kind: str, processes: bool = False):
         with services_up(processes, board_port=port) as (session, codes):
             engine = Engine(session) if board is None else BoardEngine(session, board)
             engine.wait_ready(scenario)
-            run = runner.run_scenario(
-                engine, scenario, runner.RunOptions(trials=1, alternate=False)
-            )
+            options = runner.RunOptions(trials=1, alternate=False)
+            run = runner.run_scenario(engine, scenario, options)
+            trial = run.result["trials"][0]
+            again = engine.run_trial(scenario, trial["seed"]) if repeat else None
             engine.close()
     finally:
         if board is not None:
             board.close()
-    return run.result["trials"][0], run.records[0], codes
+    out = (trial, run.records[0], codes)
+    return (*out, again.records) if repeat else out
 
 
 def trajectory(records) -> list[str]:
@@ -270,8 +273,9 @@ def close_to_sim(trial, records, sim_run) -> None:
 
 def test_simavr_in_the_loop_follows_the_sim_trajectory(sim_run):
     need("simavr")
-    trial, records, _ = run_empty("simavr")
+    trial, records, _, again = run_empty("simavr", repeat=True)
     close_to_sim(trial, records, sim_run)
+    assert trajectory(again) == trajectory(records)  # a trial does not depend on the last
     # one tick more command latency: the board moves a tick later than the sim's first move
     first = [
         next(i for i, r in enumerate(rs) if r["robot"][0] != rs[0]["robot"][0])
@@ -288,12 +292,11 @@ def test_simavr_in_the_loop_same_trajectory_in_processes():
     assert codes == [0] * len(SERVICE_ORDER)
 
 
-def test_micropython_in_the_loop_follows_the_sim_and_repeats_itself(sim_run):
+def test_micropython_in_the_loop_follows_the_sim_and_repeats_a_trial(sim_run):
     need("micropython")
-    trial, records, _ = run_empty("micropython")
+    trial, records, _, again = run_empty("micropython", repeat=True)
     close_to_sim(trial, records, sim_run)
-    _, again, _ = run_empty("micropython")
-    assert trajectory(records) == trajectory(again)
+    assert trajectory(again) == trajectory(records)
 
 
 @pytest.mark.parametrize("kind", ["simavr", "micropython"])

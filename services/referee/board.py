@@ -116,16 +116,7 @@ class PtyLine:
         self.lost = 0  # bytes the PC end had no room for
 
     def read(self) -> bytes:
-        chunks = []
-        while True:
-            try:
-                chunk = os.read(self.master, 4096)
-            except BlockingIOError:
-                break
-            if not chunk:
-                break
-            chunks.append(chunk)
-        return b"".join(chunks)
+        return read_all(self.master)
 
     def write(self, data: bytes) -> None:
         try:
@@ -167,14 +158,63 @@ class PumpedBoard:
         self.line.close()
 
 
-class SimavrLink:
-    """SimavrBoard with `port` (the harness's own pty)."""
+def read_all(fd: int) -> bytes:
+    """Everything waiting on a non-blocking tty fd. A read that finds nothing first waits
+    for the bytes the kernel is still handing over (TIOCINQ does not see those)."""
+    chunks = []
+    while True:
+        try:
+            chunk = os.read(fd, 4096)
+        except BlockingIOError:
+            break
+        if not chunk:
+            break
+        chunks.append(chunk)
+    return b"".join(chunks)
 
-    def __init__(self, board):
-        self.board, self.port = board, board.pty
 
-    def __getattr__(self, name):
-        return getattr(self.board, name)
+class FreshSimavr:
+    """The simavr harness behind the referee's own pty, a new harness at each reset.
+
+    simavr's reset (X) keeps the harness's clock, whose 20 ms duty windows and pulse
+    timing then fall differently against the MCU in each trial; a new process starts
+    every trial at time 0 (3 ms here), so a trial does not depend on the ones before.
+    """
+
+    def __init__(self, start):
+        self._start, self.line = start, PtyLine()
+        self.port = self.line.port
+        self._open()
+
+    def _open(self) -> None:
+        self.board = self._start()
+        self.fd = os.open(self.board.pty, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        tty.setraw(self.fd)
+
+    def set_ranges(self, mm) -> None:
+        self.board.set_ranges(mm)
+
+    def pulse_encoders(self, left: int, right: int) -> None:
+        self.board.pulse_encoders(left, right)
+
+    def step(self, us: float) -> dict:
+        os.write(self.fd, self.line.read())  # a few commands: the pty has room
+        pins = self.board.step(us)
+        self.line.write(read_all(self.fd))
+        return pins
+
+    def reset(self) -> None:
+        self._close_board()
+        self._open()
+
+    def _close_board(self) -> None:
+        with contextlib.suppress(OSError):
+            os.close(self.fd)
+        self.board.close()
+
+    def close(self) -> None:
+        self._close_board()
+        self.line.close()
 
 
 def _harness_modules():
@@ -211,7 +251,7 @@ def open_board(kind: str):
         raise RuntimeError(f"board {kind}: {why}")
     simavr_board, micropython_board = _harness_modules()
     if kind == "simavr":
-        return SimavrLink(simavr_board.SimavrBoard())
+        return FreshSimavr(simavr_board.SimavrBoard)
     return PumpedBoard(micropython_board.NodeMicroPythonBoard())
 
 

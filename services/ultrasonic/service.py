@@ -177,6 +177,9 @@ class BoardShell(ServiceShell):
         drain(self.bridge)  # the last trial's frames
         self.bridge.odometry.pose = (0.0, 0.0, 0.0)  # the odometry frame is the start pose
         self.bridge.odometry.rebase()
+        # The board restarts with each trial; so do our frame numbers, else the seq byte
+        # (so the COBS length, so the MCU's timing) would differ from one trial to the next.
+        self.bridge._tx_seq = 0
         self._commands.clear()
 
     # ---- real time
