@@ -2,9 +2,10 @@
 
 `--board simavr` runs the Arduino sketch in simavr (firmware/harness/simavr_board.py),
 `--board micropython` the MicroPython board under the real MicroPython interpreter (node,
-firmware/harness/micropython_board.py). Either sits behind a pty, so the ultrasonic
-service (services/ultrasonic/service.py) opens it like the robot's /dev/carmi-board,
-in this process or in its own.
+firmware/harness/micropython_board.py). Either sits behind a pty of the referee's, so the
+ultrasonic service (services/ultrasonic/service.py) opens it like the robot's
+/dev/carmi-board, in this process or in its own; the referee moves the bytes around each
+step (a read of a tty waits for what the kernel is still handing over: nothing is late).
 
 Per tick k (BoardEngine, on top of Engine's lock-step):
 1. wait until the ultrasonic service has written the tick k-1 commands to the board
@@ -17,7 +18,8 @@ Per tick k (BoardEngine, on top of Engine's lock-step):
 4. after the services' answers for k the world moves for one tick under the board's motor
    duty and servo angle at the end of step k: commands of tick k-1, so the board path has
    one tick more command latency than `--board sim`, as the hardware has.
-Trials start with a board reset and one boot tick, so each trial is the same for a seed.
+Each trial starts on a reset board (simavr: a new harness, its clock at 0) with one boot
+tick, so a trial is the same for a seed whatever ran before it.
 """
 
 from __future__ import annotations
