@@ -109,6 +109,7 @@ def test_reset_query_reaches_logic_and_clears_pending(sessions):
     assert wait_subscribers(test_session, "carmi/carmi/a/in")
     assert wait_subscribers(test_session, "carmi/carmi/b/in")
     put(test_session, "a/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=5)
+    assert wait_until(lambda: 5 in shell._pending)  # the put and the query travel apart
     request = {"seed": 12, "trial": 2, "overrides": {"adder": {"mode": "x"}}}
     reply = test_session.get("carmi/carmi/adder/reset", payload=msgpack.packb(request)).recv()
     assert msgpack.unpackb(reply.ok.payload.to_bytes())["ok"] is True

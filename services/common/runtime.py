@@ -30,6 +30,30 @@ log = logging.getLogger("carmi")
 _STOP = object()
 
 
+class Outbox:
+    """The publishers of one sender: each message gets its header and the next sequence number."""
+
+    def __init__(self, session, robot: str, topics, topology: Topology, sender: str):
+        self.topology, self.sender, self.seq = topology, sender, 0
+        self.publishers = {t: session.declare_publisher(key(robot, t)) for t in topics}
+
+    def put(self, topic: str, body: dict, *, stamp_ns: int, tick: int) -> None:
+        schema = self.topology.schema_of(topic)
+        payload = codec.encode(
+            schema, body, stamp_ns=stamp_ns, tick=tick, seq=self.seq, sender=self.sender
+        )
+        self.seq += 1
+        self.publishers[topic].put(payload)
+
+    def matched(self) -> dict[str, bool]:
+        """Which topics have a subscriber right now."""
+        return {t: pub.matching_status.matching for t, pub in self.publishers.items()}
+
+    def close(self) -> None:
+        for pub in self.publishers.values():
+            pub.undeclare()
+
+
 class ServiceShell:
     """Runs one Logic on a Zenoh session until closed or `max_ticks` steps were made."""
 
@@ -58,8 +82,7 @@ class ServiceShell:
         self._queue: queue.Queue = queue.Queue()
         self._pending: dict[int, dict] = {}
         self._latest: dict[str, tuple[dict, float]] = {}
-        self._seq = 0
-        self._publishers = {t: session.declare_publisher(key(robot, t)) for t in self.spec.outputs}
+        self._outbox = Outbox(session, robot, self.spec.outputs, self.topology, self.sender)
         self._subscribers = [
             session.declare_subscriber(key(robot, t), self._receiver(t)) for t in self.spec.inputs
         ]
@@ -107,7 +130,7 @@ class ServiceShell:
             "steps": self.steps,
             "received": dict(self.received),
             "dropped": dict(self.dropped),
-            "matched": {t: pub.matching_status.matching for t, pub in self._publishers.items()},
+            "matched": self._outbox.matched(),
         }
 
     # ------------------------------------------------------------ working
@@ -171,22 +194,14 @@ class ServiceShell:
                 self.publish(topic, outputs[topic], stamp_ns=stamp_ns, tick=tick)
 
     def publish(self, topic: str, body: dict, *, stamp_ns: int, tick: int) -> None:
-        payload = codec.encode(
-            self.topology.schema_of(topic),
-            body,
-            stamp_ns=stamp_ns,
-            tick=tick,
-            seq=self._seq,
-            sender=self.sender,
-        )
-        self._seq += 1
-        self._publishers[topic].put(payload)
+        self._outbox.put(topic, body, stamp_ns=stamp_ns, tick=tick)
 
     # ------------------------------------------------------------ closing
 
     def close(self) -> None:
         self._queue.put(_STOP)
         self._worker.join(5.0)
-        for entity in (*self._subscribers, *self._queryables, *self._publishers.values()):
+        for entity in (*self._subscribers, *self._queryables):
             entity.undeclare()
+        self._outbox.close()
         self._token.undeclare()

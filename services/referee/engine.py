@@ -18,6 +18,7 @@ import zenoh
 
 from services.common import codec
 from services.common.bus import key
+from services.common.runtime import Outbox
 from services.common.topology import SERVICE_ORDER, load_topology
 from services.referee import judge, sensors
 from services.referee.profile import load_profile
@@ -76,8 +77,7 @@ class Engine:
         self.arrivals: dict[int, dict[str, int]] = {}  # tick -> topic -> perf_counter_ns
         self._seen: dict[str, int] = {}
         self._cond = threading.Condition()
-        self._seq = 0
-        self._pubs = {t: session.declare_publisher(key(robot, t)) for t in self.spec.outputs}
+        self._outbox = Outbox(session, robot, self.spec.outputs, self.topology, "referee")
         self._truth = session.declare_publisher(key(robot, "referee/truth"))
         self._event = session.declare_publisher(key(robot, "referee/event"))
         self._subs = [
@@ -261,16 +261,7 @@ class Engine:
         self._truth.put(msgpack.packb(truth))
 
     def _put(self, topic: str, body: dict, tick: int, stamp_ns: int) -> None:
-        payload = codec.encode(
-            self.topology.schema_of(topic),
-            body,
-            stamp_ns=stamp_ns,
-            tick=tick,
-            seq=self._seq,
-            sender="referee",
-        )
-        self._seq += 1
-        self._pubs[topic].put(payload)
+        self._outbox.put(topic, body, stamp_ns=stamp_ns, tick=tick)
 
     def _world_record(self, world, tracker, bodies) -> dict:
         """The truth half of a tick's record (judge.py documents every field)."""
@@ -319,5 +310,6 @@ class Engine:
         self._event.put(msgpack.packb(body))
 
     def close(self) -> None:
-        for entity in (*self._subs, *self._pubs.values(), self._truth, self._event):
+        for entity in (*self._subs, self._truth, self._event):
             entity.undeclare()
+        self._outbox.close()
