@@ -39,21 +39,16 @@ def test_one_process_and_processes_give_the_same_trajectory():
     assert codes == [0] * 6  # every service process exited cleanly on SIGTERM
 
 
+def run_empty_cmd(out, *extra) -> list[str]:
+    """`carmi referee run empty.toml --trials 1 --json OUT [extra]` as argv."""
+    empty = str(SCENARIOS / "empty.toml")
+    return [sys.executable, "-m", "services.cli", "referee", "run", empty, "--trials", "1",
+            "--json", str(out), *extra]  # fmt: skip
+
+
 def test_referee_run_cli_writes_the_result_document(tmp_path):
     out = tmp_path / "r.json"
-    cmd = [
-        sys.executable,
-        "-m",
-        "services.cli",
-        "referee",
-        "run",
-        str(SCENARIOS / "empty.toml"),
-        "--trials",
-        "1",
-        "--json",
-        str(out),
-    ]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    done = subprocess.run(run_empty_cmd(out), capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     doc = json.loads(out.read_text())
     assert doc["version"] == 1 and doc["summary"]["trials"] == 1
@@ -107,20 +102,7 @@ def test_referee_service_answers_a_run_query_from_another_process(tmp_path):
     )
     try:
         out = tmp_path / "r.json"
-        cmd = [
-            sys.executable,
-            "-m",
-            "services.cli",
-            "referee",
-            "run",
-            str(SCENARIOS / "empty.toml"),
-            "--trials",
-            "1",
-            "--json",
-            str(out),
-            "--connect",
-            f"tcp/127.0.0.1:{port}",
-        ]
+        cmd = run_empty_cmd(out, "--connect", f"tcp/127.0.0.1:{port}")
         for _ in range(3):  # the first attempt may come before `carmi up` listens
             done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
             if done.returncode == 0:
