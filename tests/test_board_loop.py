@@ -13,6 +13,7 @@ from pathlib import Path
 import msgpack
 import numpy as np
 import pytest
+import serial
 
 from services.common import bus, codec
 from services.common.runtime import ServiceShell
@@ -105,6 +106,20 @@ def test_read_first_sees_every_byte_written_to_a_pty():
         assert ser.read(2000) == data
         ser.write(b"\x00\x11")
         assert line.read() == b"\x00\x11"
+    finally:
+        ser.close()
+        line.close()
+
+
+def test_read_first_writes_all_or_says_the_line_is_full():
+    line = PtyLine()
+    ser = TtyReadFirst(open_pyserial(line.port, 115200))
+    ser.write_wait_s = 0.05
+    try:
+        assert ser.write(b"\x01" * 1000) == 1000
+        assert line.read() == b"\x01" * 1000
+        with pytest.raises(serial.SerialTimeoutException):
+            ser.write(b"\x02" * 1_000_000)  # far more than the pty holds, nobody reading
     finally:
         ser.close()
         line.close()

@@ -24,6 +24,7 @@ import argparse
 import dataclasses
 import logging
 import os
+import select
 import sys
 import threading
 import time
@@ -31,6 +32,7 @@ import tomllib
 from pathlib import Path
 
 import msgpack
+import serial
 
 from services.common import bus, launch
 from services.common.bus import key
@@ -246,8 +248,11 @@ class TtyReadFirst:
 
     A read of a tty that finds nothing waits for the bytes the kernel is still moving to it
     (a pty hands them over in a worker), which TIOCINQ, behind `in_waiting`, does not see.
-    In lock-step that makes 'all the board said during the step' exact.
+    In lock-step that makes 'all the board said during the step' exact. Writes wait for
+    room on the line themselves (see write).
     """
+
+    write_wait_s = 5.0
 
     def __init__(self, ser):
         self.ser, self.buf = ser, bytearray()
@@ -283,7 +288,19 @@ class TtyReadFirst:
         self.ser.timeout = value
 
     def write(self, data: bytes) -> int:
-        return self.ser.write(data)
+        """All of data, waiting while the line is full (at most write_wait_s).
+
+        Not pyserial's write: with a write timeout it raises once that much wall time has
+        passed, even after a complete write, so a thread held off the CPU for a moment
+        would lose the port (and a lock-step run its determinism)."""
+        view = memoryview(data)
+        while view:
+            try:
+                view = view[os.write(self.ser.fd, view) :]
+            except BlockingIOError:
+                if not select.select([], [self.ser.fd], [], self.write_wait_s)[1]:
+                    raise serial.SerialTimeoutException("line full: nobody reads") from None
+        return len(data)
 
     def close(self) -> None:
         self.ser.close()
