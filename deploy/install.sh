@@ -70,6 +70,11 @@ install_configs() {
     [[ -e "$etc/$name" ]] || install -m 0640 "$REPO/deploy/zenoh/$name" "$etc/$name"
     owner_group "$etc/$name"
   done
+  # Each service's parameters (the units pass --config /etc/carmi/<service>.toml): the
+  # shipped defaults the first time, the builder's edits kept afterwards.
+  for svc in airmt kinect ultrasonic locker decider statemachine; do
+    [[ -e "$etc/$svc.toml" ]] || install -m 0644 "$REPO/services/$svc/config.toml" "$etc/$svc.toml"
+  done
   if [[ ! -e "$etc/carmi.env" ]]; then
     printf 'CARMI_ROBOT=%s\nCARMI_SCHEMAS=%s/schemas\n' "$ROBOT" "$PREFIX" >"$etc/carmi.env"
     chmod 0644 "$etc/carmi.env"

@@ -64,8 +64,9 @@ def test_only_the_ultrasonic_unit_sees_the_serial_port():
     assert kinect["PrivateDevices"] == "yes" and "SupplementaryGroups" not in kinect
     assert kinect["ExecStart"] == (
         "/opt/carmi/venv/bin/python -m services.kinect --zenoh-config /etc/carmi/zenoh.json5"
-        " --robot ${CARMI_ROBOT} --realtime"
+        " --robot ${CARMI_ROBOT} --realtime --config /etc/carmi/kinect.toml"
     )
+    assert "--port /dev/carmi-board" in dict(sonar)["ExecStart"]
 
 
 def test_every_service_command_parses_with_the_service_parser():

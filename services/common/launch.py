@@ -33,11 +33,8 @@ def params_file(path: str | None) -> dict | None:
 
 def start_shell(session, name: str, args: argparse.Namespace | None = None, **kw) -> ServiceShell:
     """A service's shell on a session; a package with a `service.make_shell` has its own."""
-    try:
-        module = importlib.import_module(f"services.{name}.service")
-    except ModuleNotFoundError as e:
-        if e.name != f"services.{name}.service":
-            raise
+    module = service_module(name)
+    if module is None:
         params = params_file(getattr(args, "config", None))
         return ServiceShell(session, name, make_logic(name, params), **kw)
     return module.make_shell(session, args, **kw)
@@ -64,7 +61,20 @@ def service_parser(name: str) -> argparse.ArgumentParser:
         "--config", metavar="FILE", help="TOML file whose [params] override the defaults"
     )
     p.add_argument("--log-level", default="INFO")
+    own = service_module(name)
+    if own is not None and hasattr(own, "add_args"):
+        own.add_args(p)  # a service with its own shell adds its own options (ultrasonic: --port)
     return p
+
+
+def service_module(name: str):
+    """`services.<name>.service` when the service has its own shell, else None."""
+    try:
+        return importlib.import_module(f"services.{name}.service")
+    except ModuleNotFoundError as e:
+        if e.name != f"services.{name}.service":
+            raise
+        return None
 
 
 def configure_logging(level: str) -> None:

@@ -34,7 +34,7 @@ from pathlib import Path
 import msgpack
 import serial
 
-from services.common import bus, launch
+from services.common import launch
 from services.common.bus import key
 from services.common.launch import params_file
 from services.common.runtime import ServiceShell
@@ -345,33 +345,15 @@ def make_shell(
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
-    """The board options (launch.service_parser does not know them yet)."""
+    """The board options (launch.service_parser adds them to this service's parser)."""
     parser.add_argument("--port", help="sensor board serial device (default: config [serial])")
     parser.add_argument("--baud", type=int, help="serial baud rate (default: config [serial])")
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m services.ultrasonic.service [--port DEV]`: launch.service_main, plus the
-    board options (until service_main lets a service add its own)."""
-    parser = launch.service_parser("ultrasonic")
-    add_args(parser)
-    args = parser.parse_args(argv)
-    launch.configure_logging(args.log_level)
-    stop = launch.install_stop_handlers()
-    with bus.open_session(bus.config_from_args(args)) as session:
-        shell = make_shell(
-            session, args, robot=args.robot, realtime=args.realtime, max_ticks=args.max_ticks
-        )
-        board = f" on the board at {shell.bridge.port}" if isinstance(shell, BoardShell) else ""
-        log.info("ultrasonic: up%s", board)
-        launch.notify("READY=1")
-        while not stop.is_set() and not shell.done.is_set():
-            stop.wait(0.5)
-            launch.notify("WATCHDOG=1")
-        launch.notify("STOPPING=1")
-        shell.close()
-    log.info("ultrasonic: stopped")
-    return 0
+    """`python -m services.ultrasonic.service [--port DEV]`, the same as `python -m
+    services.ultrasonic`: launch.service_main takes this module's options and shell."""
+    return launch.service_main("ultrasonic", argv)
 
 
 if __name__ == "__main__":
