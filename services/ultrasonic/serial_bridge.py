@@ -293,6 +293,10 @@ class SerialBridge:
         raise KeyError(f"not a board command: {topic}")
 
     # ---- commands ----
+    def restart_sequence(self) -> None:
+        """Number the next command frame 0 again (a new trial against a reset board)."""
+        self._tx_seq = 0
+
     def _send(self, name: str, values: dict | None = None) -> bool:
         if not self._connect():
             return False

@@ -181,7 +181,7 @@ class BoardShell(ServiceShell):
         self.bridge.odometry.rebase()
         # The board restarts with each trial; so do our frame numbers, else the seq byte
         # (so the COBS length, so the MCU's timing) would differ from one trial to the next.
-        self.bridge._tx_seq = 0
+        self.bridge.restart_sequence()
         self._commands.clear()
 
     # ---- real time
