@@ -67,6 +67,16 @@ def paper_outcomes(rooms, weights) -> dict:
     return {k: outcomes.count(k) for k in ("success", "collision", "timeout", "error")}
 
 
+def per_room(room, weights) -> dict:
+    """One room's routes and each decider's side, for the record."""
+    from services.decider.tune import side_of_mode
+
+    modes = ("paper", "always-left", "target-only")
+    sides = {m: side_of_mode(room.arrays, m, weights) for m in modes} if room.arrays else None
+    distance = {s: round(d, 3) for s, d in room.distance.items()}
+    return {"name": room.name, "outcome": room.outcome, "distance_m": distance, "sides": sides}
+
+
 def compare_command(args) -> int:
     from services.decider import tune
 
@@ -79,6 +89,7 @@ def compare_command(args) -> int:
         "paper_outcomes": paper_outcomes(rooms, weights),
     }
     result["success_rate"] = result["paper_outcomes"]["success"] / len(rooms)
+    result["per_room"] = [per_room(r, weights) for r in rooms]
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps(result))
