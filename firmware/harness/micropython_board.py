@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import threading
 from pathlib import Path
+
+from lineproc import LineProcess
 
 MPY_DIR = Path(__file__).resolve().parents[1] / "micropython"
 SERVER = MPY_DIR / "test" / "board_server.mjs"
@@ -93,9 +94,11 @@ class MicroPythonBoard:
         self.serial.close()
 
 
-class NodeMicroPythonBoard(MicroPythonBoard):
+class NodeMicroPythonBoard(LineProcess, MicroPythonBoard):
     """board.py under the real MicroPython interpreter (needs node and the npm package in
     firmware/micropython/test/node_modules: `make -f firmware/firmware.mk mpy-test`)."""
+
+    who = "board_server.mjs"
 
     def __init__(self, timeout_s: float = 20.0):
         self.serial = LoopbackSerial()
@@ -110,19 +113,6 @@ class NodeMicroPythonBoard(MicroPythonBoard):
         )
         if self._line() != "READY":
             raise RuntimeError("board_server.mjs did not start")
-
-    def _line(self) -> str:
-        box: list[str] = []
-        t = threading.Thread(target=lambda: box.append(self.proc.stdout.readline()), daemon=True)
-        t.start()
-        t.join(self.timeout_s)
-        if not box or not box[0]:
-            raise RuntimeError("board_server.mjs gave no answer")
-        return box[0].strip()
-
-    def _send(self, line: str) -> None:
-        self.proc.stdin.write(line + "\n")
-        self.proc.stdin.flush()
 
     def set_ranges(self, mm: list[int]) -> None:
         self._send("R " + " ".join(str(int(d)) for d in mm))

@@ -13,8 +13,9 @@ and board.events collects the harness's SERVO/MOTOR lines as (kind, dict).
 from __future__ import annotations
 
 import subprocess
-import threading
 from pathlib import Path
+
+from lineproc import LineProcess
 
 ROOT = Path(__file__).resolve().parents[2]
 HARNESS = ROOT / "build" / "carmi_harness"
@@ -29,7 +30,9 @@ def parse_fields(words: list[str]) -> dict:
     return out
 
 
-class SimavrBoard:
+class SimavrBoard(LineProcess):
+    who = "harness"
+
     def __init__(
         self,
         elf: Path = ELF,
@@ -53,20 +56,6 @@ class SimavrBoard:
             line = self._line()
             if line.startswith("PTY "):
                 self.pty = line.split()[1]
-
-    def _line(self) -> str:
-        # A reader thread bounds the wait, so a hung harness fails a test, not the run.
-        box: list[str] = []
-        t = threading.Thread(target=lambda: box.append(self.proc.stdout.readline()), daemon=True)
-        t.start()
-        t.join(self.timeout_s)
-        if not box or not box[0]:
-            raise RuntimeError("harness gave no answer")
-        return box[0].strip()
-
-    def _send(self, line: str) -> None:
-        self.proc.stdin.write(line + "\n")
-        self.proc.stdin.flush()
 
     def set_ranges(self, mm: list[int]) -> None:
         self._send("R " + " ".join(str(int(d)) for d in mm))
