@@ -10,7 +10,7 @@ APT_FILES := $(wildcard firmware/apt.txt deploy/apt.txt)
 OUT ?= out/paper-suite
 TRIALS ?= 5
 
-.PHONY: run test lint format apt venv firmware systemd flash-arduino flash-micropython clean
+.PHONY: run test lint format apt venv firmware systemd flash-arduino flash-micropython clean no-analytics
 
 $(BIN)/.installed: pyproject.toml
 	@[ -x $(BIN)/python ] || $(PYTHON) -m venv $(VENV)
@@ -35,11 +35,15 @@ firmware: apt venv
 lint: venv
 	$(BIN)/ruff check .
 
-test: apt venv firmware lint
-	RERUN_ANALYTICS=false $(BIN)/python -m pytest -q -p no:cacheprovider tests
+# Rerun sends no analytics from this machine (its CLI keeps the switch in the user's config).
+no-analytics: venv
+	@$(BIN)/rerun analytics disable >/dev/null
 
-run: venv
-	RERUN_ANALYTICS=false $(BIN)/carmi referee suite services/referee/scenarios --processes \
+test: apt venv firmware lint no-analytics
+	$(BIN)/python -m pytest -q -p no:cacheprovider tests
+
+run: venv no-analytics
+	$(BIN)/carmi referee suite services/referee/scenarios --processes \
 		--trials $(TRIALS) --json $(OUT)/result.json --report $(OUT)
 	@echo "report: $(abspath $(OUT))/report.md"
 

@@ -1,3 +1,4 @@
 import os
 
-os.environ.setdefault("RERUN_ANALYTICS", "false")  # no analytics from any test
+# Belt and braces: `make test` runs `rerun analytics disable` first; this covers a bare pytest.
+os.environ.setdefault("RERUN_ANALYTICS", "false")
