@@ -12,6 +12,7 @@ class LineProcess:
     proc: subprocess.Popen
     timeout_s: float
     who: str = "child process"
+    quit_s: float = 2.0  # how long `Q` may take before the child is killed
 
     def _line(self) -> str:
         # A reader thread bounds the wait, so a hung child fails a test, not the run.
@@ -26,3 +27,18 @@ class LineProcess:
     def _send(self, line: str) -> None:
         self.proc.stdin.write(line + "\n")
         self.proc.stdin.flush()
+
+    def stop_process(self) -> None:
+        """Ask the child to quit (`Q`), kill it if it does not, close its pipes."""
+        if self.proc.poll() is None:
+            try:
+                self._send("Q")
+                self.proc.wait(timeout=self.quit_s)
+            except (OSError, subprocess.TimeoutExpired):
+                self.proc.kill()
+                self.proc.wait()
+        for pipe in (self.proc.stdin, self.proc.stdout):
+            try:
+                pipe.close()
+            except OSError:
+                pass

@@ -99,6 +99,7 @@ class NodeMicroPythonBoard(LineProcess, MicroPythonBoard):
     firmware/micropython/test/node_modules: `make -f firmware/firmware.mk mpy-test`)."""
 
     who = "board_server.mjs"
+    quit_s = 5.0
 
     def __init__(self, timeout_s: float = 20.0):
         self.serial = LoopbackSerial()
@@ -144,15 +145,4 @@ class NodeMicroPythonBoard(LineProcess, MicroPythonBoard):
 
     def close(self) -> None:
         self.serial.close()
-        if self.proc.poll() is None:
-            try:
-                self._send("Q")
-                self.proc.wait(timeout=5)
-            except (OSError, subprocess.TimeoutExpired):
-                self.proc.kill()
-                self.proc.wait()
-        for pipe in (self.proc.stdin, self.proc.stdout):
-            try:
-                pipe.close()
-            except OSError:
-                pass
+        self.stop_process()

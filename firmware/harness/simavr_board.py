@@ -84,15 +84,4 @@ class SimavrBoard(LineProcess):
             pass
 
     def close(self) -> None:
-        if self.proc.poll() is None:
-            try:
-                self._send("Q")
-                self.proc.wait(timeout=2)
-            except (OSError, subprocess.TimeoutExpired):
-                self.proc.kill()
-                self.proc.wait()
-        for pipe in (self.proc.stdin, self.proc.stdout):
-            try:
-                pipe.close()
-            except OSError:
-                pass
+        self.stop_process()
