@@ -210,7 +210,7 @@ class Engine:
             self._publish_sensors(world, rng, bodies, tick, stamp_ns)
             record = self._world_record(world, tracker, bodies)  # while the services work
             answers = self.wait_answers(tick)
-            record.update(self._answers_record(answers, tracker))
+            record.update(self._answers_record(answers, tracker, scenario.subject.id))
             run.records.append(record)
             outcome = judge.trial_outcome(record, scenario.time_limit_s)
             if outcome:
@@ -269,7 +269,6 @@ class Engine:
         people = {p.id: [x, y] for p, x, y, _ in world.persons_now()}
         eye = world.depth_camera_pose()[:3]
         chest = world.subject_chest()
-        self._subject_id = subject.id
         return {
             "t": round(world.t, 6),
             "robot": [world.x, world.y, world.yaw],
@@ -284,7 +283,7 @@ class Engine:
             "subject_moving": still_walking(subject, world.t),
         }
 
-    def _answers_record(self, answers: dict, tracker) -> dict:
+    def _answers_record(self, answers: dict, tracker, subject_id: str) -> dict:
         """The services' half of a tick's record."""
         state, verdict, lock = (
             answers["statemachine/state"],
@@ -302,7 +301,7 @@ class Engine:
             "decision_arrays": decision_arrays(verdict) if state["decision"] else None,
             "locked_is_subject": None
             if locked is None
-            else tracker.person_of(locked) == self._subject_id,
+            else tracker.person_of(locked) == subject_id,
             "cmd": [answers["cmd/drive"]["v"], answers["cmd/drive"]["w"]],
         }
 
