@@ -27,7 +27,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from services.common.params import load_params
+from services.common.params import ParamLogic
 
 
 def midpoint_origin(width: float, height: float) -> np.ndarray:
@@ -268,17 +268,13 @@ def read_ir_frame(capture, width: int, height: int) -> np.ndarray | None:
     return np.ascontiguousarray(frame, dtype=np.uint8)
 
 
-class Logic:
+class Logic(ParamLogic):
     """`airmt/frame` -> `airmt/marker`, tracking an ROI around the last cluster."""
 
     name = "airmt"
 
-    def __init__(self, params: dict | None = None):
-        self._base = dict(params or {})
-        self.reset()
-
     def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
-        self.p = load_params(self.name, {**self._base, **(overrides or {})})
+        self.trial_params(overrides)
         self._last = None  # (centre raw px, half-size) of the last cluster, for the ROI
 
     def detect(self, image: np.ndarray) -> tuple[np.ndarray, int]:

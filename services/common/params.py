@@ -25,3 +25,22 @@ def load_params(
             raise KeyError(f"{origin}: unknown parameter(s) for {package}: {', '.join(unknown)}")
         params.update(layer)
     return params
+
+
+class ParamLogic:
+    """A service Logic whose parameters are its defaults, its constructor's params, then each
+    trial's overrides (`reset(overrides=...)`), in that order."""
+
+    name: str
+
+    def __init__(self, params: dict | None = None):
+        self._base = dict(params or {})
+        self.reset()
+
+    def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
+        self.trial_params(overrides)
+
+    def trial_params(self, overrides: dict | None) -> dict:
+        """Set and return `self.p` for a new trial."""
+        self.p = load_params(self.name, {**self._base, **(overrides or {})})
+        return self.p

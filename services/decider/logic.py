@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.common.params import load_params
+from services.common.params import ParamLogic
 
 MODES = ("paper", "always-left", "always-right", "target-only")
 
@@ -87,17 +87,13 @@ def subject_cell(subject: dict | None, cells: int) -> int | None:
     return int(min(max(int(subject["cell"]), 0), cells - 1))
 
 
-class Logic:
+class Logic(ParamLogic):
     """`kinect/depth_array` + `ultrasonic/ranges` + `locker/subject` -> `decider/verdict`."""
 
     name = "decider"
 
-    def __init__(self, params: dict | None = None):
-        self._base = dict(params or {})
-        self.reset()
-
     def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
-        self.p = load_params(self.name, {**self._base, **(overrides or {})})
+        self.trial_params(overrides)
         if self.p["mode"] not in MODES:
             raise ValueError(f"decider: mode must be one of {MODES}, not {self.p['mode']!r}")
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from services.airmt.logic import midpoint_origin, to_midpoint_frame
 from services.common.optics import focal_px, pixel_to_bearing
-from services.common.params import load_params
+from services.common.params import ParamLogic
 
 
 def depth_column_means(depth_mm: np.ndarray, top: int, bottom: int, far_m: float) -> np.ndarray:
@@ -86,17 +86,10 @@ def normalise_bodies(bodies, width: int, height: int, hfov: float) -> list[dict]
     return out
 
 
-class Logic:
+class Logic(ParamLogic):
     """`kinect/depth` -> `kinect/depth_array`."""
 
     name = "kinect"
-
-    def __init__(self, params: dict | None = None):
-        self._base = dict(params or {})
-        self.reset()
-
-    def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
-        self.p = load_params(self.name, {**self._base, **(overrides or {})})
 
     def depth_array(self, depth_mm: np.ndarray) -> dict:
         p = self.p

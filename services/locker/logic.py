@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from services.common.optics import focal_px
-from services.common.params import load_params
+from services.common.params import ParamLogic
 from services.kinect.logic import normalise_bodies
 from services.locker.calibration import calibration_offset, load_calibration
 
@@ -103,17 +103,13 @@ def default_scale(p: dict) -> list[float]:
     ]
 
 
-class Logic:
+class Logic(ParamLogic):
     """`airmt/marker` + `kinect/bodies` -> `locker/subject`."""
 
     name = "locker"
 
-    def __init__(self, params: dict | None = None):
-        self._base = dict(params or {})
-        self.reset()
-
     def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
-        p = self.p = load_params(self.name, {**self._base, **(overrides or {})})
+        p = self.trial_params(overrides)
         if p["mapping"] not in ("linear", "angular"):
             raise ValueError(f"locker: mapping must be linear or angular, not {p['mapping']!r}")
         if p["calibration"]:

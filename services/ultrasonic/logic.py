@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from services.common.optics import focal_px
-from services.common.params import load_params
+from services.common.params import ParamLogic
 
 
 def wrap_angle(angle):
@@ -93,17 +93,13 @@ def perimeter_repulsion(perimeter_m, r_min_m: float) -> np.ndarray:
     return np.where(np.isnan(perimeter), 0.0, force)
 
 
-class Logic:
+class Logic(ParamLogic):
     """`ultrasonic/raw` + `state/turntable` -> `ultrasonic/ranges`."""
 
     name = "ultrasonic"
 
-    def __init__(self, params: dict | None = None):
-        self._base = dict(params or {})
-        self.reset()
-
     def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
-        p = self.p = load_params(self.name, {**self._base, **(overrides or {})})
+        p = self.trial_params(overrides)
         self.hfov = math.radians(p["hfov_deg"])
         self.k_r = math.radians(p["k_r_deg"])
         self.deadband = math.radians(p["trim_deadband_deg"])
