@@ -139,13 +139,21 @@ def mesh_endpoints(ports: list[int], i: int) -> tuple[list[str], list[str]]:
 
 
 def spawn_processes(
-    names: list[str], ports: list[int], robot: str = "carmi", extra: list[str] = ()
+    names: list[str],
+    ports: list[int],
+    robot: str = "carmi",
+    extra: list[str] = (),
+    extra_for: dict[str, list[str]] | None = None,
 ) -> list[subprocess.Popen]:
-    """Each service its own process, peers on loopback in a full mesh on `ports`."""
+    """Each service its own process, peers on loopback in a full mesh on `ports`.
+
+    `extra` goes to every service, `extra_for[name]` to that one (ultrasonic: `--port DEV`).
+    """
     procs = []
     for i, name in enumerate(names):
         listen, connect = mesh_endpoints(ports, i)
-        argv = [sys.executable, "-m", f"services.{name}", "--robot", robot, *extra]
+        own = (extra_for or {}).get(name, [])
+        argv = [sys.executable, "-m", f"services.{name}", "--robot", robot, *extra, *own]
         argv += [a for ep in listen for a in ("--listen", ep)]
         argv += [a for ep in connect for a in ("--connect", ep)]
         procs.append(subprocess.Popen(argv))

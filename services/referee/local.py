@@ -1,8 +1,6 @@
 """Bring the services up for a referee run: in this process, or each as its own process."""
 
 import contextlib
-import subprocess
-import sys
 import time
 
 import msgpack
@@ -78,16 +76,9 @@ def board_shells(session, robot: str, names, board_port: str) -> list:
 
 def spawn_board_processes(names, ports, robot: str, board_port: str) -> list:
     """spawn_processes (same full mesh), but the ultrasonic process reads the board."""
-    procs = []
-    for i, name in enumerate(names):
-        board = ["--port", board_port] if name == "ultrasonic" else []
-        module = "services.ultrasonic.service" if board else f"services.{name}"
-        listen, connect = mesh_endpoints(ports, i)
-        argv = [sys.executable, "-m", module, "--robot", robot, *board]
-        argv += [a for ep in listen for a in ("--listen", ep)]
-        argv += [a for ep in connect for a in ("--connect", ep)]
-        procs.append(subprocess.Popen(argv))
-    return procs
+    return spawn_processes(
+        list(names), ports, robot, extra_for={"ultrasonic": ["--port", board_port]}
+    )
 
 
 @contextlib.contextmanager
