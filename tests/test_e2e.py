@@ -152,3 +152,21 @@ def test_a_service_that_stops_answering_ends_the_trial_as_error_naming_it():
     assert run.outcome == "error"
     assert run.error.startswith("service decider did not answer tick")
     assert len(run.records) >= 20  # it ran until the decider went quiet
+
+
+def test_each_trial_end_goes_out_on_referee_event():
+    import msgpack
+
+    from tests.busutil import Collector
+
+    scenario = load_scenario(SCENARIOS / "empty.toml")
+    with services_up(processes=False) as (session, _):
+        events = Collector(session, "carmi/carmi/referee/event")
+        engine = Engine(session)
+        engine.wait_ready(scenario)
+        run = engine.run_trial(scenario, 1, trial=0)
+        event = msgpack.unpackb(events.get())
+        events.close()
+        engine.close()
+    assert event == {"scenario": "empty", "trial": 0, "seed": 1, "outcome": run.outcome,
+                     "error": None, "ticks": len(run.records)}  # fmt: skip

@@ -195,6 +195,8 @@ class Engine:
             run.outcome, run.error = "error", str(e)
             log.error("referee: %s: trial %d: %s", scenario.name, trial, e)
         run.wall_s = time.perf_counter() - started
+        ended = {"scenario": scenario.name, "trial": trial, "seed": seed, "outcome": run.outcome}
+        self.event({**ended, "error": run.error, "ticks": len(run.records)})
         return run
 
     def _loop(self, scenario, profile: dict, seed: int, run: TrialRun) -> None:
@@ -306,6 +308,7 @@ class Engine:
         }
 
     def event(self, body: dict) -> None:
+        """A trial event on `referee/event` (MessagePack), for monitors and tests."""
         self._event.put(msgpack.packb(body))
 
     def close(self) -> None:
