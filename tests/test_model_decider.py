@@ -84,6 +84,9 @@ def test_a_tie_goes_to_the_side_holding_the_target_then_left():
     assert verdict(-5.0, -5.0, 10, 512) == "left"
     assert verdict(-5.0, -5.0, None, 512) == "left"
     assert side_of_cell(255, 512) == "left" and side_of_cell(256, 512) == "right"
+    # the halves meet at p = 255.5 (a target dead ahead): no side holds it, so left
+    assert side_of_cell(255.5, 512) is None and verdict(-5.0, -5.0, 255.5, 512) == "left"
+    assert side_of_cell(255.4, 512) == "left" and side_of_cell(255.6, 512) == "right"
     # a symmetric field with the target on cell 2 of 4 (the right half): tie broken right
     out = decide([-1, 0, 0, -1], [0, 0, 0, 0], 2, w_p=0.0)
     assert out["left"] == out["right"] == -10.0 and out["verdict"] == "right"
@@ -148,9 +151,9 @@ def reference_sums(clutter, seed=3):
 
 @pytest.mark.parametrize("clutter", ["left", "right"])
 def test_reference_room_sums(clutter):
+    # The synthetic room's far returns are not the referee's (its size is checked on the
+    # referee's own frames in test_referee_scenes); here the sign: clutter repels.
     out = reference_sums(clutter)
-    for side in ("left", "right"):
-        assert -165.0 <= out[side] <= -100.0  # the paper's size
     away = {"left": "right", "right": "left"}[clutter]
     assert out[clutter] < out[away] and out["verdict"] == away
 

@@ -92,3 +92,16 @@ def test_floor_trim_rows_and_the_default_leaves_the_floor_out():
     rows = floor_trim_rows(424, math.radians(60.0), 0.9, 4.5)
     assert rows == 424 - 285
     assert load_params("kinect")["bottom_trim"] >= rows
+
+
+def test_readings_past_the_far_limit_count_as_the_far_limit():
+    # a child (4.0 m) before a wall (7.0 m) must read nearer than the bare wall, as it does
+    # on a real Kinect v2; left out, the wall would leave the child's column at 4.0 and a
+    # column holding a near low thing (1.5 m) and the wall at 1.5, nearer than the child
+    img = np.zeros((4, 3), dtype=np.uint16)
+    img[:, 0] = 7000  # the bare wall
+    img[:, 1] = [7000, 4000, 4000, 7000]  # the child against it
+    img[:, 2] = [7000, 7000, 7000, 1500]  # a low box top, the wall above it
+    means = depth_column_means(img, 0, 0, far_m=4.5)
+    assert means.tolist() == pytest.approx([4.5, 4.25, 3.75])
+    assert means[1] < means[0]

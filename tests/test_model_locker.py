@@ -73,11 +73,13 @@ def test_body_distances_eq7_and_locked_subject_eq8():
     assert locked_subject([]) is None
 
 
-def test_target_cell_at_the_first_and_last_cell():
-    assert target_cell(0.0, 512, 512) == 0
-    assert target_cell(511.9, 512, 512) == 511
-    assert target_cell(512.0, 512, 512) == 511 and target_cell(-1.0, 512, 512) == 0
-    assert target_cell(300.0, 512, 256) == 150
+def test_target_cell_is_continuous_and_clipped():
+    # cell i's centre (u = i + 0.5 with n = W) is p = i
+    assert target_cell(0.5, 512, 512) == 0.0 and target_cell(300.5, 512, 512) == 300.0
+    assert target_cell(256.0, 512, 512) == 255.5  # dead ahead: between the two halves
+    assert target_cell(0.0, 512, 512) == 0.0 and target_cell(-1.0, 512, 512) == 0.0
+    assert target_cell(512.0, 512, 512) == 511.0
+    assert target_cell(300.0, 512, 256) == 149.5
 
 
 def test_marker_locks_the_nearest_body():
@@ -89,7 +91,7 @@ def test_marker_locks_the_nearest_body():
     )
     assert out["locked"] and out["how"] == "marker" and out["id"] == 2
     assert out["offset"] == [80.0, 0.0] and out["pixel"] == [336.0, 212.0]
-    assert out["distance_px"] == 0.0 and out["cell"] == 336
+    assert out["distance_px"] == 0.0 and out["cell"] == 335.5
     assert out["bearing"] == pytest.approx(math.atan(-80.0 / F_K))
     assert out["range_m"] == pytest.approx(math.sqrt(10.0))
 

@@ -31,27 +31,11 @@ def suite(tmp_path_factory):
     return json.loads(out.read_text())
 
 
-# uniform-clear is the paper's near tie ("a uniform block ... whichever side", its section 5.1):
-# the paper's robot went left 5/5; here eq 18 puts a subject dead ahead (u = 256.0 of 512
-# columns) in cell 256, the right half, and P' tips the sums right (L -110.9, R -104.5).
-# Both routes are equally long (oracle 2.305 m each side). Kept as a known deviation, not
-# tuned away: this test fails as soon as it is met, so the mark cannot go stale.
-KNOWN_DEVIATIONS = {"uniform-clear"}
-
-
 def scenario_names():
     return sorted(p.stem for p in SCENARIOS.glob("*.toml"))
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(n, marks=pytest.mark.xfail(strict=True, reason="paper's near tie, see above"))
-        if n in KNOWN_DEVIATIONS
-        else n
-        for n in scenario_names()
-    ],
-)
+@pytest.mark.parametrize("name", scenario_names())
 def test_paper_scenario_meets_its_expectation(suite, name):
     (sc,) = [sc for sc in suite["scenarios"] if sc["name"] == name]
     assert sc["expect_met"], [(t["outcome"], t["first_verdict"]) for t in sc["trials"]]

@@ -272,8 +272,8 @@ def test_bodies_are_tracked_past_the_depth_range_up_to_their_own_limit():
         )
         return World(parse_scenario(text), PROFILE, 0)
 
-    five = at(6.0)  # chest 5 m ahead: beyond the 4.5 m depth image, within 5.5 m tracking
-    assert not five.subject_in_view()
+    five = at(6.0)  # chest 5 m ahead: beyond the depth's reliable 4.5 m, within 5.5 m tracking
+    assert five.depth_frame_of(five.chest_of(five.scenario.subject))[2] > 4.5
     assert len(S.BodyTracker(PROFILE).frame(five)) == 1
     assert S.BodyTracker(PROFILE).frame(at(6.6)) == []  # 5.6 m
 

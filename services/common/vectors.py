@@ -57,7 +57,7 @@ def samples() -> dict[str, dict]:
             "distance_px": 3.2,
             "how": "marker",
             "marker_visible": True,
-            "cell": 256,
+            "cell": 256.0,
         },
         "decider.verdict": {
             "depth": cells,
@@ -67,7 +67,7 @@ def samples() -> dict[str, dict]:
             "left": -0.125,
             "right": -1.483,
             "verdict": "left",
-            "target_cell": 1,
+            "target_cell": 1.0,
             "mode": "paper",
         },
         "statemachine.state": {

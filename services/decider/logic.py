@@ -25,13 +25,16 @@ from services.common.params import ParamLogic
 MODES = ("paper", "always-left", "always-right", "target-only")
 
 
-def target_distance(cells: int, p: int) -> np.ndarray:
-    """Eq 18: r_i = |i - p| + 1 (the +1 keeps the target cell off a division by zero)."""
+def target_distance(cells: int, p: float) -> np.ndarray:
+    """Eq 18: r_i = |i - p| + 1 (the +1 keeps the target cell off a division by zero).
+
+    p is the target's continuous position in cells (cell i's centre at i), not rounded.
+    """
     return np.abs(np.arange(cells) - p) + 1.0
 
 
-def target_attraction(cells: int, p: int | None, c_p: float = 1.0) -> np.ndarray:
-    """Eq 19: P'_i = c_P / r_i^2, so the target cell holds c_P; all 0 without a target."""
+def target_attraction(cells: int, p: float | None, c_p: float = 1.0) -> np.ndarray:
+    """Eq 19: P'_i = c_P / r_i^2, so a cell at the target holds c_P; all 0 without a target."""
     if p is None:
         return np.zeros(cells)
     return c_p / target_distance(cells, p) ** 2
@@ -54,14 +57,16 @@ def side_tendencies(total) -> tuple[float, float]:
     return float(total[:split].sum()), float(total[split:].sum())
 
 
-def side_of_cell(p: int | None, cells: int) -> str | None:
-    """The half holding cell p: left for p < n/2, right otherwise; None without p."""
-    if p is None:
+def side_of_cell(p: float | None, cells: int) -> str | None:
+    """The half holding position p (the halves meet at n/2 - 0.5); None without p or on
+    that boundary."""
+    boundary = half_split(cells) - 0.5
+    if p is None or p == boundary:
         return None
-    return "left" if p < half_split(cells) else "right"
+    return "left" if p < boundary else "right"
 
 
-def verdict(left: float, right: float, p: int | None, cells: int) -> str:
+def verdict(left: float, right: float, p: float | None, cells: int) -> str:
     """Eq 22: the more positive side; a tie goes to the side holding p, then left (choice)."""
     if left > right:
         return "left"
@@ -80,11 +85,11 @@ def force_array(body: dict | None, field: str, cells: int) -> np.ndarray:
     return array
 
 
-def subject_cell(subject: dict | None, cells: int) -> int | None:
-    """The locked subject's target cell p, clipped to the array; None when not locked."""
+def subject_cell(subject: dict | None, cells: int) -> float | None:
+    """The locked subject's target position p, clipped to the array; None when not locked."""
     if subject is None or not subject.get("locked") or subject.get("cell") is None:
         return None
-    return int(min(max(int(subject["cell"]), 0), cells - 1))
+    return float(min(max(float(subject["cell"]), 0.0), cells - 1.0))
 
 
 class Logic(ParamLogic):
@@ -104,7 +109,7 @@ class Logic(ParamLogic):
             return 0.0, 0.0, p["w_p"], p["c_t"]
         return p["w_d"], p["w_r"], p["w_p"], p["c_t"]
 
-    def decide(self, depth, perimeter, p_cell: int | None) -> dict:
+    def decide(self, depth, perimeter, p_cell: float | None) -> dict:
         cells, mode = self.p["cells"], self.p["mode"]
         target = target_attraction(cells, p_cell, self.p["c_p"])
         total = force_sum(depth, perimeter, target, *self.weights())

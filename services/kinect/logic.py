@@ -21,9 +21,13 @@ from services.common.params import ParamLogic
 def depth_column_means(depth_mm: np.ndarray, top: int, bottom: int, far_m: float) -> np.ndarray:
     """Eq 13: D_i = mean of column i over rows [top, H - bottom), 0 (invalid) left out, in m.
 
-    A column without one valid pixel reads as the far limit `far_m` (choice).
+    Readings beyond `far_m` (the Kinect v2's reliable limit, 4.5 m; it reports to about
+    8 m) count as `far_m`: left out, a far wall would leave a column's mean to whatever
+    near pixels it has, so a person standing in front of the wall would make her column
+    read farther. A column without one valid pixel reads as `far_m` (choice).
     """
     rows = depth_mm[top : depth_mm.shape[0] - bottom]
+    rows = np.minimum(rows, np.uint16(round(far_m * 1000.0)))
     total = rows.sum(axis=0, dtype=np.int64)
     count = np.count_nonzero(rows, axis=0)
     means = np.full(total.shape, float(far_m))

@@ -63,9 +63,14 @@ def gated(distance_px: float, range_m: float, focal: float, gate_px: float, gate
     return distance_px > gate_px or gap_metres(distance_px, range_m, focal) > gate_m
 
 
-def target_cell(u: float, width: float, cells: int) -> int:
-    """Decider cell p of continuous depth column u: floor(u * n / W_k), clipped to [0, n-1]."""
-    return int(min(max(math.floor(u * cells / width), 0), cells - 1))
+def target_cell(u: float, width: float, cells: int) -> float:
+    """Decider target position p of continuous depth column u, in cells: u * n / W_k - 0.5.
+
+    Cell i's centre is at p = i, so p is clipped to [0, n-1]. Kept continuous: rounding a
+    subject dead ahead (u = W_k / 2, p = n/2 - 0.5) to a whole cell would put her in one
+    half and tip every symmetric scene to that side by eq 19.
+    """
+    return float(min(max(u * cells / width - 0.5, 0.0), cells - 1.0))
 
 
 def subject_body(body: dict | None, how: str, marker_visible: bool, distance, cells, width):
