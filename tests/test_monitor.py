@@ -192,10 +192,17 @@ def start_monitor(rrd: Path, endpoint: str) -> subprocess.Popen:
 def publish_ticks(endpoint: str, ticks: int) -> None:
     conf = bus.build_config(mode="peer", connect=[endpoint], cfg=["listen/endpoints:[]"])
     with bus.open_session(conf) as session:
-        time.sleep(0.5)  # the monitor's subscription reaches us
+        topics = {topic for topic, _ in messages(0)}
+        pubs = {t: session.declare_publisher(bus.key("carmi", t)) for t in sorted(topics)}
+        # a fixed wait lost the first tick on a loaded machine: wait for the monitor's
+        # subscriptions to reach every publisher
+        deadline = time.monotonic() + 30.0
+        while not all(p.matching_status.matching for p in pubs.values()):
+            assert time.monotonic() < deadline, "the monitor never subscribed"
+            time.sleep(0.05)
         for tick in range(ticks):
             for topic, payload in messages(tick):
-                session.put(bus.key("carmi", topic), payload)
+                pubs[topic].put(payload)
         time.sleep(0.5)
 
 
