@@ -78,3 +78,14 @@ def test_write_weights_writes_a_loadable_params_file(tmp_path):
     from services.common.params import load_params
 
     assert load_params("decider", path=path)["w_p"] == 5.0
+
+
+def test_rooms_driven_on_two_workers_match_one_worker():
+    from services.decider.cli import drive_rooms
+
+    one = drive_rooms(2, 2026, False, jobs=1)
+    two = drive_rooms(2, 2026, False, jobs=2)
+    assert [r.name for r in two] == ["room-2026-0", "room-2026-1"]
+    assert [(r.name, r.outcome, r.distance) for r in one] == [
+        (r.name, r.outcome, r.distance) for r in two
+    ]

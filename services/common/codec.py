@@ -7,6 +7,7 @@ come out of `decode` as numpy arrays.
 """
 
 import json
+import math
 import os
 from functools import cache
 from pathlib import Path
@@ -28,66 +29,80 @@ class MessageError(ValueError):
 
 
 # ---------------------------------------------------------------- schema compilation
+#
+# Each field's dotted path is known when a schema is compiled, so it is baked into that
+# field's check instead of being formatted for every message (the formatting cost more than
+# the checks). Array items are compiled once with the path `a[#]`; the index is put in
+# only when an item is refused.
 
 _TYPES = {
-    "object": lambda v: isinstance(v, dict),
-    "array": lambda v: isinstance(v, list | tuple),
-    "string": lambda v: isinstance(v, str),
-    "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
-    "number": lambda v: isinstance(v, int | float) and not isinstance(v, bool),
-    "boolean": lambda v: isinstance(v, bool),
-    "null": lambda v: v is None,
+    "object": (dict,),
+    "array": (list, tuple),
+    "string": (str,),
+    "integer": (int,),
+    "number": (int, float),
+    "boolean": (bool,),
+    "null": (type(None),),
 }
+_ITEM = "[#]"
 
 
 def _load(name: str) -> dict:
     return json.loads((SCHEMA_DIR / name).read_text())
 
 
-def _compile(s: dict):
-    """A function (value, path) -> value (possibly converted) that raises MessageError."""
+def _child(path: str, name: str) -> str:
+    return f"{path}.{name}" if path else name
+
+
+def _compile(s: dict, path: str = ""):
+    """A function value -> value (possibly converted) that raises MessageError(path, ...)."""
     if "$ref" in s:
         if s["$ref"] == "ndarray.schema.json":
-            return _compile_ndarray(s)
-        return _compile({**_load(s["$ref"]), **{k: v for k, v in s.items() if k != "$ref"}})
+            return _compile_ndarray(s, path)
+        return _compile({**_load(s["$ref"]), **{k: v for k, v in s.items() if k != "$ref"}}, path)
     if "anyOf" in s:
-        return _compile_any_of([_compile(x) for x in s["anyOf"]])
+        return _compile_any_of([_compile(x, path) for x in s["anyOf"]], path)
     checks = []
     if "type" in s:
-        checks.append(_check_type(s["type"]))
+        checks.append(_check_type(s["type"], path))
     if "enum" in s:
-        checks.append(_check_enum(s["enum"]))
+        checks.append(_check_enum(s["enum"], path))
     if "minimum" in s or "maximum" in s:
-        checks.append(_check_range(s.get("minimum"), s.get("maximum")))
+        checks.append(_check_range(s.get("minimum"), s.get("maximum"), path))
     if s.get("x-msgpack") == "bin":
-        checks.append(_check_bin)
+        checks.append(_check_bin(path))
     if "properties" in s or "required" in s:
-        checks.append(_compile_object(s))
+        checks.append(_compile_object(s, path))
     if "items" in s or "minItems" in s or "maxItems" in s:
-        checks.append(_compile_array(s))
+        checks.append(_compile_array(s, path))
+    if len(checks) == 1:
+        return checks[0]
 
-    def check(value, path):
+    def check(value):
         for c in checks:
-            value = c(value, path)
+            value = c(value)
         return value
 
     return check
 
 
-def _check_type(types):
+def _check_type(types, path: str):
     types = [types] if isinstance(types, str) else types
-    tests = [_TYPES[t] for t in types]
+    classes = tuple(c for t in types for c in _TYPES[t])
+    # bool is an int in Python; it passes only where "boolean" is allowed
+    bool_ok = "boolean" in types
 
-    def check(value, path):
-        if not any(t(value) for t in tests):
+    def check(value):
+        if not isinstance(value, classes) or (not bool_ok and isinstance(value, bool)):
             raise MessageError(path, f"expected {'/'.join(types)}, got {type(value).__name__}")
         return value
 
     return check
 
 
-def _check_enum(allowed):
-    def check(value, path):
+def _check_enum(allowed, path: str):
+    def check(value):
         if value not in allowed:
             raise MessageError(path, f"{value!r} not one of {allowed}")
         return value
@@ -95,8 +110,8 @@ def _check_enum(allowed):
     return check
 
 
-def _check_range(lo, hi):
-    def check(value, path):
+def _check_range(lo, hi, path: str):
+    def check(value):
         if (lo is not None and value < lo) or (hi is not None and value > hi):
             raise MessageError(path, f"{value} outside [{lo}, {hi}]")
         return value
@@ -104,18 +119,21 @@ def _check_range(lo, hi):
     return check
 
 
-def _check_bin(value, path):
-    if not isinstance(value, bytes | bytearray | memoryview):
-        raise MessageError(path, "expected bin")
-    return value
+def _check_bin(path: str):
+    def check(value):
+        if not isinstance(value, bytes | bytearray | memoryview):
+            raise MessageError(path, "expected bin")
+        return value
+
+    return check
 
 
-def _compile_any_of(options):
-    def check(value, path):
+def _compile_any_of(options, path: str):
+    def check(value):
         reasons = []
         for option in options:
             try:
-                return option(value, path)
+                return option(value)
             except MessageError as e:
                 reasons.append(e.reason)
         raise MessageError(path, " and ".join(reasons))
@@ -123,68 +141,84 @@ def _compile_any_of(options):
     return check
 
 
-def _compile_object(s):
-    props = {name: _compile(sub) for name, sub in s.get("properties", {}).items()}
+def _compile_object(s, path: str):
+    props = {
+        name: _compile(sub, _child(path, name)) for name, sub in s.get("properties", {}).items()
+    }
     required = s.get("required", [])
     closed = s.get("additionalProperties", True) is False
 
-    def check(value, path):
+    def check(value):
         if not isinstance(value, dict):
             return value  # the type check let a null through
         for name in required:
             if name not in value:
-                raise MessageError(f"{path}.{name}" if path else name, "missing")
-        if closed:
-            extra = set(value) - props.keys()
-            if extra:
-                name = sorted(map(str, extra))[0]
-                raise MessageError(f"{path}.{name}" if path else name, "unknown field")
+                raise MessageError(_child(path, name), "missing")
+        if closed and not value.keys() <= props.keys():
+            name = sorted(map(str, set(value) - props.keys()))[0]
+            raise MessageError(_child(path, name), "unknown field")
         for name, sub in props.items():
             if name in value:
-                value[name] = sub(value[name], f"{path}.{name}" if path else name)
+                value[name] = sub(value[name])
         return value
 
     return check
 
 
-def _compile_array(s):
-    item = _compile(s["items"]) if "items" in s else None
+def _compile_array(s, path: str):
+    item = _compile(s["items"], path + _ITEM) if "items" in s else None
     lo, hi = s.get("minItems"), s.get("maxItems")
 
-    def check(value, path):
+    def check(value):
         if not isinstance(value, list | tuple):
             return value  # the type check let a null through
         if (lo is not None and len(value) < lo) or (hi is not None and len(value) > hi):
             raise MessageError(path, f"length {len(value)} outside [{lo}, {hi}]")
-        if item is not None:
-            value = [item(v, f"{path}[{i}]") for i, v in enumerate(value)]
-        return value
+        if item is None:
+            return value
+        out = []
+        for i, v in enumerate(value):
+            try:
+                out.append(item(v))
+            except MessageError as e:
+                raise MessageError(
+                    e.field.replace(path + _ITEM, f"{path}[{i}]", 1), e.reason
+                ) from None
+        return out
 
     return check
 
 
-def _compile_ndarray(s):
+@cache
+def _little_endian(dtype: str) -> np.dtype:
+    return np.dtype(dtype).newbyteorder("<")
+
+
+def _compile_ndarray(s, path: str):
     dtypes = set(_load("ndarray.schema.json")["properties"]["dtype"]["enum"])
     want_dtype, want_shape, want_ndim = s.get("x-dtype"), s.get("x-shape"), s.get("x-ndim")
 
-    def check(value, path):
+    def check(value):
         if isinstance(value, np.ndarray):
             value = pack_array(value)
-        if not isinstance(value, dict) or set(value) != {"shape", "dtype", "data"}:
+        if not isinstance(value, dict) or value.keys() != {"shape", "dtype", "data"}:
             raise MessageError(path, "expected an array {shape, dtype, data}")
         dtype, shape, data = value["dtype"], value["shape"], value["data"]
         if dtype not in dtypes or (want_dtype and dtype != want_dtype):
             raise MessageError(f"{path}.dtype", f"{dtype!r} where {want_dtype or dtypes} expected")
-        if not isinstance(shape, list) or not all(isinstance(n, int) and n >= 0 for n in shape):
+        if not isinstance(shape, list) or not all(
+            isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape
+        ):
             raise MessageError(f"{path}.shape", "expected a list of sizes")
         if (want_shape and shape != want_shape) or (want_ndim and len(shape) != want_ndim):
             raise MessageError(f"{path}.shape", f"{shape} does not fit {want_shape or want_ndim}")
         if not isinstance(data, bytes):
             raise MessageError(f"{path}.data", "expected bin")
-        expected = int(np.prod(shape)) * np.dtype(dtype).itemsize
+        dt = _little_endian(dtype)
+        expected = math.prod(shape) * dt.itemsize
         if len(data) != expected:
             raise MessageError(f"{path}.data", f"{len(data)} bytes where {expected} expected")
-        return np.frombuffer(data, dtype=np.dtype(dtype).newbyteorder("<")).reshape(shape)
+        return np.frombuffer(data, dtype=dt).reshape(shape)
 
     return check
 
@@ -276,4 +310,4 @@ def decode(payload: bytes, schema: str | None = None) -> dict:
         raise MessageError(
             "header.version", f"{header.get('version')!r} where {schema_version(name)} expected"
         )
-    return validator(name)(msg, "")
+    return validator(name)(msg)

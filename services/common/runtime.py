@@ -9,6 +9,9 @@ calls `Logic.step`, and publishes the outputs with a header. Two joins:
 - real time: the logic runs on each new message of the first input, with the newest of
   the others; an input older than the service's `stale_s` is handed over as None.
 
+Messages are handled on zenoh-python's callback threads under one lock; resets (a
+queryable waits for them) and the board's polls go through a queue to a worker thread.
+
 Each instance declares a liveliness token `carmi/<robot>/<service>/alive`, a queryable
 `.../reset` (new trial: seed and overrides), and `.../status` (counters).
 """
@@ -80,6 +83,7 @@ class ServiceShell:
         self.join_window = 64  # ticks kept waiting for a late input
         self.done = threading.Event()
         self._queue: queue.Queue = queue.Queue()
+        self._lock = threading.Lock()
         self._pending: dict[int, dict] = {}
         self._latest: dict[str, tuple[dict, float]] = {}
         self._outbox = Outbox(session, robot, self.spec.outputs, self.topology, self.sender)
@@ -108,7 +112,12 @@ class ServiceShell:
                 log.warning("%s: dropped %s: field %s: %s", self.name, key_expr, e.field, e.reason)
                 return
             self.received[topic] += 1
-            self._queue.put((topic, msg, time.monotonic()))
+            # Handled on the thread zenoh-python delivered the sample on, not handed to the
+            # worker: one thread wake-up less per message. Measured on the locker fed two
+            # inputs at 500 Hz from another process: 0.63 -> 0.52 ms CPU per tick, hop
+            # p50 0.98 -> 0.88 ms. The lock keeps one step at a time.
+            with self._lock:
+                self._handle(topic, msg, time.monotonic())
 
         return on_sample
 
@@ -141,15 +150,21 @@ class ServiceShell:
             if item is _STOP:
                 return
             topic, msg, extra = item
-            if topic == "__reset__":
-                self._reset(msg)
-                extra.set()
-            elif self.realtime:
-                self._take_newest(topic, msg, extra)
-            else:
-                self._join_tick(topic, msg)
-            if self.max_ticks is not None and self.steps >= self.max_ticks:
-                self.done.set()
+            with self._lock:
+                if topic == "__reset__":
+                    self._reset(msg)
+                    extra.set()
+                else:
+                    self._handle(topic, msg, extra)
+
+    def _handle(self, topic: str, msg: dict, arrived: float) -> None:
+        """One input message (the caller holds the lock)."""
+        if self.realtime:
+            self._take_newest(topic, msg, arrived)
+        else:
+            self._join_tick(topic, msg)
+        if self.max_ticks is not None and self.steps >= self.max_ticks:
+            self.done.set()
 
     def _reset(self, request: dict) -> None:
         self._pending.clear()

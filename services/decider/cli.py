@@ -1,8 +1,16 @@
 """`carmi tune` (the decider's weights) and `carmi compare` (deciders side by side)."""
 
 import json
+import multiprocessing
+import os
 import tempfile
 from pathlib import Path
+
+JOBS_HELP = "rooms driven at once, each worker with its own services (default: the cores)"
+
+
+def default_jobs() -> int:
+    return len(os.sched_getaffinity(0))
 
 
 def add_parser(sub) -> None:
@@ -18,6 +26,7 @@ def add_parser(sub) -> None:
         help="weights file, written only if the check set improves",
     )
     t.add_argument("--processes", action="store_true")
+    t.add_argument("--jobs", type=int, default=default_jobs(), help=JOBS_HELP)
     t.set_defaults(func=tune_command)
     c = sub.add_parser(
         "compare", help="paper decider vs always-left vs target-only on generated rooms"
@@ -28,33 +37,56 @@ def add_parser(sub) -> None:
     )
     c.add_argument("--json", metavar="OUT")
     c.add_argument("--processes", action="store_true")
+    c.add_argument("--jobs", type=int, default=default_jobs(), help=JOBS_HELP)
     c.set_defaults(func=compare_command)
 
 
-def drive_rooms(count: int, seed: int, processes: bool) -> tuple[list, list]:
-    """Generate `count` rooms and drive each both ways; (rooms, per-room outcomes)."""
-    from services.decider import tune
-    from services.referee.engine import Engine
+def drive_rooms(count: int, seed: int, processes: bool, jobs: int = 1) -> list:
+    """Generate `count` rooms and drive each both ways, on `jobs` workers; the rooms in order.
+
+    Each worker brings up its own services (own loopback ports) and takes every jobs-th
+    room; a trial depends only on its room and seed, so the result is the same for any
+    `jobs` (tests/test_tune.py checks 1 against 2).
+    """
     from services.referee.generate import generate_rooms
-    from services.referee.local import services_up
-    from services.referee.scenario import load_scenario
 
     with tempfile.TemporaryDirectory() as tmp:
-        scenarios = [load_scenario(p) for p in generate_rooms(Path(tmp), count, seed)]
-    rooms = []
+        paths = [str(p) for p in generate_rooms(Path(tmp), count, seed)]
+        texts = [(Path(p).name, Path(p).read_text()) for p in paths]
+    jobs = max(1, min(jobs, count))
+    chunks = [(list(enumerate(texts))[k::jobs], count, processes) for k in range(jobs)]
+    if jobs == 1:
+        parts = [drive_chunk(chunks[0])]
+    else:
+        with multiprocessing.get_context("spawn").Pool(jobs) as pool:
+            parts = pool.map(drive_chunk, chunks)
+    ordered = sorted((k, room) for part in parts for k, room in part)
+    return [room for _, room in ordered]
+
+
+def drive_chunk(chunk) -> list:
+    """One worker's share of drive_rooms: [(index, tune.Room)]."""
+    from services.decider import tune
+    from services.referee.engine import Engine
+    from services.referee.local import services_up
+    from services.referee.scenario import parse_scenario
+
+    items, count, processes = chunk
+    scenarios = [(k, parse_scenario(text, file=name)) for k, (name, text) in items]
+    out = []
     with services_up(processes) as (session, _):
         engine = Engine(session)
-        engine.wait_ready(scenarios[0])
-        for k, sc in enumerate(scenarios):
+        engine.wait_ready(scenarios[0][1])
+        for k, sc in scenarios:
             room = tune.drive_room(engine, sc, sc.seed)
-            rooms.append((room, sc))
+            out.append((k, room))
             sides = ", ".join(f"{s} {room.outcome[s]} {room.distance[s]:.2f} m" for s in tune.SIDES)
             tune.log(
                 f"room {k + 1}/{count} {sc.name}: {sides}, "
                 f"{'decided' if room.arrays else 'no decision'}"
             )
         engine.close()
-    return [r for r, _ in rooms], [sc for _, sc in rooms]
+    return out
 
 
 def paper_outcomes(rooms, weights) -> dict:
@@ -81,7 +113,7 @@ def compare_command(args) -> int:
     from services.decider import tune
 
     weights = tune.current_weights()
-    rooms, _ = drive_rooms(args.count, args.seed, args.processes)
+    rooms = drive_rooms(args.count, args.seed, args.processes, args.jobs)
     result = {
         "seed": args.seed,
         "weights": weights,
@@ -100,8 +132,8 @@ def tune_command(args) -> int:
     from services.decider import tune
 
     current = tune.current_weights()
-    train, _ = drive_rooms(args.count, args.train_seed, args.processes)
-    check, _ = drive_rooms(args.count, args.check_seed, args.processes)
+    train = drive_rooms(args.count, args.train_seed, args.processes, args.jobs)
+    check = drive_rooms(args.count, args.check_seed, args.processes, args.jobs)
     report = tune.tune(train, check, current)
     improved = (report["best"]["check"] or 0.0) > (report["current"]["check"] or 0.0)
     report["written"] = str(Path(args.out).resolve()) if improved else None
