@@ -170,3 +170,29 @@ def test_each_trial_end_goes_out_on_referee_event():
         engine.close()
     assert event == {"scenario": "empty", "trial": 0, "seed": 1, "outcome": run.outcome,
                      "error": None, "ticks": len(run.records)}  # fmt: skip
+
+
+def test_suite_on_two_workers_gives_the_same_document_as_one():
+    scenarios = [load_scenario(SCENARIOS / f"{n}.toml") for n in ("empty", "uniform-clear")]
+    options = runner.RunOptions(trials=1, alternate=True)
+    up = {"processes": False, "robot": "carmi", "timeout": 10.0}
+    two, runs, codes = runner.run_suite_parallel(scenarios, options, 2, up)
+    with services_up(False) as (session, _):
+        engine = Engine(session)
+        engine.wait_ready(scenarios[0])
+        one, _ = runner.run_suite(engine, scenarios, options)
+        engine.close()
+    assert [r.scenario.name for r in runs] == ["empty", "uniform-clear"]
+    assert codes == [] or all(c == 0 for c in codes)
+    assert without_wall_times(two) == without_wall_times(one)
+
+
+def without_wall_times(doc: dict) -> dict:
+    doc = json.loads(json.dumps(doc))
+    for sc in doc["scenarios"]:
+        for t in sc["trials"]:
+            t.pop("wall_s")
+            if t["alternate"]:
+                t["alternate"].pop("wall_s", None)  # not every alternate keeps one
+    doc["summary"].pop("wall_s")
+    return doc

@@ -41,6 +41,12 @@ def add_parser(sub) -> None:
             default="sim",
             help="sensor board: simulated (default), or its firmware emulated in the loop",
         )
+        r.add_argument(
+            "--jobs",
+            type=int,
+            default=1,
+            help="scenarios run at once, each worker with its own services (not with --board)",
+        )
         r.add_argument("--robot", default="carmi")
         r.add_argument("--timeout", type=float, default=10.0, help="service answer limit, s")
         r.add_argument(
@@ -101,6 +107,9 @@ def run_command(args) -> int:
         return 2
     if args.connect:
         return ask_running_referee(args, scenarios)
+    if args.jobs > 1 and (args.board != "sim" or args.connect):
+        print("carmi referee: --jobs runs workers of its own: not with --board", file=sys.stderr)
+        return 2
     try:
         overrides = parse_sets(args.set)
     except ValueError as e:
@@ -109,6 +118,8 @@ def run_command(args) -> int:
     options = runner.RunOptions(
         args.trials, args.seed, not args.no_alternate, args.decider_mode, overrides
     )
+    if args.jobs > 1:
+        return run_parallel(args, scenarios, options)
     with contextlib.ExitStack() as stack:
         board = board_for(args, stack)  # --board: the emulated board, closed at the end
         port = board.port if board is not None else None
@@ -128,12 +139,31 @@ def run_command(args) -> int:
             return 1
         doc, runs = runner.run_suite(engine, scenarios, options, runner.print_progress)
         engine.close()
+    return finish(doc, runs, codes, args)
+
+
+def finish(doc: dict, runs, codes: list[int], args) -> int:
+    """Outputs written, summary printed; 1 when a service exited badly or a trial erred."""
     write_outputs(doc, runs, args)
     print(json.dumps(doc["summary"]))
     if any(c != 0 for c in codes):
         print(f"carmi referee: a service exited with {codes}", file=sys.stderr)
         return 1
     return 1 if doc["summary"]["error"] else 0
+
+
+def run_parallel(args, scenarios, options) -> int:
+    from services.referee import runner
+    from services.referee.engine import TrialError
+
+    up = {"processes": args.processes, "robot": args.robot, "timeout": args.timeout}
+    jobs = min(args.jobs, len(scenarios))
+    try:
+        doc, runs, codes = runner.run_suite_parallel(scenarios, options, jobs, up)
+    except TrialError as e:
+        print(f"carmi referee: {e}", file=sys.stderr)
+        return 1
+    return finish(doc, runs, codes, args)
 
 
 def board_for(args, stack):

@@ -1,12 +1,13 @@
 """Scenario and suite runs: trials, their alternates, the oracle, the result document."""
 
+import multiprocessing
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from services.referee import judge
-from services.referee.engine import Engine
+from services.referee.engine import Engine, TrialError
 from services.referee.oracle import oracle_length
 from services.referee.scenario import Scenario
 
@@ -94,6 +95,66 @@ def run_suite(engine: Engine, scenarios: list[Scenario], options: RunOptions, pr
     wall = time.perf_counter() - started
     doc = judge.result_document([r.result for r in runs], sim_s=simulated_s(runs), wall_s=wall)
     return doc, runs
+
+
+def run_suite_parallel(
+    scenarios: list[Scenario], options: RunOptions, jobs: int, up: dict, progress=None
+):
+    """run_suite on `jobs` workers, each with its own services (`up`: services_up's
+    arguments, plus the engine's robot and timeout); scenarios go to whichever worker is
+    free. A trial depends only on its scenario and seed, so the document is the same as
+    run_suite's but for the wall times. Returns (document, runs, service exit codes)."""
+    ctx = multiprocessing.get_context("spawn")
+    tasks, results = ctx.Queue(), ctx.Queue()
+    for k in range(len(scenarios)):
+        tasks.put(k)
+    started = time.perf_counter()
+    workers = [
+        ctx.Process(target=_suite_worker, args=(tasks, results, scenarios, options, up))
+        for _ in range(jobs)
+    ]
+    for w in workers:
+        tasks.put(None)
+        w.start()
+    runs: dict[int, ScenarioRun] = {}
+    codes: list[int] = []
+    for _ in workers:
+        while True:
+            kind, value = results.get()
+            if kind == "run":
+                runs[value[0]] = value[1]
+                continue
+            if kind == "error":
+                raise TrialError(value)
+            codes += value
+            break
+    for w in workers:
+        w.join()
+    wall = time.perf_counter() - started
+    ordered = [runs[k] for k in sorted(runs)]
+    doc = judge.result_document(
+        [r.result for r in ordered], sim_s=simulated_s(ordered), wall_s=wall
+    )
+    return doc, ordered, codes
+
+
+def _suite_worker(tasks, results, scenarios, options: RunOptions, up: dict) -> None:
+    from services.referee.local import services_up
+
+    robot, timeout = up["robot"], up["timeout"]
+    try:
+        with services_up(up["processes"], robot) as (session, codes):
+            engine = Engine(session, robot, timeout)
+            engine.wait_ready(scenarios[0])
+            while (k := tasks.get()) is not None:
+                results.put(
+                    ("run", (k, run_scenario(engine, scenarios[k], options, print_progress)))
+                )
+            engine.close()
+    except TrialError as e:
+        results.put(("error", str(e)))
+        return
+    results.put(("codes", codes))
 
 
 def simulated_s(runs: list[ScenarioRun]) -> float:
