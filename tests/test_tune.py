@@ -89,3 +89,19 @@ def test_rooms_driven_on_two_workers_match_one_worker():
     assert [(r.name, r.outcome, r.distance) for r in one] == [
         (r.name, r.outcome, r.distance) for r in two
     ]
+
+
+def test_head_to_head_counts_only_rooms_where_the_deciders_differ():
+    # paper goes right (away from the left clutter) in each; always-left goes left
+    rooms = [room("left", 5.0, 3.0), room("left", 5.0, 3.0), room("left", 3.0, 5.0)]
+    rooms.append(room("left", 4.0, 4.0))  # equal routes: nobody wins
+    h2h = tune.head_to_head(rooms, W, "always-left")
+    assert h2h["rooms"] == 3 and h2h["wins"] == {"paper": 2, "always-left": 1}
+    assert h2h["p_value"] == 0.5  # P(X >= 2), X ~ B(3, 1/2) = (3 + 1) / 8
+
+
+def test_sign_test_by_hand():
+    assert tune.sign_test_p(0, 4) == 1.0
+    assert tune.sign_test_p(4, 4) == 1 / 16
+    assert tune.sign_test_p(3, 4) == 5 / 16
+    assert tune.sign_test_p(0, 0) is None

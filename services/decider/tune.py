@@ -10,6 +10,7 @@ rooms and checks them on a disjoint set.
 
 import itertools
 import json
+import math
 import sys
 import tomllib
 from dataclasses import dataclass
@@ -139,7 +140,36 @@ def rooms_summary(rooms: list[Room], weights: dict) -> dict:
         "shorter_side_rate": {
             m: shorter_side_rate(rooms, lambda a, m=m: side_of_mode(a, m, weights)) for m in modes
         },
+        "head_to_head": {
+            m: head_to_head(rooms, weights, m) for m in ("always-left", "target-only")
+        },
     }
+
+
+def head_to_head(rooms: list[Room], weights: dict, other: str) -> dict:
+    """The rooms where the paper decider and `other` choose different sides (and the two
+    routes differ): how often each one's side was the shorter. A sign test: with no real
+    difference each wins about half; `p_value` is the chance of the paper winning at least
+    this many by luck."""
+    wins = {"paper": 0, other: 0}
+    for r in rooms:
+        if not r.decided() or r.distance["left"] == r.distance["right"]:
+            continue
+        mine, theirs = (
+            side_of_mode(r.arrays, "paper", weights),
+            side_of_mode(r.arrays, other, weights),
+        )
+        if mine != theirs:
+            wins["paper" if r.shorter(mine) else other] += 1
+    n = sum(wins.values())
+    return {"rooms": n, "wins": wins, "p_value": sign_test_p(wins["paper"], n)}
+
+
+def sign_test_p(k: int, n: int) -> float | None:
+    """P(X >= k) for X ~ Binomial(n, 1/2); None without rooms."""
+    if n == 0:
+        return None
+    return sum(math.comb(n, i) for i in range(k, n + 1)) / 2**n
 
 
 def current_weights() -> dict:
