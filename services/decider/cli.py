@@ -51,8 +51,7 @@ def drive_rooms(count: int, seed: int, processes: bool, jobs: int = 1) -> list:
     from services.referee.generate import generate_rooms
 
     with tempfile.TemporaryDirectory() as tmp:
-        paths = [str(p) for p in generate_rooms(Path(tmp), count, seed)]
-        texts = [(Path(p).name, Path(p).read_text()) for p in paths]
+        texts = [(p.name, p.read_text()) for p in generate_rooms(Path(tmp), count, seed)]
     jobs = max(1, min(jobs, count))
     chunks = [(list(enumerate(texts))[k::jobs], count, processes) for k in range(jobs)]
     if jobs == 1:
