@@ -421,3 +421,20 @@ def test_hidden_in_the_zone_still_closes_in_slowly():
     out = logic.step(inputs(locked=False, pose=(0.0, 0.0, 0.0)), T)
     assert out["statemachine/state"]["base"] == "approach"
     assert out["cmd/drive"]["v"] == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize(
+    "seen,range_m,expected",
+    [
+        (False, 2.5, "ahead"),  # hidden, mid zone: creep ahead to find her
+        (False, 2.1, "still"),  # hidden, near edge of the zone: neither way
+        (False, 1.9, "back"),  # hidden and too near
+        (True, 2.1, "back"),  # seen near the edge: the plain profile backs off
+        (True, 2.5, "still"),
+    ],
+)
+def test_hidden_subject_on_the_zone_edge_gives_no_rocking(seen, range_m, expected):
+    logic = Logic()
+    ctx = loops.Ctx(t=T, p=logic.p, mem=logic.mem, seen=seen, range_m=range_m, theta=0.0)
+    v = loops.approach_target_speed(ctx)
+    assert {"ahead": v > 0, "still": v == 0, "back": v < 0}[expected], v

@@ -295,14 +295,20 @@ def _realign_w(ctx: Ctx) -> float:
 
 
 def approach_target_speed(ctx: Ctx) -> float:
-    """The speed profile on her range; while she is hidden (dead reckoning) and not too near,
-    at least `v_min` ahead: standing still in the zone without line of sight gains nothing."""
+    """The speed profile on her range. While she is hidden (dead reckoning): at least `v_min`
+    ahead when not too near (standing still without line of sight gains nothing), and no
+    backing off while the estimate is still inside the follow zone. Without that dead band
+    the robot crept ahead and backed off by turns on the zone's near edge, every other tick."""
     p, r = ctx.p, ctx.range_m
     if r is None:
         return 0.0
     v = control.approach_speed(r, p)
-    if not ctx.seen and r > p["follow_min_m"] + p["zone_margin_m"]:
-        v = max(v, p["v_min"])
+    if ctx.seen:
+        return v
+    if r > p["follow_min_m"] + p["zone_margin_m"]:
+        return max(v, p["v_min"])
+    if r >= p["follow_min_m"]:
+        return max(v, 0.0)
     return v
 
 
