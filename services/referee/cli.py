@@ -107,7 +107,7 @@ def run_command(args) -> int:
         return 2
     if args.connect:
         return ask_running_referee(args, scenarios)
-    if args.jobs > 1 and (args.board != "sim" or args.connect):
+    if args.jobs > 1 and args.board != "sim":
         print("carmi referee: --jobs runs workers of its own: not with --board", file=sys.stderr)
         return 2
     try:

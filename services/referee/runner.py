@@ -92,14 +92,15 @@ def run_suite(engine: Engine, scenarios: list[Scenario], options: RunOptions, pr
     """Every scenario in turn: (result document, runs)."""
     started = time.perf_counter()
     runs = [run_scenario(engine, sc, options, progress) for sc in scenarios]
-    wall = time.perf_counter() - started
-    doc = judge.result_document([r.result for r in runs], sim_s=simulated_s(runs), wall_s=wall)
-    return doc, runs
+    return suite_document(runs, time.perf_counter() - started), runs
 
 
-def run_suite_parallel(
-    scenarios: list[Scenario], options: RunOptions, jobs: int, up: dict, progress=None
-):
+def suite_document(runs: list[ScenarioRun], wall_s: float) -> dict:
+    """The result document of a suite's runs (SCENARIOS.md)."""
+    return judge.result_document([r.result for r in runs], sim_s=simulated_s(runs), wall_s=wall_s)
+
+
+def run_suite_parallel(scenarios: list[Scenario], options: RunOptions, jobs: int, up: dict):
     """run_suite on `jobs` workers, each with its own services (`up`: services_up's
     arguments, plus the engine's robot and timeout); scenarios go to whichever worker is
     free. A trial depends only on its scenario and seed, so the document is the same as
@@ -130,12 +131,8 @@ def run_suite_parallel(
             break
     for w in workers:
         w.join()
-    wall = time.perf_counter() - started
     ordered = [runs[k] for k in sorted(runs)]
-    doc = judge.result_document(
-        [r.result for r in ordered], sim_s=simulated_s(ordered), wall_s=wall
-    )
-    return doc, ordered, codes
+    return suite_document(ordered, time.perf_counter() - started), ordered, codes
 
 
 def _suite_worker(tasks, results, scenarios, options: RunOptions, up: dict) -> None:
