@@ -72,6 +72,31 @@ BASE_CASES = [
     ("approach-arrives", "approach", {}, {"range_m": 2.7}, "in_zone", "idle"),
     ("approach-blocked", "approach", {}, {"ranges": front(0.5)}, "blocked_ahead", "pathfinding"),
     ("approach-drives", "approach", {}, {"ranges": front(0.7)}, "", "approach"),
+    # 3.1 m away, the echo 0.5 m ahead: creeping to 0.3 m short of it gains 0.2 m -> 2.9 m
+    (
+        "approach-creeps-not-round",
+        "approach",
+        {},
+        {"range_m": 3.1, "ranges": front(0.5)},
+        "",
+        "approach",
+    ),
+    (
+        "approach-creep-too-short",
+        "approach",
+        {},
+        {"range_m": 3.2, "ranges": front(0.5)},
+        "blocked_ahead",
+        "pathfinding",
+    ),
+    (
+        "approach-stops-short-in-zone",
+        "approach",
+        {},
+        {"range_m": 2.9, "ranges": front(0.4)},
+        "in_zone_blocked",
+        "idle",
+    ),
     ("pathfinding-go", "pathfinding", {"side": 1}, {}, "side_chosen", "maneuver"),
     ("pathfinding-wait", "pathfinding", {}, {"verdict": None}, "", "pathfinding"),
     (

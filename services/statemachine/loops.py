@@ -166,12 +166,44 @@ def diagonal_range(ctx: Ctx) -> float:
     return min(sensing.echo(ctx.ranges, 1), sensing.echo(ctx.ranges, -1))
 
 
-def in_zone(ctx: Ctx) -> bool:
-    """Subject seen this tick by her marker (line of sight; a marker-less `hold` lock may be
-    a re-used tracking id) and well inside the follow zone."""
-    lo, hi = control.inner_zone(ctx.p)
+def seen_by_marker(ctx: Ctx) -> bool:
+    """Subject seen this tick by her marker: line of sight (a marker-less `hold` lock may be
+    a re-used tracking id)."""
     by_marker = ctx.subject is not None and ctx.subject.get("how", "marker") == "marker"
-    return ctx.seen and by_marker and ctx.range_m is not None and lo <= ctx.range_m <= hi
+    return ctx.seen and by_marker and ctx.range_m is not None
+
+
+def in_zone(ctx: Ctx) -> bool:
+    """Subject seen by her marker and well inside the follow zone."""
+    lo, hi = control.inner_zone(ctx.p)
+    return seen_by_marker(ctx) and lo <= ctx.range_m <= hi
+
+
+def creep_gain(ctx: Ctx) -> float:
+    """How much nearer she gets (m) if the robot creeps on to `creep_gap_m` short of the
+    front echo: its way ahead times the cosine of her bearing off the body's axis."""
+    ahead = max(0.0, front_range(ctx) - ctx.p["creep_gap_m"])
+    return ahead * math.cos(ctx.theta or 0.0) if math.isfinite(ahead) else math.inf
+
+
+def within_creep_reach(ctx: Ctx) -> bool:
+    """Seen, and creeping up to the obstruction ahead brings her inside the follow zone
+    (by `blocked_zone_margin_m`): going round it would only lengthen the route. In the
+    generated rooms most first decisions were taken 2.9-3.7 m from her, where the oracle
+    found a standpoint at most 0.8 m away, and the routes round the obstacle were 1-13 m."""
+    if not seen_by_marker(ctx):
+        return False
+    reach = ctx.p["follow_max_m"] - ctx.p["blocked_zone_margin_m"]
+    return ctx.range_m - creep_gain(ctx) <= reach
+
+
+def in_zone_blocked(ctx: Ctx) -> bool:
+    """Seen inside the follow zone (short of the margin) with an obstruction within
+    `obstacle_m` ahead: the inner zone cannot be reached straight on, and this is enough."""
+    p = ctx.p
+    if not seen_by_marker(ctx) or front_range(ctx) >= p["obstacle_m"]:
+        return False
+    return p["follow_min_m"] <= ctx.range_m <= p["follow_max_m"] - p["blocked_zone_margin_m"]
 
 
 def out_of_zone(ctx: Ctx) -> bool:
@@ -190,15 +222,17 @@ def aligned(ctx: Ctx) -> bool:
 
 
 def blocked_ahead(ctx: Ctx) -> bool:
-    """About to drive forward and an obstruction (not the subject) is closer than obstacle_m."""
+    """About to drive forward and an obstruction (not the subject) is closer than obstacle_m
+    ahead (unless she is within creeping reach) or than obstacle_diag_m on a diagonal."""
     p, r = ctx.p, ctx.range_m
     if r is None or ctx.theta is None or abs(ctx.theta) >= p["drive_align_rad"]:
         return False
     if approach_target_speed(ctx) <= 0.0:
         return False
-    front = front_range(ctx)
-    near = front < min(p["obstacle_m"], r - p["subject_clear_m"])
-    return near or diagonal_range(ctx) < p["obstacle_diag_m"]
+    if diagonal_range(ctx) < p["obstacle_diag_m"]:
+        return True
+    near = front_range(ctx) < min(p["obstacle_m"], r - p["subject_clear_m"])
+    return near and not within_creep_reach(ctx)
 
 
 def side_chosen(ctx: Ctx) -> bool:
@@ -530,6 +564,7 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, halt) for s in BASE_STA
     Transition("idle", "sense", "idle", None, hold_still),
     Transition("approach", "sense", "reset", diverged, realign),
     Transition("approach", "sense", "idle", in_zone, arrive),
+    Transition("approach", "sense", "idle", in_zone_blocked, arrive),
     Transition("approach", "sense", "pathfinding", blocked_ahead, decide),
     Transition("approach", "sense", "approach", None, drive_approach),
     Transition("pathfinding", "sense", "maneuver", side_chosen, start_maneuver),
