@@ -104,3 +104,26 @@ z = [0.0, 1.9]
     assert frames[0][0] == "child"
     assert "decoy" not in {who for who, _ in frames}
     assert frames[-1] == (None, frames[-1][1]) and hows[-1] != "marker"
+
+
+DECOY_IN_FRONT = """
+[[person]]
+id = "decoy"
+role = "decoy"
+pose = [3.8, 3.65, 3.1416]
+height = 1.1
+"""
+
+
+def test_a_decoy_in_front_hiding_her_body_but_not_her_leds_is_not_locked(monkeypatch):
+    # He stands 1.7 m in front of her, 0.15 m aside: her body is hidden from the depth
+    # camera, her vest's LEDs are not, and in the image his body is the nearest to them.
+    # Only the range read from the LED rings' gap tells him apart.
+    assert {who for who, _ in locks(DECOY_IN_FRONT, 1.0)} == {None}
+    original = Locker.reset
+
+    def without_range_gate(self, seed=0, overrides=None):
+        original(self, seed, {"vest_ring_spacing_m": 0.0})
+
+    monkeypatch.setattr(Locker, "reset", without_range_gate)
+    assert {who for who, _ in locks(DECOY_IN_FRONT, 1.0)} == {"decoy"}

@@ -21,7 +21,10 @@ from services.locker.logic import (
     locked_subject,
     marker_in_depth_view,
     marker_in_depth_view_angular,
+    range_fits,
+    ring_gaps,
     target_cell,
+    vest_range,
 )
 
 IR_SIZE, IR_FOV = (640, 480), (math.radians(62.0), math.radians(48.0))
@@ -254,3 +257,24 @@ def test_referee_frames_lock_the_subject_not_a_decoy():
         assert out["locker/subject"]["how"] == how
         if how == "marker":
             assert tracker.person_of(out["locker/subject"]["id"]) == "child"
+
+
+def test_ring_gaps_pair_only_blobs_stacked_one_above_the_other():
+    # two azimuths, both rings: (10, 20)-(10, 40) and (30, 21)-(30, 41) stack; the level
+    # pairs (dy 1) and the leaning cross pairs (dx 20 over dy 19-21) do not
+    blobs = [[10, 20], [10, 40], [30, 21], [30, 41]]
+    assert sorted(ring_gaps(blobs, max_slant=0.2, min_gap_px=3.0).tolist()) == [20.0, 20.0]
+    assert ring_gaps([[10, 20], [12, 21]], 0.2, 3.0).size == 0
+
+
+def test_vest_range_is_focal_times_spacing_over_the_gap():
+    # f_y = 500 px, rings 0.15 m apart, gap 25 px -> 500 * 0.15 / 25 = 3.0 m
+    assert vest_range([[5, 100], [5, 125]], 0.15, 500.0, 0.2, 3.0) == pytest.approx(3.0)
+    assert vest_range([[5, 100]], 0.15, 500.0, 0.2, 3.0) is None
+
+
+def test_range_fits_within_the_gate_and_always_without_a_vest_range():
+    # at 4 m the gate is 0.35 + 0.05 * 4 = 0.55 m
+    assert range_fits(4.5, 4.0, 0.35, 0.05)
+    assert not range_fits(3.4, 4.0, 0.35, 0.05)
+    assert range_fits(1.0, None, 0.35, 0.05)

@@ -5,7 +5,9 @@ than `gate_px` from the mapped marker, or farther than `gate_m` metres across th
 sight at that body's range: how = "gated"; pixels alone cannot separate a subject close by
 from a decoy 0.7 m beside her far away), a hold (while the marker is hidden,
 the same tracking id stays locked for up to `hold_s` after the last marker lock: how =
-"hold"; a body with a new id needs the marker again) and the `angular` mapping mode.
+"hold"; a body with a new id needs the marker again), a range gate (a body's range must
+match the vest's, measured from the pixel gap of its two LED rings: a decoy in front of
+her overlaps her marker in the image) and the `angular` mapping mode.
 
 Precedence: a visible marker always decides (marker, gated or none); the hold applies only
 while the marker is hidden (or its message missing).
@@ -61,6 +63,36 @@ def gap_metres(distance_px: float, range_m: float, focal: float) -> float:
 def gated(distance_px: float, range_m: float, focal: float, gate_px: float, gate_m: float) -> bool:
     """No lock: the nearest body is too far from the marker, in pixels or in metres."""
     return distance_px > gate_px or gap_metres(distance_px, range_m, focal) > gate_m
+
+
+def ring_gaps(blobs, max_slant: float, min_gap_px: float) -> np.ndarray:
+    """Vertical gaps (px) between blob pairs stacked one above the other: the two LED rings
+    of the vest at one azimuth. A pair counts when |dx| <= max_slant * |dy| and |dy| is at
+    least min_gap_px; pairs from neighbouring azimuths lean much more (about 0.4 for the
+    referee's vest at any range), and blobs of one ring lie level."""
+    points = np.asarray(blobs, dtype=float).reshape(-1, 2)
+    dx = np.abs(points[:, None, 0] - points[None, :, 0])
+    dy = np.abs(points[:, None, 1] - points[None, :, 1])
+    upper = np.triu(np.ones(dx.shape, dtype=bool), 1)
+    stacked = upper & (dy >= min_gap_px) & (dx <= max_slant * dy)
+    return dy[stacked]
+
+
+def vest_range(blobs, spacing_m: float, focal_y_px: float, max_slant: float, min_gap_px: float):
+    """Range (m) of the vest from its rings' pixel gap (level pinhole): r = f_y * spacing / gap,
+    with the median gap; None when no stacked pair is in view."""
+    gaps = ring_gaps(blobs, max_slant, min_gap_px)
+    if gaps.size == 0:
+        return None
+    return float(focal_y_px * spacing_m / np.median(gaps))
+
+
+def range_fits(body_range_m: float, led_range_m: float | None, gate_m: float, gate_frac: float):
+    """A body can wear the vest seen: its range within gate_m + gate_frac * the vest's range
+    (always, when the vest's range is unknown)."""
+    if led_range_m is None:
+        return True
+    return abs(body_range_m - led_range_m) <= gate_m + gate_frac * led_range_m
 
 
 def target_cell(u: float, width: float, cells: int) -> float:
@@ -139,9 +171,24 @@ class Logic(ParamLogic):
     def _out(self, body, how, visible, distance=None) -> dict:
         return subject_body(body, how, visible, distance, self.p["cells"], self.p["depth_width"])
 
-    def lock_by_marker(self, centroid, bodies: list[dict], t: float) -> dict:
-        """Eq 6-8 with the gate; a marker lock restarts the hold."""
+    def led_range(self, blobs) -> float | None:
+        """The vest's range from its LED rings (None: no stacked pair, or the gate is off)."""
+        p = self.p
+        if p["vest_ring_spacing_m"] <= 0 or not blobs:
+            return None
+        focal_y = focal_px(self.ir_size[1], self.ir_fov[1])
+        return vest_range(
+            blobs, p["vest_ring_spacing_m"], focal_y, p["ring_slant"], p["ring_min_gap_px"]
+        )
+
+    def lock_by_marker(self, centroid, bodies: list[dict], t: float, blobs=()) -> dict:
+        """Eq 6-8 among the bodies at the vest's range, with the gate; a marker lock restarts
+        the hold. A decoy standing in front of her overlaps her marker in the image: only
+        his range tells him apart."""
         self.held_id = None
+        led = self.led_range(blobs)
+        gate, frac = self.p["range_gate_m"], self.p["range_gate_frac"]
+        bodies = [b for b in bodies if range_fits(b["range_m"], led, gate, frac)]
         distances = body_distances([b["offset"] for b in bodies], self.map_marker(centroid))
         j = locked_subject(distances)
         if j is None:
@@ -172,5 +219,6 @@ class Logic(ParamLogic):
             self.depth_fov[0],
         )
         if marker is not None and marker["visible"] and marker["centroid"] is not None:
-            return {"locker/subject": self.lock_by_marker(marker["centroid"], bodies, t)}
+            blobs = marker.get("blobs") or ()
+            return {"locker/subject": self.lock_by_marker(marker["centroid"], bodies, t, blobs)}
         return {"locker/subject": self.lock_by_hold(bodies, t)}
