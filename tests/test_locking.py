@@ -123,7 +123,7 @@ def test_a_decoy_in_front_hiding_her_body_but_not_her_leds_is_not_locked(monkeyp
     original = Locker.reset
 
     def without_range_gate(self, seed=0, overrides=None):
-        original(self, seed, {"vest_ring_spacing_m": 0.0})
+        original(self, seed, {"vest_ring_heights_m": []})
 
     monkeypatch.setattr(Locker, "reset", without_range_gate)
     assert {who for who, _ in locks(DECOY_IN_FRONT, 1.0)} == {"decoy"}

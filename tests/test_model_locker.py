@@ -23,6 +23,7 @@ from services.locker.logic import (
     marker_in_depth_view_angular,
     range_fits,
     ring_gaps,
+    ring_ranges,
     target_cell,
     vest_range,
 )
@@ -273,8 +274,19 @@ def test_vest_range_is_focal_times_spacing_over_the_gap():
     assert vest_range([[5, 100]], 0.15, 500.0, 0.2, 3.0) is None
 
 
-def test_range_fits_within_the_gate_and_always_without_a_vest_range():
+def test_ring_ranges_give_one_range_per_ring_a_lone_ring_may_be():
+    # blobs 20 px below the centre row 240, f_y = 500 px; rings 0.13 and 0.28 m below the
+    # camera -> 500 * 0.13 / 20 = 3.25 m or 500 * 0.28 / 20 = 7.0 m
+    blobs = [[300, 259.5], [310, 260.5]]
+    ranges = ring_ranges(blobs, [0.28, 0.13], 500.0, 240.0, 3.0)
+    assert ranges == pytest.approx([7.0, 3.25])
+    assert ring_ranges([[300, 241]], [0.28, 0.13], 500.0, 240.0, 3.0) == []  # too near the centre
+    assert ring_ranges([[300, 200]], [0.28, 0.13], 500.0, 240.0, 3.0) == []  # above: no ring
+
+
+def test_range_fits_within_the_gate_of_any_range_and_always_without_one():
     # at 4 m the gate is 0.35 + 0.05 * 4 = 0.55 m
-    assert range_fits(4.5, 4.0, 0.35, 0.05)
-    assert not range_fits(3.4, 4.0, 0.35, 0.05)
-    assert range_fits(1.0, None, 0.35, 0.05)
+    assert range_fits(4.5, [4.0], 0.35, 0.05)
+    assert not range_fits(3.4, [4.0], 0.35, 0.05)
+    assert range_fits(3.4, [4.0, 3.3], 0.35, 0.05)
+    assert range_fits(1.0, [], 0.35, 0.05)

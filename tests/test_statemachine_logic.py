@@ -97,6 +97,14 @@ BASE_CASES = [
         "in_zone_blocked",
         "idle",
     ),
+    (
+        "approach-peeks-past-someone-between",  # hidden 2 s, dead reckoning: 2.5 m ahead
+        "approach",
+        {"last_seen_t": T - 2.0, "subject_xy": (2.5, 0.0)},
+        {"locked": False},
+        "peek_due",
+        "approach",
+    ),
     ("pathfinding-go", "pathfinding", {"side": 1}, {}, "side_chosen", "maneuver"),
     ("pathfinding-wait", "pathfinding", {}, {"verdict": None}, "", "pathfinding"),
     (
@@ -463,3 +471,30 @@ def test_hidden_subject_on_the_zone_edge_gives_no_rocking(seen, range_m, expecte
     ctx = loops.Ctx(t=T, p=logic.p, mem=logic.mem, seen=seen, range_m=range_m, theta=0.0)
     v = loops.approach_target_speed(ctx)
     assert {"ahead": v > 0, "still": v == 0, "back": v < 0}[expected], v
+
+
+def test_peek_points_step_across_her_line_one_side_the_other_then_farther():
+    # robot at the origin, she is 2 m along +x: her line's left is +y
+    points = loops.peek_points((0.0, 0.0, 0.0), (2.0, 0.0), loops.LEFT, 0.5)
+    assert np.allclose(points, [(0.0, 0.5), (0.0, -0.5), (0.0, 1.0)])
+    right_first = loops.peek_points((1.0, 1.0, 0.0), (1.0, 3.0), loops.RIGHT, 0.5)
+    assert np.allclose(right_first, [(1.5, 1.0), (0.5, 1.0), (2.0, 1.0)])  # left of +y is -x
+
+
+def test_a_peek_turns_toward_its_first_point():
+    logic = prime("approach", last_seen_t=T - 2.0, subject_xy=(2.5, 0.0))
+    out = logic.step(inputs(locked=False), T)
+    assert logic.fired[1].row.guard_name == "peek_due"
+    assert logic.mem.peeking and len(logic.mem.peek_points) == 3
+    assert out["cmd/drive"]["w"] > 0.0  # the first point lies 90 deg to the left
+
+
+def test_hidden_time_counts_from_the_end_of_the_last_encounter():
+    # hidden 10 s, but the base went round an obstruction until 2 s ago: dead reckoning
+    # keeps her (lost_s = 6 s) instead of giving up the moment the encounter ends
+    after_round = prime("approach", last_seen_t=T - 10.0, subject_xy=(4.0, 0.0), round_t=T - 2.0)
+    after_round.step(inputs(locked=False), T)
+    assert after_round.head.state == "locked"
+    no_round = prime("approach", last_seen_t=T - 10.0, subject_xy=(4.0, 0.0))
+    no_round.step(inputs(locked=False), T)
+    assert no_round.head.state == "scan"

@@ -6,8 +6,9 @@ sight at that body's range: how = "gated"; pixels alone cannot separate a subjec
 from a decoy 0.7 m beside her far away), a hold (while the marker is hidden,
 the same tracking id stays locked for up to `hold_s` after the last marker lock: how =
 "hold"; a body with a new id needs the marker again), a range gate (a body's range must
-match the vest's, measured from the pixel gap of its two LED rings: a decoy in front of
-her overlaps her marker in the image) and the `angular` mapping mode.
+match the vest's, from the pixel gap of its two LED rings, or with one ring in view from
+that ring's row (a level camera at a known height): a decoy in front of her overlaps her
+marker in the image) and the `angular` mapping mode.
 
 Precedence: a visible marker always decides (marker, gated or none); the hold applies only
 while the marker is hidden (or its message missing).
@@ -87,12 +88,25 @@ def vest_range(blobs, spacing_m: float, focal_y_px: float, max_slant: float, min
     return float(focal_y_px * spacing_m / np.median(gaps))
 
 
-def range_fits(body_range_m: float, led_range_m: float | None, gate_m: float, gate_frac: float):
-    """A body can wear the vest seen: its range within gate_m + gate_frac * the vest's range
-    (always, when the vest's range is unknown)."""
-    if led_range_m is None:
+def ring_ranges(blobs, drops_m, focal_y_px: float, centre_y_px: float, min_px: float) -> list:
+    """Ranges (m) the vest may be at when one ring only is in view: a ring `drop` metres
+    below the (level) camera shows `f_y * drop / r` px below the image centre, so each ring
+    it may be gives one range, from the blobs' median row."""
+    rows = np.asarray(blobs, dtype=float).reshape(-1, 2)[:, 1]
+    if rows.size == 0:
+        return []
+    below = float(np.median(rows)) - centre_y_px
+    if abs(below) < min_px:
+        return []
+    return [focal_y_px * d / below for d in drops_m if d * below > 0]
+
+
+def range_fits(body_range_m: float, led_ranges, gate_m: float, gate_frac: float) -> bool:
+    """A body can wear the vest seen: its range within gate_m + gate_frac * r of one of the
+    ranges r the vest may be at (always, when there is none)."""
+    if not led_ranges:
         return True
-    return abs(body_range_m - led_range_m) <= gate_m + gate_frac * led_range_m
+    return any(abs(body_range_m - r) <= gate_m + gate_frac * r for r in led_ranges)
 
 
 def target_cell(u: float, width: float, cells: int) -> float:
@@ -171,22 +185,28 @@ class Logic(ParamLogic):
     def _out(self, body, how, visible, distance=None) -> dict:
         return subject_body(body, how, visible, distance, self.p["cells"], self.p["depth_width"])
 
-    def led_range(self, blobs) -> float | None:
-        """The vest's range from its LED rings (None: no stacked pair, or the gate is off)."""
+    def led_ranges(self, blobs) -> list:
+        """Ranges the vest may be at, from its LED rings: one from the gap of the two when
+        both are in view, else one per ring from its row ([] when the gate is off)."""
         p = self.p
-        if p["vest_ring_spacing_m"] <= 0 or not blobs:
-            return None
+        heights = sorted(p["vest_ring_heights_m"])
+        if len(heights) != 2 or not blobs:
+            return []
         focal_y = focal_px(self.ir_size[1], self.ir_fov[1])
-        return vest_range(
-            blobs, p["vest_ring_spacing_m"], focal_y, p["ring_slant"], p["ring_min_gap_px"]
+        gap = vest_range(
+            blobs, heights[1] - heights[0], focal_y, p["ring_slant"], p["ring_min_gap_px"]
         )
+        if gap is not None:
+            return [gap]
+        drops = [p["ir_camera_height_m"] - h for h in heights]
+        return ring_ranges(blobs, drops, focal_y, self.ir_size[1] / 2.0, p["ring_min_gap_px"])
 
     def lock_by_marker(self, centroid, bodies: list[dict], t: float, blobs=()) -> dict:
         """Eq 6-8 among the bodies at the vest's range, with the gate; a marker lock restarts
         the hold. A decoy standing in front of her overlaps her marker in the image: only
         his range tells him apart."""
         self.held_id = None
-        led = self.led_range(blobs)
+        led = self.led_ranges(blobs)
         gate, frac = self.p["range_gate_m"], self.p["range_gate_frac"]
         bodies = [b for b in bodies if range_fits(b["range_m"], led, gate, frac)]
         distances = body_distances([b["offset"] for b in bodies], self.map_marker(centroid))

@@ -171,6 +171,8 @@ class Logic:
     def remember(self, ctx: Ctx) -> None:
         m = self.mem
         m.last_w, m.head_target = ctx.w, ctx.head_target
+        if self.base.state in loops.GOING_ROUND or m.side is not None:
+            m.round_t = ctx.t
         if ctx.pose is not None:
             m.last_pose = ctx.pose
 

@@ -51,6 +51,10 @@ class Memory:
     last_aborted_side: int | None = None
     returning: bool = False
     return_t0: float = 0.0
+    # peeking past someone standing between: sidesteps across her line
+    peek_points: list = field(default_factory=list)  # odometry-frame points still to visit
+    peeking: bool = False
+    round_t: float | None = None  # last tick the base was going round an obstruction
 
 
 @dataclass
@@ -93,9 +97,22 @@ def lost_too_long(ctx: Ctx) -> bool:
     base goes round an obstruction: that is when she is expected to be hidden behind it (or
     beyond the head's reach on a way out of a trap), and dead reckoning still knows where."""
     m = ctx.mem
-    going_round = ctx.base in GOING_ROUND or m.side is not None  # an encounter not yet over
-    limit = ctx.p["occluded_lost_s"] if going_round else ctx.p["lost_s"]
-    return m.last_seen_t is None or ctx.t - m.last_seen_t > limit
+    if m.last_seen_t is None:
+        return True
+    if going_round(ctx) or m.peeking:
+        return ctx.t - m.last_seen_t > ctx.p["occluded_lost_s"]
+    return ctx.t - hidden_since(m) > ctx.p["lost_s"]
+
+
+def going_round(ctx: Ctx) -> bool:
+    """The base is going round an obstruction: an encounter not yet over."""
+    return ctx.base in GOING_ROUND or ctx.mem.side is not None
+
+
+def hidden_since(m: Memory) -> float:
+    """Since when dead reckoning has had to hold her: her last sighting, or the end of the
+    last encounter if later (she is often still hidden just after going round)."""
+    return max(m.last_seen_t, m.round_t if m.round_t is not None else -math.inf)
 
 
 def track(ctx: Ctx) -> None:
@@ -235,6 +252,23 @@ def blocked_ahead(ctx: Ctx) -> bool:
     return near and not within_creep_reach(ctx)
 
 
+def peek_due(ctx: Ctx) -> bool:
+    """Hidden for `peek_after_s` while dead reckoning puts her in the follow zone or at most
+    `peek_reach_m` beyond it (or a peek is on): someone or something stands on the line
+    between, and only moving across that line can show her again. Without it the robot
+    stood there until loop 1 gave up and scanned in place, where she stays hidden (the
+    alternates of uniform-scatter-right)."""
+    p, m, r = ctx.p, ctx.mem, ctx.range_m
+    if ctx.seen or p["peek_step_m"] <= 0 or ctx.pose is None or m.subject_xy is None:
+        return False
+    if m.peeking:
+        return bool(m.peek_points)
+    if m.last_seen_t is None or r is None:
+        return False
+    near = p["follow_min_m"] <= r <= p["follow_max_m"] + p["peek_reach_m"]
+    return near and ctx.t - m.last_seen_t >= p["peek_after_s"]
+
+
 def side_chosen(ctx: Ctx) -> bool:
     return ctx.mem.side is not None
 
@@ -308,6 +342,7 @@ def halt(ctx: Ctx) -> None:
     at the head's limit, or the creep toward a marker seen without a body)."""
     m = ctx.mem
     m.side, m.phase, m.extended, m.returning = None, "", False, False
+    m.peeking, m.peek_points = False, []
     ctx.v, ctx.w = ctx.scan_v, ctx.scan_w
 
 
@@ -321,6 +356,7 @@ def arrive(ctx: Ctx) -> None:
     """Reached the follow zone: the encounter and any trap memory are over."""
     m = ctx.mem
     m.side, m.phase, m.extended, m.aborts, m.waypoint = None, "", False, 0, None
+    m.peeking, m.peek_points = False, []
     hold_still(ctx)
 
 
@@ -357,6 +393,35 @@ def drive_approach(ctx: Ctx) -> None:
     if v > 0.0:
         v = min(v, control.obstacle_speed_cap(front_range(ctx), p))
     ctx.v = v
+
+
+def peek_points(pose, subject_xy, first_side: int, step_m: float) -> list:
+    """Sidestep targets on the perpendicular to her line through the start: one step to the
+    first side, one step to the other side of the start, two steps to the first side."""
+    dx, dy = subject_xy[0] - pose[0], subject_xy[1] - pose[1]
+    norm = math.hypot(dx, dy) or 1.0
+    left = (-dy / norm, dx / norm)  # left of the line from the robot to her
+    offsets = [first_side * step_m, -first_side * step_m, first_side * 2 * step_m]
+    return [(pose[0] + k * left[0], pose[1] + k * left[1]) for k in offsets]
+
+
+def peek(ctx: Ctx) -> None:
+    """Sidestep to the next peek point (the head stays on her estimate, loop 1); a point
+    reached, or blocked ahead, gives way to the next."""
+    m, p = ctx.mem, ctx.p
+    if not m.peeking:
+        first = m.side if m.side is not None else LEFT  # on round the way it went
+        m.peek_points = peek_points(ctx.pose, m.subject_xy, first, p["peek_step_m"])
+        m.peeking = True
+        ctx.note = f"peek {SIDE_NAME[first]} first"
+    dist, bearing = sensing.polar_from(ctx.pose, m.peek_points[0])
+    blocked = abs(bearing) < p["drive_align_rad"] and front_range(ctx) < p["obstacle_m"]
+    if dist <= p["waypoint_tol_m"] or blocked:
+        m.peek_points.pop(0)
+        ctx.v, ctx.w = 0.0, 0.0
+        return
+    ctx.v, ctx.w = control.goto_command(dist, bearing, p)
+    ctx.v = min(ctx.v, control.obstacle_speed_cap(front_range(ctx), p))
 
 
 def realign(ctx: Ctx) -> None:
@@ -565,6 +630,7 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, halt) for s in BASE_STA
     Transition("approach", "sense", "reset", diverged, realign),
     Transition("approach", "sense", "idle", in_zone, arrive),
     Transition("approach", "sense", "idle", in_zone_blocked, arrive),
+    Transition("approach", "sense", "approach", peek_due, peek),
     Transition("approach", "sense", "pathfinding", blocked_ahead, decide),
     Transition("approach", "sense", "approach", None, drive_approach),
     Transition("pathfinding", "sense", "maneuver", side_chosen, start_maneuver),
