@@ -18,14 +18,15 @@ from services.locker.calibration import (
 from services.locker.logic import (
     Logic,
     body_distances,
+    depth_to_range,
     locked_subject,
     marker_in_depth_view,
     marker_in_depth_view_angular,
     range_fits,
+    ring_depths,
     ring_gaps,
-    ring_ranges,
     target_cell,
-    vest_range,
+    vest_depth,
 )
 
 IR_SIZE, IR_FOV = (640, 480), (math.radians(62.0), math.radians(48.0))
@@ -268,20 +269,26 @@ def test_ring_gaps_pair_only_blobs_stacked_one_above_the_other():
     assert ring_gaps([[10, 20], [12, 21]], 0.2, 3.0).size == 0
 
 
-def test_vest_range_is_focal_times_spacing_over_the_gap():
+def test_vest_depth_is_focal_times_spacing_over_the_gap():
     # f_y = 500 px, rings 0.15 m apart, gap 25 px -> 500 * 0.15 / 25 = 3.0 m
-    assert vest_range([[5, 100], [5, 125]], 0.15, 500.0, 0.2, 3.0) == pytest.approx(3.0)
-    assert vest_range([[5, 100]], 0.15, 500.0, 0.2, 3.0) is None
+    assert vest_depth([[5, 100], [5, 125]], 0.15, 500.0, 0.2, 3.0) == pytest.approx(3.0)
+    assert vest_depth([[5, 100]], 0.15, 500.0, 0.2, 3.0) is None
 
 
-def test_ring_ranges_give_one_range_per_ring_a_lone_ring_may_be():
+def test_depth_to_range_off_the_axis():
+    # column 820 with c_x = 320 and f_x = 500: tan = 1 -> range = depth * sqrt(2)
+    assert depth_to_range(2.0, 820.0, 320.0, 500.0) == pytest.approx(2.0 * math.sqrt(2.0))
+    assert depth_to_range(2.0, 320.0, 320.0, 500.0) == pytest.approx(2.0)
+
+
+def test_ring_depths_give_one_depth_per_ring_a_lone_ring_may_be():
     # blobs 20 px below the centre row 240, f_y = 500 px; rings 0.13 and 0.28 m below the
     # camera -> 500 * 0.13 / 20 = 3.25 m or 500 * 0.28 / 20 = 7.0 m
     blobs = [[300, 259.5], [310, 260.5]]
-    ranges = ring_ranges(blobs, [0.28, 0.13], 500.0, 240.0, 3.0)
+    ranges = ring_depths(blobs, [0.28, 0.13], 500.0, 240.0, 3.0)
     assert ranges == pytest.approx([7.0, 3.25])
-    assert ring_ranges([[300, 241]], [0.28, 0.13], 500.0, 240.0, 3.0) == []  # too near the centre
-    assert ring_ranges([[300, 200]], [0.28, 0.13], 500.0, 240.0, 3.0) == []  # above: no ring
+    assert ring_depths([[300, 241]], [0.28, 0.13], 500.0, 240.0, 3.0) == []  # too near the centre
+    assert ring_depths([[300, 200]], [0.28, 0.13], 500.0, 240.0, 3.0) == []  # above: no ring
 
 
 def test_range_fits_within_the_gate_of_any_range_and_always_without_one():

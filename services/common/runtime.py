@@ -218,5 +218,8 @@ class ServiceShell:
         self._worker.join(5.0)
         for entity in (*self._subscribers, *self._queryables):
             entity.undeclare()
-        self._outbox.close()
+        # a sample delivered just before its subscriber went may still be publishing on
+        # zenoh's thread: undeclaring a publisher under it raised "Already borrowed"
+        with self._lock:
+            self._outbox.close()
         self._token.undeclare()

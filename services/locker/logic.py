@@ -79,19 +79,19 @@ def ring_gaps(blobs, max_slant: float, min_gap_px: float) -> np.ndarray:
     return dy[stacked]
 
 
-def vest_range(blobs, spacing_m: float, focal_y_px: float, max_slant: float, min_gap_px: float):
-    """Range (m) of the vest from its rings' pixel gap (level pinhole): r = f_y * spacing / gap,
-    with the median gap; None when no stacked pair is in view."""
+def vest_depth(blobs, spacing_m: float, focal_y_px: float, max_slant: float, min_gap_px: float):
+    """Depth (m, along the optical axis) of the vest from its rings' pixel gap (level
+    pinhole): z = f_y * spacing / gap, with the median gap; None when no pair is stacked."""
     gaps = ring_gaps(blobs, max_slant, min_gap_px)
     if gaps.size == 0:
         return None
     return float(focal_y_px * spacing_m / np.median(gaps))
 
 
-def ring_ranges(blobs, drops_m, focal_y_px: float, centre_y_px: float, min_px: float) -> list:
-    """Ranges (m) the vest may be at when one ring only is in view: a ring `drop` metres
-    below the (level) camera shows `f_y * drop / r` px below the image centre, so each ring
-    it may be gives one range, from the blobs' median row."""
+def ring_depths(blobs, drops_m, focal_y_px: float, centre_y_px: float, min_px: float) -> list:
+    """Depths (m, along the optical axis) the vest may be at when one ring only is in view:
+    a ring `drop` metres below the (level) camera shows `f_y * drop / z` px below the image
+    centre, so each ring it may be gives one depth, from the blobs' median row."""
     rows = np.asarray(blobs, dtype=float).reshape(-1, 2)[:, 1]
     if rows.size == 0:
         return []
@@ -99,6 +99,12 @@ def ring_ranges(blobs, drops_m, focal_y_px: float, centre_y_px: float, min_px: f
     if abs(below) < min_px:
         return []
     return [focal_y_px * d / below for d in drops_m if d * below > 0]
+
+
+def depth_to_range(depth_m: float, u_px: float, centre_x_px: float, focal_x_px: float) -> float:
+    """Range (m) of a point at this depth seen in column u: z * sqrt(1 + ((u - c_x) / f_x)^2).
+    At 29 deg off the axis the depth is 13 % short of the range."""
+    return depth_m * math.hypot(1.0, (u_px - centre_x_px) / focal_x_px)
 
 
 def range_fits(body_range_m: float, led_ranges, gate_m: float, gate_frac: float) -> bool:
@@ -186,20 +192,26 @@ class Logic(ParamLogic):
         return subject_body(body, how, visible, distance, self.p["cells"], self.p["depth_width"])
 
     def led_ranges(self, blobs) -> list:
-        """Ranges the vest may be at, from its LED rings: one from the gap of the two when
-        both are in view, else one per ring from its row ([] when the gate is off)."""
+        """Ranges her body may be at, from her vest's LED rings: one from the gap of the two
+        when both are in view, else one per ring from its row ([] when the gate is off);
+        each depth turned into a range, plus the vest-to-body depth."""
         p = self.p
         heights = sorted(p["vest_ring_heights_m"])
         if len(heights) != 2 or not blobs:
             return []
-        focal_y = focal_px(self.ir_size[1], self.ir_fov[1])
-        gap = vest_range(
+        (width, height), (hfov, vfov) = self.ir_size, self.ir_fov
+        focal_y = focal_px(height, vfov)
+        gap = vest_depth(
             blobs, heights[1] - heights[0], focal_y, p["ring_slant"], p["ring_min_gap_px"]
         )
         if gap is not None:
-            return [gap]
-        drops = [p["ir_camera_height_m"] - h for h in heights]
-        return ring_ranges(blobs, drops, focal_y, self.ir_size[1] / 2.0, p["ring_min_gap_px"])
+            depths = [gap]
+        else:
+            drops = [p["ir_camera_height_m"] - h for h in heights]
+            depths = ring_depths(blobs, drops, focal_y, height / 2.0, p["ring_min_gap_px"])
+        u = float(np.median(np.asarray(blobs, dtype=float).reshape(-1, 2)[:, 0]))
+        focal_x = focal_px(width, hfov)
+        return [depth_to_range(z, u, width / 2.0, focal_x) + p["vest_to_body_m"] for z in depths]
 
     def lock_by_marker(self, centroid, bodies: list[dict], t: float, blobs=()) -> dict:
         """Eq 6-8 among the bodies at the vest's range, with the gate; a marker lock restarts
