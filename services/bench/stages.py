@@ -71,12 +71,15 @@ def synthetic_ir(
     rng: np.random.Generator,
     centre=(330.0, 250.0),
     leds: int = 8,
-    spacing_px: float = 22.0,
+    spacing_px: float = 28.0,
     radius_px: float = 3.0,
     strays=((580.0, 60.0),),
     size=(640, 480),
 ) -> np.ndarray:
-    """IR frame (uint8 480 x 640): noisy dark background, a 2-row vest cluster, stray spots."""
+    """IR frame (uint8 480 x 640): noisy dark background, a 2-row vest cluster, stray spots.
+
+    The rows are 28 px apart: a vest 2.85 m away (f_y = 539 px, rings 0.15 m apart), in
+    front of the middle body of `bodies_message`, so the locker's range gate lets it lock."""
     image = rng.integers(0, 40, (size[1], size[0]), dtype=np.uint8)
     columns = (leds + 1) // 2
     spots = [
