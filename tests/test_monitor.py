@@ -18,6 +18,7 @@ import rerun as rr
 from services.common import bus, codec
 from services.common.vectors import samples
 from services.deploy import monitor
+from services.statemachine import tables
 
 REPO = Path(__file__).resolve().parents[1]
 RERUN = Path(sys.executable).with_name("rerun")
@@ -336,3 +337,11 @@ def test_serve_binds_loopback_and_stops_its_server(tmp_path):
     assert code == 0
     with socket.socket() as sock:  # the server went with the monitor
         assert sock.connect_ex(("127.0.0.1", port)) != 0
+
+
+def test_the_monitor_plots_every_state_of_the_loops():
+    # the monitor keeps its own copy (it does not import the statemachine): kept in step here
+    from services.statemachine import loops
+
+    assert monitor.BASE_STATES == loops.BASE_STATES
+    assert set(monitor.HEAD_STATES) == set(tables.states_of(loops.HEAD_TABLE))
