@@ -93,9 +93,11 @@ GOING_ROUND = ("pathfinding", "maneuver", "reset")
 
 
 def lost_too_long(ctx: Ctx) -> bool:
-    """The subject has been unseen for longer than `lost_s`, or `occluded_lost_s` while the
-    base goes round an obstruction: that is when she is expected to be hidden behind it (or
-    beyond the head's reach on a way out of a trap), and dead reckoning still knows where."""
+    """The subject has been unseen for longer than `occluded_lost_s` while the base goes
+    round an obstruction or peeks past one: that is when she is expected to be hidden behind
+    it (or beyond the head's reach on a way out of a trap), and dead reckoning still knows
+    where. Otherwise longer than `lost_s`, counted from the end of the last encounter when
+    that is later than her last sighting."""
     m = ctx.mem
     if m.last_seen_t is None:
         return True
@@ -420,8 +422,7 @@ def peek(ctx: Ctx) -> None:
         m.peek_points.pop(0)
         ctx.v, ctx.w = 0.0, 0.0
         return
-    ctx.v, ctx.w = control.goto_command(dist, bearing, p)
-    ctx.v = min(ctx.v, control.obstacle_speed_cap(front_range(ctx), p))
+    drive_toward(ctx, dist, bearing)
 
 
 def realign(ctx: Ctx) -> None:
@@ -517,7 +518,11 @@ def drive_to_waypoint(ctx: Ctx) -> None:
     if ctx.pose is None or ctx.mem.waypoint is None:
         ctx.v, ctx.w = 0.0, 0.0
         return
-    dist, bearing = sensing.polar_from(ctx.pose, ctx.mem.waypoint)
+    drive_toward(ctx, *sensing.polar_from(ctx.pose, ctx.mem.waypoint))
+
+
+def drive_toward(ctx: Ctx, dist: float, bearing: float) -> None:
+    """Turn, then drive, to a point (distance, body bearing), slowed near a front echo."""
     ctx.v, ctx.w = control.goto_command(dist, bearing, ctx.p)
     ctx.v = min(ctx.v, control.obstacle_speed_cap(front_range(ctx), ctx.p))
 
