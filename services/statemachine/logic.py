@@ -171,7 +171,7 @@ class Logic:
     def remember(self, ctx: Ctx) -> None:
         m = self.mem
         m.last_w, m.head_target = ctx.w, ctx.head_target
-        if self.base.state in loops.GOING_ROUND or m.side is not None:
+        if loops.encounter_on(self.base.state, m):
             m.round_t = ctx.t
         if ctx.pose is not None:
             m.last_pose = ctx.pose

@@ -107,8 +107,13 @@ def lost_too_long(ctx: Ctx) -> bool:
 
 
 def going_round(ctx: Ctx) -> bool:
-    """The base is going round an obstruction: an encounter not yet over."""
-    return ctx.base in GOING_ROUND or ctx.mem.side is not None
+    """The base is going round an obstruction as this tick begins."""
+    return encounter_on(ctx.base, ctx.mem)
+
+
+def encounter_on(base: str, m: Memory) -> bool:
+    """In a going-round state, or a side still committed: an encounter not yet over."""
+    return base in GOING_ROUND or m.side is not None
 
 
 def hidden_since(m: Memory) -> float:
