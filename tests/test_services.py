@@ -1,8 +1,11 @@
 """Each real service: clean exit on SIGTERM, bad messages dropped and counted on every input."""
 
+import os
 import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import msgpack
 import zenoh
@@ -39,6 +42,37 @@ def test_every_service_exits_0_on_sigterm():
         logs = {name: p.communicate(timeout=20)[1][-500:] for name, p in procs.items()}
     codes = {name: p.returncode for name, p in procs.items()}
     assert codes == dict.fromkeys(SERVICE_ORDER, 0), logs
+
+
+LAUNCHER = """
+import sys, time
+from services.common.launch import free_ports, spawn_processes
+procs = spawn_processes(["locker", "decider"], free_ports(2))
+print(" ".join(str(p.pid) for p in procs), flush=True)
+time.sleep(120)
+"""
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return False
+    return state != "Z"
+
+
+def test_services_stop_when_their_launcher_is_killed():
+    with subprocess.Popen([sys.executable, "-c", LAUNCHER], stdout=subprocess.PIPE, text=True) as p:
+        pids = [int(x) for x in p.stdout.readline().split()]
+        try:
+            time.sleep(2.0)  # both up, past their imports
+            assert len(pids) == 2 and all(map(pid_alive, pids))
+            p.kill()  # SIGKILL: no chance to stop its children
+            p.wait()
+            assert wait_until(lambda: not any(map(pid_alive, pids)), timeout=15), pids
+        finally:
+            for pid in filter(pid_alive, pids):
+                os.kill(pid, signal.SIGKILL)
 
 
 def statuses(session) -> dict:

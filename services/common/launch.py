@@ -61,6 +61,13 @@ def service_parser(name: str) -> argparse.ArgumentParser:
         "--config", metavar="FILE", help="TOML file whose [params] override the defaults"
     )
     p.add_argument("--log-level", default="INFO")
+    p.add_argument(
+        "--parent-pid",
+        type=int,
+        default=None,
+        metavar="PID",
+        help="exit when this process, the launcher, is gone (killed without stopping us)",
+    )
     own = service_module(name)
     if own is not None and hasattr(own, "add_args"):
         own.add_args(p)  # a service with its own shell adds its own options (ultrasonic: --port)
@@ -98,10 +105,22 @@ def service_main(name: str, argv: list[str] | None = None) -> int:
         while not stop.is_set() and not shell.done.is_set():
             stop.wait(0.5)
             notify("WATCHDOG=1")
+            if orphaned(args.parent_pid):
+                log.warning("%s: launcher %d is gone: stopping", name, args.parent_pid)
+                break
         notify("STOPPING=1")
         shell.close()
     log.info("%s: stopped", name)
     return 0
+
+
+def orphaned(parent_pid: int | None) -> bool:
+    """The launcher that started us has died: we were handed to another parent.
+
+    Comparing with our parent's pid, not probing that pid, because a dead launcher's pid
+    can be reused by an unrelated process.
+    """
+    return parent_pid is not None and os.getppid() != parent_pid
 
 
 def notify(state: str) -> None:
@@ -154,6 +173,7 @@ def spawn_processes(
         listen, connect = mesh_endpoints(ports, i)
         own = (extra_for or {}).get(name, [])
         argv = [sys.executable, "-m", f"services.{name}", "--robot", robot, *extra, *own]
+        argv += ["--parent-pid", str(os.getpid())]
         argv += [a for ep in listen for a in ("--listen", ep)]
         argv += [a for ep in connect for a in ("--connect", ep)]
         procs.append(subprocess.Popen(argv))
