@@ -1,11 +1,12 @@
 """`carmi tune` (the decider's weights) and `carmi compare` (deciders side by side)."""
 
+import functools
 import json
-import multiprocessing
 import os
 import tempfile
 from pathlib import Path
 
+SERVICE_TIMEOUT_S = 10.0  # a service silent this long fails the trial (the engine's default)
 JOBS_HELP = "rooms driven at once, each worker with its own services (default: the cores)"
 
 
@@ -44,48 +45,34 @@ def add_parser(sub) -> None:
 def drive_rooms(count: int, seed: int, processes: bool, jobs: int = 1) -> list:
     """Generate `count` rooms and drive each both ways, on `jobs` workers; the rooms in order.
 
-    Each worker brings up its own services (own loopback ports) and takes every jobs-th
-    room; a trial depends only on its room and seed, so the result is the same for any
+    Each worker brings up its own services (own loopback ports) and takes the next room
+    free; a trial depends only on its room and seed, so the result is the same for any
     `jobs` (tests/test_tune.py checks 1 against 2).
     """
     from services.referee.generate import generate_rooms
+    from services.referee.runner import crew_up
+    from services.referee.scenario import parse_scenario
+    from services.referee.workers import map_on_workers
 
     with tempfile.TemporaryDirectory() as tmp:
-        texts = [(p.name, p.read_text()) for p in generate_rooms(Path(tmp), count, seed)]
-    jobs = max(1, min(jobs, count))
-    chunks = [(list(enumerate(texts))[k::jobs], count, processes) for k in range(jobs)]
-    if jobs == 1:
-        parts = [drive_chunk(chunks[0])]
-    else:
-        with multiprocessing.get_context("spawn").Pool(jobs) as pool:
-            parts = pool.map(drive_chunk, chunks)
-    ordered = sorted((k, room) for part in parts for k, room in part)
-    return [room for _, room in ordered]
+        paths = generate_rooms(Path(tmp), count, seed)
+        scenarios = [parse_scenario(p.read_text(), file=p.name) for p in paths]
+    rooms = [(k, count, sc) for k, sc in enumerate(scenarios)]
+    setup = functools.partial(crew_up, processes, "carmi", SERVICE_TIMEOUT_S, rooms[0][2])
+    return map_on_workers(drive_one_room, rooms, jobs, setup)[0]
 
 
-def drive_chunk(chunk) -> list:
-    """One worker's share of drive_rooms: [(index, tune.Room)]."""
+def drive_one_room(crew, item):
+    """One room driven both ways (tune.Room), logged as it ends."""
     from services.decider import tune
-    from services.referee.engine import Engine
-    from services.referee.local import services_up
-    from services.referee.scenario import parse_scenario
 
-    items, count, processes = chunk
-    scenarios = [(k, parse_scenario(text, file=name)) for k, (name, text) in items]
-    out = []
-    with services_up(processes) as (session, _):
-        engine = Engine(session)
-        engine.wait_ready(scenarios[0][1])
-        for k, sc in scenarios:
-            room = tune.drive_room(engine, sc, sc.seed)
-            out.append((k, room))
-            sides = ", ".join(f"{s} {room.outcome[s]} {room.distance[s]:.2f} m" for s in tune.SIDES)
-            tune.log(
-                f"room {k + 1}/{count} {sc.name}: {sides}, "
-                f"{'decided' if room.arrays else 'no decision'}"
-            )
-        engine.close()
-    return out
+    k, count, sc = item
+    room = tune.drive_room(crew.engine, sc, sc.seed)
+    sides = ", ".join(f"{s} {room.outcome[s]} {room.distance[s]:.2f} m" for s in tune.SIDES)
+    tune.log(
+        f"room {k + 1}/{count} {sc.name}: {sides}, {'decided' if room.arrays else 'no decision'}"
+    )
+    return room
 
 
 def paper_outcomes(rooms, weights) -> dict:

@@ -154,13 +154,13 @@ def finish(doc: dict, runs, codes: list[int], args) -> int:
 
 def run_parallel(args, scenarios, options) -> int:
     from services.referee import runner
-    from services.referee.engine import TrialError
+    from services.referee.workers import WorkerError
 
     up = {"processes": args.processes, "robot": args.robot, "timeout": args.timeout}
     jobs = min(args.jobs, len(scenarios))
     try:
         doc, runs, codes = runner.run_suite_parallel(scenarios, options, jobs, up)
-    except TrialError as e:
+    except WorkerError as e:
         print(f"carmi referee: {e}", file=sys.stderr)
         return 1
     return finish(doc, runs, codes, args)

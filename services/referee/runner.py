@@ -1,15 +1,17 @@
 """Scenario and suite runs: trials, their alternates, the oracle, the result document."""
 
-import multiprocessing
+import contextlib
+import functools
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from services.referee import judge
-from services.referee.engine import Engine, TrialError
+from services.referee.engine import Engine
 from services.referee.oracle import oracle_length
 from services.referee.scenario import Scenario
+from services.referee.workers import map_on_workers
 
 OTHER_SIDE = {"left": "right", "right": "left"}
 
@@ -104,54 +106,39 @@ def run_suite_parallel(scenarios: list[Scenario], options: RunOptions, jobs: int
     """run_suite on `jobs` workers, each with its own services (`up`: services_up's
     arguments, plus the engine's robot and timeout); scenarios go to whichever worker is
     free. A trial depends only on its scenario and seed, so the document is the same as
-    run_suite's but for the wall times. Returns (document, runs, service exit codes)."""
-    ctx = multiprocessing.get_context("spawn")
-    tasks, results = ctx.Queue(), ctx.Queue()
-    for k in range(len(scenarios)):
-        tasks.put(k)
+    run_suite's but for the wall times. Returns (document, runs, service exit codes).
+    A worker that fails raises WorkerError (the others are stopped)."""
     started = time.perf_counter()
-    workers = [
-        ctx.Process(target=_suite_worker, args=(tasks, results, scenarios, options, up))
-        for _ in range(jobs)
-    ]
-    for w in workers:
-        tasks.put(None)
-        w.start()
-    runs: dict[int, ScenarioRun] = {}
-    codes: list[int] = []
-    for _ in workers:
-        while True:
-            kind, value = results.get()
-            if kind == "run":
-                runs[value[0]] = value[1]
-                continue
-            if kind == "error":
-                raise TrialError(value)
-            codes += value
-            break
-    for w in workers:
-        w.join()
-    ordered = [runs[k] for k in sorted(runs)]
-    return suite_document(ordered, time.perf_counter() - started), ordered, codes
+    setup = functools.partial(crew_up, up["processes"], up["robot"], up["timeout"], scenarios[0])
+    work = functools.partial(_run_on_crew, options)
+    runs, codes = map_on_workers(work, scenarios, jobs, setup)
+    return suite_document(runs, time.perf_counter() - started), runs, codes
 
 
-def _suite_worker(tasks, results, scenarios, options: RunOptions, up: dict) -> None:
+@dataclass
+class Crew:
+    """A worker's engine, and the exit codes its services leave once they are stopped."""
+
+    engine: Engine
+    codes: list[int]
+
+
+@contextlib.contextmanager
+def crew_up(processes: bool, robot: str, timeout: float, first: Scenario):
+    """Services up (processes or in this process) and an engine that has seen them answer."""
     from services.referee.local import services_up
 
-    robot, timeout = up["robot"], up["timeout"]
-    try:
-        with services_up(up["processes"], robot) as (session, codes):
-            engine = Engine(session, robot, timeout)
-            engine.wait_ready(scenarios[0])
-            while (k := tasks.get()) is not None:
-                results.put(
-                    ("run", (k, run_scenario(engine, scenarios[k], options, print_progress)))
-                )
+    with services_up(processes, robot) as (session, codes):
+        engine = Engine(session, robot, timeout)
+        try:
+            engine.wait_ready(first)
+            yield Crew(engine, codes)
+        finally:
             engine.close()
-    except TrialError as e:
-        results.put(("error", str(e)))
-        return
-    results.put(("codes", codes))
+
+
+def _run_on_crew(options: RunOptions, crew: Crew, scenario: Scenario) -> ScenarioRun:
+    return run_scenario(crew.engine, scenario, options, print_progress)
 
 
 def simulated_s(runs: list[ScenarioRun]) -> float:
