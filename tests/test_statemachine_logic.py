@@ -72,6 +72,15 @@ BASE_CASES = [
     ("approach-arrives", "approach", {}, {"range_m": 2.7}, "in_zone", "idle"),
     ("approach-blocked", "approach", {}, {"ranges": front(0.5)}, "blocked_ahead", "pathfinding"),
     ("approach-drives", "approach", {}, {"ranges": front(0.7)}, "", "approach"),
+    (
+        "approach-too-near-wall-behind",
+        "approach",
+        {},
+        {"range_m": 1.7, "ranges": [NAN, NAN, NAN, NAN, 0.25, NAN, NAN, NAN]},
+        "retreat_due",
+        "approach",
+    ),
+    ("approach-too-near-backs-off", "approach", {}, {"range_m": 1.7}, "", "approach"),
     # 3.1 m away, the echo 0.5 m ahead: creeping to 0.3 m short of it gains 0.2 m -> 2.9 m
     (
         "approach-creeps-not-round",
@@ -401,9 +410,35 @@ def test_back_stop_when_reversing():
     out = logic.step(inputs(range_m=1.5), T)
     assert out["cmd/drive"]["v"] == pytest.approx(-0.3)
     logic = prime("approach")
+    logic.p["retreat_v"] = 0.0  # no sideways retreat: the stop itself is under test
     out = logic.step(inputs(range_m=1.5, ranges=[NAN, NAN, NAN, NAN, 0.1, NAN, NAN, NAN]), T)
     assert out["cmd/drive"]["v"] == 0.0
     assert out["statemachine/state"]["safety"] == "back 0.10 m < stop_m 0.15 m"
+
+
+WALL_BEHIND = [NAN, NAN, NAN, 0.4, 0.2, 0.25, NAN, NAN]  # a wall 0.2 m behind, nearer on the right
+
+
+def test_too_near_with_a_wall_behind_turns_away_from_the_nearer_side_and_drives():
+    logic = prime("approach")
+    out = logic.step(inputs(range_m=1.5, ranges=WALL_BEHIND), T)
+    assert (logic.fired[1].row.guard_name, logic.mem.retreat_side) == ("retreat_due", loops.LEFT)
+    # she is dead ahead and must end 110 deg to the right: turn left at the rate limit,
+    # no forward speed until within drive_align_rad of that heading
+    assert out["cmd/drive"] == {"v": 0.0, "w": pytest.approx(logic.p["w_max"])}
+    logic.step(inputs(range_m=1.5, ranges=CLEAR, head=math.radians(-105)), T + 0.1)
+    out = logic.step(inputs(range_m=1.6, ranges=CLEAR, head=math.radians(-110)), T + 0.2)
+    assert logic.fired[1].row.guard_name == "retreat_due"  # the back is clear now: still on
+    assert out["cmd/drive"]["v"] == pytest.approx(logic.p["retreat_v"])
+    assert out["cmd/drive"]["w"] == pytest.approx(0.0, abs=1e-6)
+    out = logic.step(inputs(range_m=2.3, ranges=CLEAR, head=math.radians(-110)), T + 0.3)
+    assert (out["statemachine/state"]["base"], logic.mem.retreat_side) == ("idle", None)
+
+
+def test_roomier_side_reads_the_side_and_back_diagonal_sensors():
+    assert loops.roomier_side(np.array(WALL_BEHIND)) == loops.LEFT
+    assert loops.roomier_side(np.array([NAN, NAN, 0.3, NAN, NAN, NAN, 1.0, NAN])) == loops.RIGHT
+    assert loops.roomier_side(np.array(CLEAR)) == loops.LEFT  # a tie goes left
 
 
 def test_motion_stop_reason_reads_only_the_direction_of_motion():

@@ -110,6 +110,10 @@ BEYOND = """\
   stops the sweep and creeps ahead at `creep_v` until the body is found or the front is
   near (then the sweep goes on).
 - Hidden inside the zone, approach still closes in at `v_min`: idle needs line of sight.
+- She came nearer than the zone and something stands behind (a back echo within
+  `retreat_clear_m`): approach turns until she is `retreat_angle_rad` off the body's axis,
+  away from the roomier side, and drives forward at `retreat_v`, the head on her, until
+  she is inside the zone (`retreat_due` / `retreat`).
 """
 
 

@@ -55,6 +55,8 @@ class Memory:
     peek_points: list = field(default_factory=list)  # odometry-frame points still to visit
     peeking: bool = False
     round_t: float | None = None  # last tick the base was going round an obstruction
+    # retreating sideways: she came too near and something stands behind the robot
+    retreat_side: int | None = None
 
 
 @dataclass
@@ -236,6 +238,25 @@ def out_of_zone(ctx: Ctx) -> bool:
     return r is None or not ctx.p["follow_min_m"] <= r <= ctx.p["follow_max_m"]
 
 
+def back_blocked(ctx: Ctx) -> bool:
+    """Something behind nearer than `retreat_clear_m`: backing off would stop at once."""
+    back = sensing.back_indices(len(ctx.ranges))
+    return sensing.nearest_in(ctx.ranges, back) < ctx.p["retreat_clear_m"]
+
+
+def retreat_due(ctx: Ctx) -> bool:
+    """She is seen nearer than the follow zone and the way back is blocked (or a retreat
+    is on, until she is inside the zone): backing off cannot open the range. In a generated
+    room she walked up to the robot, whose back was to a wall; it stood there, stopped by
+    the back echo, until the time limit."""
+    p = ctx.p
+    if p["retreat_v"] <= 0 or not seen_by_marker(ctx):
+        return False
+    if ctx.mem.retreat_side is not None:
+        return ctx.range_m < control.inner_zone(p)[0]
+    return ctx.range_m < p["follow_min_m"] and back_blocked(ctx)
+
+
 def diverged(ctx: Ctx) -> bool:
     """Body and head (on the subject) more than `reset_angle_rad` apart."""
     return ctx.theta is not None and abs(ctx.theta) > ctx.p["reset_angle_rad"]
@@ -349,7 +370,7 @@ def halt(ctx: Ctx) -> None:
     at the head's limit, or the creep toward a marker seen without a body)."""
     m = ctx.mem
     m.side, m.phase, m.extended, m.returning = None, "", False, False
-    m.peeking, m.peek_points = False, []
+    m.peeking, m.peek_points, m.retreat_side = False, [], None
     ctx.v, ctx.w = ctx.scan_v, ctx.scan_w
 
 
@@ -363,7 +384,7 @@ def arrive(ctx: Ctx) -> None:
     """Reached the follow zone: the encounter and any trap memory are over."""
     m = ctx.mem
     m.side, m.phase, m.extended, m.aborts, m.waypoint = None, "", False, 0, None
-    m.peeking, m.peek_points = False, []
+    m.peeking, m.peek_points, m.retreat_side = False, [], None
     hold_still(ctx)
 
 
@@ -392,6 +413,7 @@ def approach_target_speed(ctx: Ctx) -> float:
 def drive_approach(ctx: Ctx) -> None:
     """Align the body to the subject; forward when too far, back when too near."""
     p = ctx.p
+    ctx.mem.retreat_side = None
     ctx.w = _realign_w(ctx)
     if ctx.range_m is None or ctx.theta is None:
         ctx.v = 0.0
@@ -400,6 +422,31 @@ def drive_approach(ctx: Ctx) -> None:
     if v > 0.0:
         v = min(v, control.obstacle_speed_cap(front_range(ctx), p))
     ctx.v = v
+
+
+def roomier_side(ranges_m) -> int:
+    """LEFT or RIGHT, whichever has the farther nearest echo over the side and back-diagonal
+    sensors (+-90 and +-135 deg), where a sideways retreat will drive; a tie goes left."""
+    n = len(ranges_m)
+    room = {
+        side: sensing.nearest_in(ranges_m, (sensing.side_index(side, n), (side * 3 * n // 8) % n))
+        for side in (LEFT, RIGHT)
+    }
+    return LEFT if room[LEFT] >= room[RIGHT] else RIGHT
+
+
+def retreat(ctx: Ctx) -> None:
+    """Turn until she is `retreat_angle_rad` off the body's axis, behind on the other side
+    from the roomier one, and drive forward: the range grows while the head stays on her
+    (loop 1). Less than the 120 deg of a reset, so the body never counts as diverged."""
+    m, p = ctx.mem, ctx.p
+    if m.retreat_side is None:
+        m.retreat_side = roomier_side(ctx.ranges)
+        ctx.note = f"retreat {SIDE_NAME[m.retreat_side]}"
+    error = sensing.wrap(ctx.theta + m.retreat_side * p["retreat_angle_rad"])
+    ctx.w = control.turn_rate(error, p)
+    v = p["retreat_v"] * control.alignment_factor(error, p)
+    ctx.v = min(v, control.obstacle_speed_cap(front_range(ctx), p))
 
 
 def peek_points(pose, subject_xy, first_side: int, step_m: float) -> list:
@@ -640,6 +687,7 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, halt) for s in BASE_STA
     Transition("approach", "sense", "reset", diverged, realign),
     Transition("approach", "sense", "idle", in_zone, arrive),
     Transition("approach", "sense", "idle", in_zone_blocked, arrive),
+    Transition("approach", "sense", "approach", retreat_due, retreat),
     Transition("approach", "sense", "approach", peek_due, peek),
     Transition("approach", "sense", "pathfinding", blocked_ahead, decide),
     Transition("approach", "sense", "approach", None, drive_approach),
