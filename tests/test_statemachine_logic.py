@@ -221,6 +221,20 @@ HEAD_CASES = [
     ("locked-lost", "locked", {"last_seen_t": T - 6.5}, {"locked": False}, "scan"),
     ("locked-holds", "locked", {"last_seen_t": T - 5.5}, {"locked": False}, "locked"),
     ("scan-glimpses", "scan", {}, {"locked": False, "marker": True}, "scan"),
+    (
+        "scan-searches-her-last-place",  # a 12 s scan found no one; she was last held at 4 m
+        "scan",
+        {"last_place": (4.0, 0.0), "scan_t0": T - 12.0},
+        {"locked": False},
+        "locked",
+    ),
+    (
+        "scan-searched-enough",
+        "scan",
+        {"last_place": (4.0, 0.0), "scan_t0": T - 12.0, "searches": 2},
+        {"locked": False},
+        "scan",
+    ),
     ("glimpse-lost", "locked", {"last_seen_t": T - 6.5}, {"locked": False, "marker": True}, "scan"),
     (
         "glimpse-holds",
@@ -533,3 +547,30 @@ def test_hidden_time_counts_from_the_end_of_the_last_encounter():
     no_round = prime("approach", last_seen_t=T - 10.0, subject_xy=(4.0, 0.0))
     no_round.step(inputs(locked=False), T)
     assert no_round.head.state == "scan"
+
+
+def test_a_lost_subject_is_searched_for_where_she_was_last_held():
+    logic = prime("approach", last_seen_t=T - 6.5, subject_xy=(4.0, 1.0))
+    logic.step(inputs(locked=False), T)  # lost: the scan begins and keeps her last place
+    assert (logic.head.state, logic.mem.last_place, logic.mem.subject_xy) == (
+        "scan",
+        (4.0, 1.0),
+        None,
+    )
+    logic.step(inputs(locked=False), T + 11.9)
+    assert logic.head.state == "scan"  # not yet a whole search_after_s of scanning
+    out = logic.step(inputs(locked=False), T + 12.0)
+    assert (logic.head.state, out["statemachine/state"]["base"]) == ("locked", "approach")
+    assert (logic.mem.subject_xy, logic.mem.searches) == ((4.0, 1.0), 1)
+    assert out["cmd/drive"]["w"] > 0.0  # she was last held ahead-left: the body turns there
+    # the search holds her place for lost_s from its start, not from her last sighting
+    logic.step(inputs(locked=False), T + 17.9)
+    assert logic.head.state == "locked"
+    logic.step(inputs(locked=False), T + 18.1)
+    assert logic.head.state == "scan"
+
+
+def test_seeing_her_again_resets_the_search_count():
+    logic = prime("halted", head="scan", last_place=(4.0, 0.0), scan_t0=T - 20.0, searches=2)
+    logic.step(inputs(), T)
+    assert (logic.head.state, logic.mem.searches, logic.mem.search_t) == ("locked", 0, None)

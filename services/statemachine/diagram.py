@@ -110,6 +110,10 @@ BEYOND = """\
   stops the sweep and creeps ahead at `creep_v` until the body is found or the front is
   near (then the sweep goes on).
 - Hidden inside the zone, approach still closes in at `v_min`: idle needs line of sight.
+- A scan of `search_after_s` that found no one goes back to her last held place (loop 1
+  `scan` -> `locked`, `search_due` / `start_search`): the base approaches it as if she
+  stood there, going round what is in the way and peeking once in the zone, at most
+  `search_max` times until she is seen again.
 - She came nearer than the zone and something stands behind (a back echo within
   `retreat_clear_m`): approach turns until she is `retreat_angle_rad` off the body's axis,
   away from the roomier side, and drives forward at `retreat_v`, the head on her, until

@@ -57,6 +57,11 @@ class Memory:
     round_t: float | None = None  # last tick the base was going round an obstruction
     # retreating sideways: she came too near and something stands behind the robot
     retreat_side: int | None = None
+    # searching: after a scan that found no one, back to where she was last held
+    last_place: tuple[float, float] | None = None  # odometry frame, kept when a scan begins
+    scan_t0: float | None = None
+    searches: int = 0  # since she was last seen
+    search_t: float | None = None  # when the current search began
 
 
 @dataclass
@@ -104,7 +109,7 @@ def lost_too_long(ctx: Ctx) -> bool:
     if m.last_seen_t is None:
         return True
     if going_round(ctx) or m.peeking:
-        return ctx.t - m.last_seen_t > ctx.p["occluded_lost_s"]
+        return ctx.t - last_lead(m) > ctx.p["occluded_lost_s"]
     return ctx.t - hidden_since(m) > ctx.p["lost_s"]
 
 
@@ -118,14 +123,20 @@ def encounter_on(base: str, m: Memory) -> bool:
     return base in GOING_ROUND or m.side is not None
 
 
+def last_lead(m: Memory) -> float:
+    """Her last sighting, or the start of a search for her last place if later."""
+    return max(m.last_seen_t, m.search_t if m.search_t is not None else -math.inf)
+
+
 def hidden_since(m: Memory) -> float:
-    """Since when dead reckoning has had to hold her: her last sighting, or the end of the
-    last encounter if later (she is often still hidden just after going round)."""
-    return max(m.last_seen_t, m.round_t if m.round_t is not None else -math.inf)
+    """Since when dead reckoning has had to hold her: her last sighting (or search), or the
+    end of the last encounter if later (she is often still hidden just after going round)."""
+    return max(last_lead(m), m.round_t if m.round_t is not None else -math.inf)
 
 
 def track(ctx: Ctx) -> None:
     """Head rate proportional to the subject's bearing; the body's turn fed forward."""
+    ctx.mem.searches, ctx.mem.search_t = 0, None
     bearing = float(ctx.subject["bearing"])
     ctx.head_target, ctx.head_rate = control.head_command(ctx.head, bearing, ctx.mem.last_w, ctx.p)
 
@@ -161,16 +172,42 @@ def creep(ctx: Ctx) -> None:
 
 
 def start_scan(ctx: Ctx) -> None:
-    """Sweep first toward the side the subject was last seen on."""
-    if ctx.mem.theta is not None:
-        ctx.mem.scan_dir = LEFT if ctx.mem.theta >= 0 else RIGHT
-    ctx.mem.subject_xy = None
+    """Sweep first toward the side the subject was last seen on; her last place is kept
+    for a search."""
+    m = ctx.mem
+    if m.theta is not None:
+        m.scan_dir = LEFT if m.theta >= 0 else RIGHT
+    m.last_place = m.subject_xy or m.last_place
+    m.subject_xy, m.scan_t0 = None, ctx.t
     sweep(ctx)
+
+
+def search_due(ctx: Ctx) -> bool:
+    """A scan of `search_after_s` found no one, her last place is known, and fewer than
+    `search_max` searches were made since she was last seen. Standing and scanning shows
+    nothing new while furniture or another child stands between: in the alternates of
+    nonuniform-scatter-right the robot scanned in place from 67 s to the time limit."""
+    m, p = ctx.mem, ctx.p
+    if m.last_place is None or m.scan_t0 is None or ctx.pose is None:
+        return False
+    return m.searches < p["search_max"] and ctx.t - m.scan_t0 >= p["search_after_s"]
+
+
+def start_search(ctx: Ctx) -> None:
+    """Hold her last place again: the base approaches it as if she stood there (going
+    round what is in the way), and peeks once she should be in the zone."""
+    m = ctx.mem
+    m.subject_xy, m.searches, m.search_t = m.last_place, m.searches + 1, ctx.t
+    ctx.range_m, ctx.theta = sensing.polar_from(ctx.pose, m.subject_xy)
+    m.theta = ctx.theta
+    ctx.note = f"search {m.searches}: her last place"
+    hold_estimate(ctx)
 
 
 HEAD_TABLE = (
     Transition("scan", "seen", "locked", None, track),
     Transition("scan", "glimpsed", "scan", None, creep),
+    Transition("scan", "unseen", "locked", search_due, start_search),
     Transition("scan", "unseen", "scan", None, sweep),
     Transition("locked", "seen", "locked", None, track),
     Transition("locked", "glimpsed", "scan", lost_too_long, start_scan),
