@@ -430,7 +430,16 @@ def test_back_stop_when_reversing():
     assert out["statemachine/state"]["safety"] == "back 0.10 m < stop_m 0.15 m"
 
 
-WALL_BEHIND = [NAN, NAN, NAN, 0.4, 0.2, 0.25, NAN, NAN]  # a wall 0.2 m behind, nearer on the right
+WALL_BEHIND = [
+    NAN,
+    NAN,
+    NAN,
+    0.8,
+    0.2,
+    0.25,
+    0.5,
+    NAN,
+]  # a wall 0.2 m behind, something on the right
 
 
 def test_too_near_with_a_wall_behind_turns_away_from_the_nearer_side_and_drives():
@@ -449,10 +458,17 @@ def test_too_near_with_a_wall_behind_turns_away_from_the_nearer_side_and_drives(
     assert (out["statemachine/state"]["base"], logic.mem.retreat_side) == ("idle", None)
 
 
-def test_roomier_side_reads_the_side_and_back_diagonal_sensors():
+def test_roomier_side_reads_the_side_sensors():
     assert loops.roomier_side(np.array(WALL_BEHIND)) == loops.LEFT
-    assert loops.roomier_side(np.array([NAN, NAN, 0.3, NAN, NAN, NAN, 1.0, NAN])) == loops.RIGHT
+    assert loops.roomier_side(np.array([NAN, NAN, 0.3, 0.1, NAN, 0.1, 1.0, NAN])) == loops.RIGHT
     assert loops.roomier_side(np.array(CLEAR)) == loops.LEFT  # a tie goes left
+
+
+def test_a_wall_behind_on_the_retreat_side_makes_it_drive_along_the_wall():
+    p = Logic().p
+    assert loops.retreat_heading(np.array(WALL_BEHIND), loops.LEFT, p) == p["retreat_angle_rad"]
+    along = [NAN, NAN, NAN, 0.4, 0.2, 0.25, 0.5, NAN]  # back-left diagonal 0.4 < obstacle_m
+    assert loops.retreat_heading(np.array(along), loops.LEFT, p) == pytest.approx(math.pi / 2)
 
 
 def test_motion_stop_reason_reads_only_the_direction_of_motion():

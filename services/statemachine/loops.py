@@ -57,6 +57,7 @@ class Memory:
     round_t: float | None = None  # last tick the base was going round an obstruction
     # retreating sideways: she came too near and something stands behind the robot
     retreat_side: int | None = None
+    retreat_angle: float = 0.0  # her bearing off the body's axis while retreating
     # searching: after a scan that found no one, back to where she was last held
     last_place: tuple[float, float] | None = None  # odometry frame, kept when a scan begins
     scan_t0: float | None = None
@@ -261,12 +262,13 @@ def within_creep_reach(ctx: Ctx) -> bool:
 
 
 def in_zone_blocked(ctx: Ctx) -> bool:
-    """Seen inside the follow zone (short of the margin) with an obstruction within
+    """Seen inside the follow zone (the margin inside either edge) with an obstruction within
     `obstacle_m` ahead: the inner zone cannot be reached straight on, and this is enough."""
     p = ctx.p
     if not seen_by_marker(ctx) or front_range(ctx) >= p["obstacle_m"]:
         return False
-    return p["follow_min_m"] <= ctx.range_m <= p["follow_max_m"] - p["blocked_zone_margin_m"]
+    margin = p["blocked_zone_margin_m"]
+    return p["follow_min_m"] + margin <= ctx.range_m <= p["follow_max_m"] - margin
 
 
 def out_of_zone(ctx: Ctx) -> bool:
@@ -283,15 +285,18 @@ def back_blocked(ctx: Ctx) -> bool:
 
 def retreat_due(ctx: Ctx) -> bool:
     """She is seen nearer than the follow zone and the way back is blocked (or a retreat
-    is on, until she is inside the zone): backing off cannot open the range. In a generated
-    room she walked up to the robot, whose back was to a wall; it stood there, stopped by
-    the back echo, until the time limit."""
+    is on: until she is inside the inner zone, or inside the zone with the way ahead
+    blocked, where in_zone_blocked takes over): backing off cannot open the range. In a
+    generated room she walked up to the robot, whose back was to a wall; it stood there,
+    stopped by the back echo, until the time limit."""
     p = ctx.p
     if p["retreat_v"] <= 0 or not seen_by_marker(ctx):
         return False
-    if ctx.mem.retreat_side is not None:
-        return ctx.range_m < control.inner_zone(p)[0]
-    return ctx.range_m < p["follow_min_m"] and back_blocked(ctx)
+    if ctx.mem.retreat_side is None:
+        return ctx.range_m < p["follow_min_m"] and back_blocked(ctx)
+    near_edge = p["follow_min_m"] + p["blocked_zone_margin_m"]
+    stopped = front_range(ctx) < p["obstacle_m"] and ctx.range_m >= near_edge
+    return ctx.range_m < control.inner_zone(p)[0] and not stopped
 
 
 def diverged(ctx: Ctx) -> bool:
@@ -462,28 +467,38 @@ def drive_approach(ctx: Ctx) -> None:
 
 
 def roomier_side(ranges_m) -> int:
-    """LEFT or RIGHT, whichever has the farther nearest echo over the side and back-diagonal
-    sensors (+-90 and +-135 deg), where a sideways retreat will drive; a tie goes left."""
+    """LEFT or RIGHT, whichever side sensor (+-90 deg, across the way a sideways retreat
+    will drive) has the farther echo; a tie goes left. The back diagonals are left out:
+    they see the same wall that blocks backing off."""
     n = len(ranges_m)
-    room = {
-        side: sensing.nearest_in(ranges_m, (sensing.side_index(side, n), (side * 3 * n // 8) % n))
-        for side in (LEFT, RIGHT)
-    }
-    return LEFT if room[LEFT] >= room[RIGHT] else RIGHT
+    left = sensing.echo(ranges_m, sensing.side_index(LEFT, n))
+    right = sensing.echo(ranges_m, sensing.side_index(RIGHT, n))
+    return LEFT if left >= right else RIGHT
 
 
 def retreat(ctx: Ctx) -> None:
     """Turn until she is `retreat_angle_rad` off the body's axis, behind on the other side
     from the roomier one, and drive forward: the range grows while the head stays on her
-    (loop 1). Less than the 120 deg of a reset, so the body never counts as diverged."""
+    (loop 1). Less than the 120 deg of a reset, so the body never counts as diverged. When
+    the back diagonal on that side is nearer than `obstacle_m`, the wall behind runs that
+    way too: drive along it, her 90 deg off the axis, not into it."""
     m, p = ctx.mem, ctx.p
     if m.retreat_side is None:
         m.retreat_side = roomier_side(ctx.ranges)
+        m.retreat_angle = retreat_heading(ctx.ranges, m.retreat_side, p)
         ctx.note = f"retreat {SIDE_NAME[m.retreat_side]}"
-    error = sensing.wrap(ctx.theta + m.retreat_side * p["retreat_angle_rad"])
+    error = sensing.wrap(ctx.theta + m.retreat_side * m.retreat_angle)
     ctx.w = control.turn_rate(error, p)
     v = p["retreat_v"] * control.alignment_factor(error, p)
     ctx.v = min(v, control.obstacle_speed_cap(front_range(ctx), p))
+
+
+def retreat_heading(ranges_m, side: int, p: dict) -> float:
+    """Her bearing off the body's axis for a retreat on `side`: `retreat_angle_rad`, or 90 deg
+    when the back diagonal on that side reads nearer than `obstacle_m`."""
+    n = len(ranges_m)
+    back_diagonal = sensing.echo(ranges_m, (side * 3 * n // 8) % n)
+    return math.pi / 2 if back_diagonal < p["obstacle_m"] else p["retreat_angle_rad"]
 
 
 def peek_points(pose, subject_xy, first_side: int, step_m: float) -> list:
@@ -723,8 +738,8 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, halt) for s in BASE_STA
     Transition("idle", "sense", "idle", None, hold_still),
     Transition("approach", "sense", "reset", diverged, realign),
     Transition("approach", "sense", "idle", in_zone, arrive),
-    Transition("approach", "sense", "idle", in_zone_blocked, arrive),
     Transition("approach", "sense", "approach", retreat_due, retreat),
+    Transition("approach", "sense", "idle", in_zone_blocked, arrive),
     Transition("approach", "sense", "approach", peek_due, peek),
     Transition("approach", "sense", "pathfinding", blocked_ahead, decide),
     Transition("approach", "sense", "approach", None, drive_approach),
