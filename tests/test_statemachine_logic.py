@@ -590,3 +590,13 @@ def test_seeing_her_again_resets_the_search_count():
     logic = prime("halted", head="scan", last_place=(4.0, 0.0), scan_t0=T - 20.0, searches=2)
     logic.step(inputs(), T)
     assert (logic.head.state, logic.mem.searches, logic.mem.search_t) == ("locked", 0, None)
+
+
+@pytest.mark.parametrize("side", [loops.LEFT, loops.RIGHT])
+def test_a_step_heads_back_inside_the_swept_corridor(side):
+    # the front has read clear over 40 deg of turn but for the last 0.01 rad
+    logic = prime("maneuver", side=side, phase="turn", sweep=0.69, maneuver_t0=T)
+    logic.mem.last_pose = (0.0, 0.0, -side * 0.02)  # turned 0.02 rad toward `side` this tick
+    logic.step(inputs(head=math.radians(-side * 60)), T)
+    assert logic.mem.phase == "step"
+    assert logic.mem.heading_ref == pytest.approx(-side * logic.p["step_back_rad"])

@@ -680,10 +680,14 @@ def phase_turn(ctx: Ctx) -> None:
 
 
 def begin_step(ctx: Ctx) -> None:
+    """Step on a heading `step_back_rad` back inside the swept corridor, not at its end: the
+    end of the sweep is its edge toward the chosen side. On the paper suite (2 trials with
+    alternates) 0.1 rad made every chosen route shorter, 0.2 made some much longer."""
     m = ctx.mem
     m.phase = "step"
     m.step_start = ctx.pose[:2] if ctx.pose else None
-    m.heading_ref = ctx.pose[2] if ctx.pose else 0.0
+    back = m.side * ctx.p["step_back_rad"]
+    m.heading_ref = sensing.wrap(ctx.pose[2] - back) if ctx.pose else 0.0
     phase_step(ctx)
 
 
