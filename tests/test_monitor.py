@@ -193,18 +193,25 @@ def start_monitor(rrd: Path, endpoint: str) -> subprocess.Popen:
 def publish_ticks(endpoint: str, ticks: int) -> None:
     conf = bus.build_config(mode="peer", connect=[endpoint], cfg=["listen/endpoints:[]"])
     with bus.open_session(conf) as session:
-        topics = {topic for topic, _ in messages(0)}
-        pubs = {t: session.declare_publisher(bus.key("carmi", t)) for t in sorted(topics)}
-        # a fixed wait lost the first tick on a loaded machine: wait for the monitor's
-        # subscriptions to reach every publisher
-        deadline = time.monotonic() + 30.0
-        while not all(p.matching_status.matching for p in pubs.values()):
-            assert time.monotonic() < deadline, "the monitor never subscribed"
-            time.sleep(0.05)
-        for tick in range(ticks):
-            for topic, payload in messages(tick):
-                pubs[topic].put(payload)
-        time.sleep(0.5)
+        put_when_watched(session, range(ticks))
+
+
+def put_when_watched(session, ticks, timeout_s: float = 30.0) -> None:
+    """Every message of each tick, once the monitor's subscriptions reached a publisher of
+    every topic: a fixed wait lost messages on a loaded machine (here and through the
+    router)."""
+    topics = {topic for topic, _ in messages(0)}
+    pubs = {t: session.declare_publisher(bus.key("carmi", t)) for t in sorted(topics)}
+    deadline = time.monotonic() + timeout_s
+    while not all(p.matching_status.matching for p in pubs.values()):
+        assert time.monotonic() < deadline, "the monitor never subscribed"
+        time.sleep(0.05)
+    for tick in ticks:
+        for topic, payload in messages(tick):
+            pubs[topic].put(payload)
+    time.sleep(0.5)
+    for pub in pubs.values():
+        pub.undeclare()
 
 
 @pytest.fixture(scope="module")
@@ -293,10 +300,7 @@ def test_monitor_logs_in_through_the_router_and_records(tmp_path):
         ready, _, _ = select.select([proc.stdout], [], [], 30)
         assert ready and "watching" in proc.stdout.readline()
         with client(endpoint, *SERVICES) as services:
-            time.sleep(0.5)
-            for topic, payload in messages(tick=4):
-                services.put(bus.key("carmi", topic), payload)
-            time.sleep(0.5)
+            put_when_watched(services, [4])
     finally:
         code = stop_monitor(proc)
         assert stop(router) == 0
