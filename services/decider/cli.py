@@ -6,7 +6,6 @@ import os
 import tempfile
 from pathlib import Path
 
-SERVICE_TIMEOUT_S = 10.0  # a service silent this long fails the trial (the engine's default)
 JOBS_HELP = "rooms driven at once, each worker with its own services (default: the cores)"
 
 
@@ -49,6 +48,7 @@ def drive_rooms(count: int, seed: int, processes: bool, jobs: int = 1) -> list:
     free; a trial depends only on its room and seed, so the result is the same for any
     `jobs` (tests/test_tune.py checks 1 against 2).
     """
+    from services.referee.engine import SERVICE_TIMEOUT_S
     from services.referee.generate import generate_rooms
     from services.referee.runner import crew_up
     from services.referee.scenario import parse_scenario

@@ -62,11 +62,17 @@ class TrialRun:
     wall_s: float = 0.0
 
 
+SERVICE_TIMEOUT_S = 10.0  # a service silent this long fails the trial
+
+
 class Engine:
     """Drives trials against the services on `session` (in this process or others)."""
 
     def __init__(
-        self, session: zenoh.Session, robot: str = "carmi", service_timeout_s: float = 10.0
+        self,
+        session: zenoh.Session,
+        robot: str = "carmi",
+        service_timeout_s: float = SERVICE_TIMEOUT_S,
     ):
         self.session, self.robot = session, robot
         self.topology = load_topology()

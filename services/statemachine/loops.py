@@ -496,8 +496,7 @@ def retreat(ctx: Ctx) -> None:
 def retreat_heading(ranges_m, side: int, p: dict) -> float:
     """Her bearing off the body's axis for a retreat on `side`: `retreat_angle_rad`, or 90 deg
     when the back diagonal on that side reads nearer than `obstacle_m`."""
-    n = len(ranges_m)
-    back_diagonal = sensing.echo(ranges_m, (side * 3 * n // 8) % n)
+    back_diagonal = sensing.echo(ranges_m, sensing.back_diagonal_index(side, len(ranges_m)))
     return math.pi / 2 if back_diagonal < p["obstacle_m"] else p["retreat_angle_rad"]
 
 

@@ -50,6 +50,11 @@ def diagonal_index(side: int, n: int = 8) -> int:
     return (side * n // 8) % n
 
 
+def back_diagonal_index(side: int, n: int = 8) -> int:
+    """Back-diagonal sensor at body bearing side * 135 deg."""
+    return (side * 3 * n // 8) % n
+
+
 def subject_body_bearing(head_angle: float, bearing: float) -> float:
     """Subject direction in the body frame: head angle plus the head-frame bearing."""
     return wrap(head_angle + bearing)
