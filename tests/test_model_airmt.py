@@ -233,3 +233,14 @@ def test_read_ir_frame_gives_grey_uint8_of_the_configured_size():
     image = read_ir_frame(capture, 640, 480)
     assert image.shape == (480, 640) and image.dtype == np.uint8 and image[0, 0] == 100
     assert read_ir_frame(capture, 640, 480) is None
+
+
+def test_logic_runs_opencv_on_the_threads_its_config_names():
+    before = cv2.getNumThreads()
+    try:
+        Logic().reset(0, {"cv_threads": 2})
+        assert cv2.getNumThreads() == 2
+        Logic().reset()
+        assert cv2.getNumThreads() == 1  # config.toml's default
+    finally:
+        cv2.setNumThreads(before)

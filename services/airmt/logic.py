@@ -275,6 +275,7 @@ class Logic(ParamLogic):
 
     def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
         self.trial_params(overrides)
+        cv2.setNumThreads(int(self.p["cv_threads"]))
         self._last = None  # (centre raw px, half-size) of the last cluster, for the ROI
 
     def detect(self, image: np.ndarray) -> tuple[np.ndarray, int]:
