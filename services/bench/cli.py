@@ -23,12 +23,21 @@ def add_parser(sub) -> None:
     for name, (_, help_text) in BENCHES.items():
         b = bsub.add_parser(name, help=help_text)
         b.add_argument("-n", type=int, default=None, help="samples (default: the benchmark's)")
+        if name == "pipeline":
+            b.add_argument(
+                "--breakdown",
+                metavar="FILE",
+                help="also write each service output's arrival, per key, as JSON",
+            )
         b.set_defaults(func=bench_command)
 
 
 def bench_command(args) -> int:
     module = importlib.import_module(BENCHES[args.bench][0])
     fn = getattr(module, f"bench_{args.bench}")
-    result = fn() if args.n is None else fn(n=args.n)
+    kwargs = {} if args.n is None else {"n": args.n}
+    if getattr(args, "breakdown", None):
+        kwargs["breakdown"] = args.breakdown
+    result = fn(**kwargs)
     print(json.dumps(result))
     return 0

@@ -5,15 +5,23 @@ process plays the referee. Each sample renders a tick's sensors first (not timed
 times from the first sensor put to the arrival of that tick's `cmd/drive`, which has gone
 IR frame -> airmt -> locker -> decider -> statemachine. The raw Zenoh hop (put -> callback
 between two sessions on loopback) is measured in the same run for the ratio.
+
+`--breakdown FILE` also writes when each service's output reached this process, from the
+same first put, per key (p50, p99): where the time goes along the chain.
 """
 
+import json
 import sys
 import time
+from collections import defaultdict
 from pathlib import Path
 
+import msgpack
 import numpy as np
 
 from services.bench.bus import measure, percentiles
+from services.common.bus import key
+from services.common.topology import SERVICE_ORDER
 from services.referee import sensors
 from services.referee.engine import Engine
 from services.referee.local import services_up
@@ -25,7 +33,44 @@ SCENARIO = Path(__file__).resolve().parents[1] / "referee" / "scenarios" / "unif
 HOPS = 5  # referee -> airmt -> locker -> decider -> statemachine -> referee
 
 
-def pipeline_samples(engine: Engine, n: int) -> list[int]:
+PUBLISHED = "referee/published"  # the breakdown's mark for the last sensor put returning
+
+
+class ArrivalLog:
+    """When each service output of each tick reached this process (perf_counter_ns)."""
+
+    def __init__(self, engine: Engine):
+        topics = [t for s in SERVICE_ORDER for t in engine.topology.services[s].outputs]
+        self.marks: dict[int, dict[str, int]] = defaultdict(dict)
+        self._subs = [
+            engine.session.declare_subscriber(key(engine.robot, t), self._receiver(t))
+            for t in topics
+        ]
+
+    def _receiver(self, topic: str):
+        def on_sample(sample) -> None:
+            arrived = time.perf_counter_ns()
+            tick = msgpack.unpackb(sample.payload.to_bytes())["header"]["tick"]
+            self.marks[tick][topic] = arrived
+
+        return on_sample
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.undeclare()
+
+
+def stage_breakdown(sent: dict[int, int], marks: dict[int, dict[str, int]]) -> dict:
+    """Per key, the time from a tick's first sensor put to its arrival, in arrival order."""
+    by_topic = defaultdict(list)
+    for tick, first_put in sent.items():
+        for topic, arrived in marks.get(tick, {}).items():
+            by_topic[topic].append(arrived - first_put)
+    stages = {t: percentiles(v) for t, v in by_topic.items()}
+    return dict(sorted(stages.items(), key=lambda kv: kv[1]["p50_us"]))
+
+
+def pipeline_samples(engine: Engine, n: int, log: ArrivalLog | None = None) -> list[int]:
     scenario = load_scenario(SCENARIO)
     profile = load_profile(scenario.robot_profile)
     engine.wait_ready(scenario)
@@ -33,27 +78,36 @@ def pipeline_samples(engine: Engine, n: int) -> list[int]:
     world, rng = World(scenario, profile, 0), np.random.default_rng(0)
     tracker = sensors.BodyTracker(profile)
     dt = profile["control"]["tick_s"]
-    samples = []
+    samples, sent_at = [], {}
     for i in range(n + 20):
         frames = engine.render_sensors(world, rng, tracker.frame(world), int(world.t * 1e9))
         tick = engine.tick
         engine.tick += 1
         sent = time.perf_counter_ns()
         engine.publish_frames(frames, tick, int(world.t * 1e9))
+        if log is not None:
+            log.marks[tick][PUBLISHED] = time.perf_counter_ns()
         answers = engine.wait_answers(tick)
         arrivals = engine.arrivals[tick]
         if i >= 20:  # warm-up ticks are not counted
             samples.append(arrivals["cmd/drive"] - sent)
+            sent_at[tick] = sent
         drive, head = answers["cmd/drive"], answers["cmd/turntable"]
         world.step(drive["v"], drive["w"], head["angle"], head["rate"], dt)
+    if log is not None:
+        log.breakdown = stage_breakdown(sent_at, log.marks)
     return samples
 
 
-def bench_pipeline(n: int = 1000) -> dict:
+def bench_pipeline(n: int = 1000, breakdown: str | None = None) -> dict:
     print("bench pipeline: starting the services as processes", file=sys.stderr)
     with services_up(processes=True) as (session, _):
         engine = Engine(session)
-        samples = pipeline_samples(engine, n)
+        log = ArrivalLog(engine) if breakdown else None
+        samples = pipeline_samples(engine, n, log)
+        if log is not None:
+            log.close()
+            Path(breakdown).write_text(json.dumps({"stages": log.breakdown}, indent=1) + "\n")
         engine.close()
     print("bench pipeline: raw hop", file=sys.stderr)
     return {"pipeline": percentiles(samples), "raw_hop": measure(0, n), "hops": HOPS}

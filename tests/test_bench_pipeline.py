@@ -1,0 +1,36 @@
+"""bench pipeline: the contract's shape and the breakdown along the chain (timings are read
+by people; only what causality fixes is asserted)."""
+
+import json
+
+from services.bench.pipeline import PUBLISHED, bench_pipeline, stage_breakdown
+
+
+def test_stage_breakdown_is_per_key_from_each_ticks_first_put_in_arrival_order():
+    sent = {5: 1_000_000, 6: 2_000_000}
+    marks = {
+        5: {"cmd/drive": 5_000_000, "airmt/marker": 2_000_000},
+        6: {"cmd/drive": 6_000_000, "airmt/marker": 3_000_000},
+        7: {"cmd/drive": 9_000_000},  # a warm-up tick: not counted
+    }
+    out = stage_breakdown(sent, marks)
+    assert list(out) == ["airmt/marker", "cmd/drive"]
+    assert out["airmt/marker"] == {"p50_us": 1000.0, "p99_us": 1000.0, "n": 2}
+    assert out["cmd/drive"]["n"] == 2 and out["cmd/drive"]["p50_us"] == 4000.0
+
+
+def test_bench_pipeline_prints_the_contract_and_breaks_the_chain_down(tmp_path):
+    path = tmp_path / "breakdown.json"
+    out = bench_pipeline(n=30, breakdown=str(path))
+    assert set(out) == {"pipeline", "raw_hop", "hops"} and out["hops"] == 5
+    for figures in (out["pipeline"], out["raw_hop"]):
+        assert set(figures) == {"p50_us", "p99_us", "n"} and figures["n"] == 30
+        assert 0 < figures["p50_us"] <= figures["p99_us"]
+    stages = json.loads(path.read_text())["stages"]
+    assert {PUBLISHED, "airmt/marker", "locker/subject", "decider/verdict", "cmd/drive"} <= set(
+        stages
+    )
+    assert all(s["n"] == 30 for s in stages.values())
+    # the drive command depends on the marker, which depends on the frames being out
+    assert stages[PUBLISHED]["p50_us"] < stages["airmt/marker"]["p50_us"]
+    assert stages["airmt/marker"]["p50_us"] < stages["cmd/drive"]["p50_us"]
