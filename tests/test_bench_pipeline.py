@@ -3,7 +3,14 @@ by people; only what causality fixes is asserted)."""
 
 import json
 
-from services.bench.pipeline import PUBLISHED, bench_pipeline, stage_breakdown
+from services.bench.pipeline import (
+    PUBLISHED,
+    bench_pipeline,
+    cpu_per_tick,
+    stage_breakdown,
+)
+
+SERVICES = {"airmt", "kinect", "ultrasonic", "locker", "decider", "statemachine"}
 
 
 def test_stage_breakdown_is_per_key_from_each_ticks_first_put_in_arrival_order():
@@ -26,7 +33,9 @@ def test_bench_pipeline_prints_the_contract_and_breaks_the_chain_down(tmp_path):
     for figures in (out["pipeline"], out["raw_hop"]):
         assert set(figures) == {"p50_us", "p99_us", "n"} and figures["n"] == 30
         assert 0 < figures["p50_us"] <= figures["p99_us"]
-    stages = json.loads(path.read_text())["stages"]
+    written = json.loads(path.read_text())
+    stages, cpu = written["stages"], written["cpu_ms_per_tick"]
+    assert SERVICES < set(cpu) and all(ms > 0 for ms in cpu.values())
     assert {PUBLISHED, "airmt/marker", "locker/subject", "decider/verdict", "cmd/drive"} <= set(
         stages
     )
@@ -34,3 +43,9 @@ def test_bench_pipeline_prints_the_contract_and_breaks_the_chain_down(tmp_path):
     # the drive command depends on the marker, which depends on the frames being out
     assert stages[PUBLISHED]["p50_us"] < stages["airmt/marker"]["p50_us"]
     assert stages["airmt/marker"]["p50_us"] < stages["cmd/drive"]["p50_us"]
+
+
+def test_cpu_per_tick_is_the_difference_over_the_ticks_in_ms():
+    before = {"airmt": 1.0, "gone": 2.0}
+    after = {"airmt": 1.5}
+    assert cpu_per_tick(before, after, 250) == {"airmt": 2.0}  # 0.5 s over 250 ticks

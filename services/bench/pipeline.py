@@ -7,10 +7,12 @@ IR frame -> airmt -> locker -> decider -> statemachine. The raw Zenoh hop (put -
 between two sessions on loopback) is measured in the same run for the ratio.
 
 `--breakdown FILE` also writes when each service's output reached this process, from the
-same first put, per key (p50, p99): where the time goes along the chain.
+same first put, per key (p50, p99): where the time goes along the chain; and the CPU each
+service process used per tick (/proc, Linux), which on a 2-core PC is what sets it.
 """
 
 import json
+import os
 import sys
 import time
 from collections import defaultdict
@@ -70,6 +72,48 @@ def stage_breakdown(sent: dict[int, int], marks: dict[int, dict[str, int]]) -> d
     return dict(sorted(stages.items(), key=lambda kv: kv[1]["p50_us"]))
 
 
+def service_children() -> dict[str, int]:
+    """This process's service processes (`python -m services.NAME`), name -> pid."""
+    found = {}
+    for entry in os.listdir("/proc") if os.path.isdir("/proc") else []:
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            with open(f"/proc/{entry}/cmdline") as f:
+                argv = f.read().split("\0")
+        except (OSError, ValueError, IndexError):
+            continue  # not a process, or gone
+        if ppid == os.getpid() and "-m" in argv and argv.index("-m") + 1 < len(argv):
+            module = argv[argv.index("-m") + 1]
+            if module.startswith("services."):
+                found[module.removeprefix("services.")] = int(entry)
+    return found
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far (/proc/PID/stat utime and stime)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def cpu_per_tick(before: dict[str, float], after: dict[str, float], ticks: int) -> dict:
+    """Milliseconds of CPU per tick, by process."""
+    return {k: round((after[k] - before[k]) / ticks * 1e3, 3) for k in before if k in after}
+
+
+def cpu_now(children: dict[str, int]) -> dict[str, float]:
+    now = {}
+    for name, pid in children.items():
+        try:
+            now[name] = cpu_seconds(pid)
+        except OSError:
+            continue  # it stopped: no figure rather than a wrong one
+    mine = os.times()
+    now["referee (this process; renders the sensors, untimed)"] = mine.user + mine.system
+    return now
+
+
 def pipeline_samples(engine: Engine, n: int, log: ArrivalLog | None = None) -> list[int]:
     scenario = load_scenario(SCENARIO)
     profile = load_profile(scenario.robot_profile)
@@ -104,10 +148,14 @@ def bench_pipeline(n: int = 1000, breakdown: str | None = None) -> dict:
     with services_up(processes=True) as (session, _):
         engine = Engine(session)
         log = ArrivalLog(engine) if breakdown else None
+        children = service_children()
+        before = cpu_now(children)
         samples = pipeline_samples(engine, n, log)
         if log is not None:
             log.close()
-            Path(breakdown).write_text(json.dumps({"stages": log.breakdown}, indent=1) + "\n")
+            cpu = cpu_per_tick(before, cpu_now(children), n + 20)
+            report = {"stages": log.breakdown, "cpu_ms_per_tick": cpu}
+            Path(breakdown).write_text(json.dumps(report, indent=1) + "\n")
         engine.close()
     print("bench pipeline: raw hop", file=sys.stderr)
     return {"pipeline": percentiles(samples), "raw_hop": measure(0, n), "hops": HOPS}
