@@ -196,3 +196,13 @@ def without_wall_times(doc: dict) -> dict:
                 t["alternate"].pop("wall_s", None)  # not every alternate keeps one
     doc["summary"].pop("wall_s")
     return doc
+
+
+def test_a_service_that_does_not_answer_its_status_either_is_named_first():
+    from services.common import bus
+
+    with bus.open_session(bus.isolated_config()) as session:
+        engine = Engine(session, service_timeout_s=1.0)
+        why = engine._who_is_late(5)
+        engine.close()
+    assert why == "service airmt did not answer tick 5 (nor its status)"

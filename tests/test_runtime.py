@@ -99,6 +99,7 @@ def test_malformed_payload_is_dropped_counted_and_service_keeps_working(sessions
         test_session.get("carmi/carmi/adder/status").recv().ok.payload.to_bytes()
     )
     assert status["dropped"] == {"a/in": 2, "b/in": 1} and status["steps"] == 1
+    assert status["published"] == {"x/out": 2}  # what the referee asks when a tick is late
     shell.close()
 
 

@@ -80,6 +80,7 @@ class ServiceShell:
         self.dropped: dict[str, int] = defaultdict(int)
         self.received: dict[str, int] = defaultdict(int)
         self.steps = 0
+        self.last_tick: dict[str, int] = {}  # output topic -> newest tick published
         self.join_window = 64  # ticks kept waiting for a late input
         self.done = threading.Event()
         self._queue: queue.Queue = queue.Queue()
@@ -140,6 +141,7 @@ class ServiceShell:
             "received": dict(self.received),
             "dropped": dict(self.dropped),
             "matched": self._outbox.matched(),
+            "published": dict(self.last_tick),
         }
 
     # ------------------------------------------------------------ working
@@ -210,6 +212,7 @@ class ServiceShell:
 
     def publish(self, topic: str, body: dict, *, stamp_ns: int, tick: int) -> None:
         self._outbox.put(topic, body, stamp_ns=stamp_ns, tick=tick)
+        self.last_tick[topic] = max(tick, self.last_tick.get(topic, tick))
 
     # ------------------------------------------------------------ closing
 

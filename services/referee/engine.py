@@ -86,14 +86,10 @@ class Engine:
         self._outbox = Outbox(session, robot, self.spec.outputs, self.topology, "referee")
         self._truth = session.declare_publisher(key(robot, "referee/truth"))
         self._event = session.declare_publisher(key(robot, "referee/event"))
+        # Only the judged keys are subscribed: who is late is asked of the services' status
+        # when a tick is late, not watched on every tick (three deliveries per tick less).
         self._subs = [
             session.declare_subscriber(key(robot, t), self._receiver(t)) for t in self.spec.inputs
-        ]
-        watched = {t for s in SERVICE_ORDER for t in self.topology.services[s].outputs} - set(
-            self.spec.inputs
-        )
-        self._subs += [
-            session.declare_subscriber(key(robot, t), self._watcher(t)) for t in sorted(watched)
         ]
 
     def wait_ready(self, scenario, attempts: int = 30, probe_timeout_s: float = 1.0) -> None:
@@ -139,35 +135,45 @@ class Engine:
 
         return on_sample
 
-    def _watcher(self, topic: str):
-        def on_sample(sample):
-            tick = msgpack.unpackb(sample.payload.to_bytes())["header"]["tick"]
-            with self._cond:
-                self._seen[topic] = max(self._seen.get(topic, -1), tick)
-
-        return on_sample
-
     def wait_answers(self, tick: int, timeout: float | None = None) -> dict:
         deadline = time.monotonic() + (timeout or self.timeout)
         with self._cond:
             while len(self._answers.get(tick, {})) < len(self.spec.inputs):
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise TrialError(self._who_is_late(tick))
+                    break
                 self._cond.wait(left)
-            self.arrivals.pop(tick - 1, None)  # kept one tick for the pipeline benchmark
-            return self._answers.pop(tick)
+            else:
+                self.arrivals.pop(tick - 1, None)  # kept one tick for the pipeline benchmark
+                return self._answers.pop(tick)
+        # asked outside the lock: the status replies may come on the threads that deliver
+        # samples, which wait for it
+        raise TrialError(self._who_is_late(tick))
 
     def _who_is_late(self, tick: int) -> str:
-        """Name the first service, in pipeline order, whose output for `tick` never came."""
+        """Name the first service, in pipeline order, whose output for `tick` never came:
+        from each service's status (a service that does not answer it is the one)."""
+        published = self._published_ticks()
         for name in SERVICE_ORDER:
+            if name not in published:
+                return f"service {name} did not answer tick {tick} (nor its status)"
             for topic in self.topology.services[name].outputs:
-                if self._seen.get(topic, -1) < tick:
+                if max(published[name].get(topic, -1), self._seen.get(topic, -1)) < tick:
                     return (
                         f"service {name} did not answer tick {tick} ({topic})"
                         f" within {self.timeout:g} s"
                     )
         return f"the referee's inputs for tick {tick} did not all arrive within {self.timeout:g} s"
+
+    def _published_ticks(self) -> dict[str, dict[str, int]]:
+        """Service -> output topic -> newest tick it published, from the status queryables."""
+        found = {}
+        for reply in self.session.get(key(self.robot, "*/status"), timeout=2.0):
+            if reply.ok is None:
+                continue
+            status = msgpack.unpackb(reply.ok.payload.to_bytes())
+            found[status.get("service")] = status.get("published") or {}
+        return found
 
     # ------------------------------------------------------------ trials
 
