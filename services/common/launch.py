@@ -8,12 +8,12 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import tomllib
 from pathlib import Path
 
 from services.common import bus
 from services.common.runtime import ServiceShell
+from services.common.stopping import SignalStop
 from services.common.topology import SERVICE_ORDER
 
 log = logging.getLogger("carmi")
@@ -40,12 +40,9 @@ def start_shell(session, name: str, args: argparse.Namespace | None = None, **kw
     return module.make_shell(session, args, **kw)
 
 
-def install_stop_handlers() -> threading.Event:
-    """SIGINT and SIGTERM set the returned event: the caller closes cleanly and exits 0."""
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop
+def install_stop_handlers() -> SignalStop:
+    """SIGINT and SIGTERM set the returned flag: the caller closes cleanly and exits 0."""
+    return SignalStop()
 
 
 def service_parser(name: str) -> argparse.ArgumentParser:

@@ -15,7 +15,6 @@ import argparse
 import importlib.util
 import logging
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -29,6 +28,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from services.common import bus, codec
+from services.common.stopping import SignalStop
 from services.deploy.monitor_args import add_arguments  # noqa: F401  (re-exported)
 
 log = logging.getLogger("carmi.monitor")
@@ -349,9 +349,7 @@ def load_room(path: str | None):
 
 def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=getattr(logging, args.log_level.upper(), logging.INFO))
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
+    stop = SignalStop()
     recording = rr.RecordingStream(APP_ID, recording_id=args.recording_id)
     server = open_sink(args, recording)
     try:

@@ -6,13 +6,12 @@ off whatever the file says (services.common.bus.build_config).
 """
 
 import argparse
-import signal
 import sys
-import threading
 
 import zenoh
 
 from services.common import bus
+from services.common.stopping import SignalStop
 from services.deploy import sdnotify
 from services.deploy.zconfig import listen_endpoints
 
@@ -22,7 +21,7 @@ def build_config(path: str, listen=(), cfg=()) -> zenoh.Config:
     return bus.build_config(path, mode="router", listen=listen, cfg=cfg)
 
 
-def serve(config: zenoh.Config, stop: threading.Event, watchdog: sdnotify.Watchdog) -> None:
+def serve(config: zenoh.Config, stop: SignalStop, watchdog: sdnotify.Watchdog) -> None:
     """Hold the router open until `stop` is set, keeping systemd's watchdog fed."""
     with zenoh.open(config) as session:
         endpoints = " ".join(listen_endpoints(config))
@@ -42,10 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     config = build_config(args.config, args.listen, args.cfg)
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
-    serve(config, stop, sdnotify.Watchdog())
+    serve(config, SignalStop(), sdnotify.Watchdog())
     return 0
 
 
