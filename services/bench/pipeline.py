@@ -77,8 +77,7 @@ def service_children() -> dict[str, int]:
     found = {}
     for entry in os.listdir("/proc") if os.path.isdir("/proc") else []:
         try:
-            with open(f"/proc/{entry}/stat") as f:
-                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            ppid = int(proc_stat(int(entry))[1])
             with open(f"/proc/{entry}/cmdline") as f:
                 argv = f.read().split("\0")
         except (OSError, ValueError, IndexError):
@@ -90,10 +89,15 @@ def service_children() -> dict[str, int]:
     return found
 
 
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process so far (/proc/PID/stat utime and stime)."""
+def proc_stat(pid: int) -> list[str]:
+    """The fields of /proc/PID/stat after the command name (state, ppid, ...)."""
     with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
+        return f.read().rsplit(")", 1)[1].split()
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far (utime and stime)."""
+    fields = proc_stat(pid)
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
