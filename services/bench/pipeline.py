@@ -42,11 +42,11 @@ class ArrivalLog:
     """When each service output of each tick reached this process (perf_counter_ns)."""
 
     def __init__(self, engine: Engine):
-        topics = [t for s in SERVICE_ORDER for t in engine.topology.services[s].outputs]
+        self.topics = [t for s in SERVICE_ORDER for t in engine.topology.services[s].outputs]
         self.marks: dict[int, dict[str, int]] = defaultdict(dict)
         self._subs = [
             engine.session.declare_subscriber(key(engine.robot, t), self._receiver(t))
-            for t in topics
+            for t in self.topics
         ]
 
     def _receiver(self, topic: str):
@@ -56,6 +56,16 @@ class ArrivalLog:
             self.marks[tick][topic] = arrived
 
         return on_sample
+
+    def settled(self, ticks, timeout_s: float = 2.0) -> dict[int, dict[str, int]]:
+        """The marks of `ticks` once each has every key (or `timeout_s` passed): the keys the
+        referee does not wait for, and this log's own callbacks, may land after the tick."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if all(len(self.marks.get(t, ())) > len(self.topics) for t in ticks):
+                break  # every key of every tick, and the PUBLISHED mark
+            time.sleep(0.01)
+        return {t: dict(self.marks.get(t, {})) for t in ticks}
 
     def close(self) -> None:
         for sub in self._subs:
@@ -143,7 +153,7 @@ def pipeline_samples(engine: Engine, n: int, log: ArrivalLog | None = None) -> l
         drive, head = answers["cmd/drive"], answers["cmd/turntable"]
         world.step(drive["v"], drive["w"], head["angle"], head["rate"], dt)
     if log is not None:
-        log.breakdown = stage_breakdown(sent_at, log.marks)
+        log.breakdown = stage_breakdown(sent_at, log.settled(sent_at))
     return samples
 
 
