@@ -44,6 +44,7 @@ class ArrivalLog:
     def __init__(self, engine: Engine):
         self.topics = [t for s in SERVICE_ORDER for t in engine.topology.services[s].outputs]
         self.marks: dict[int, dict[str, int]] = defaultdict(dict)
+        self.breakdown: dict = {}  # stage_breakdown of the counted ticks, once the run is over
         self._subs = [
             engine.session.declare_subscriber(key(engine.robot, t), self._receiver(t))
             for t in self.topics
