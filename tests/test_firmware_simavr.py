@@ -141,10 +141,21 @@ def test_turntable_rate_limit_and_servo_pulse(board, bridge):
     msgs, state = run(board, bridge, 400)
     head = [m for m in msgs if m.name == "HEAD"][-1].fields
     assert head["angle_cdeg"] == 4500 and head["rate_cdeg_s"] == 0
-    # 1500 us + 45/170 * 1000 us = 1764.7 us; Timer1 ticks 0.5 us
-    assert abs(state["servo_us"] - 1764.7) <= 1.0
+    # 1500 us + 45/170 * 1000 us = 1764.7 us, in whole 0.5 us Timer1 ticks: 1764.5 us.
+    # Within a quarter tick: the fast-PWM off-by-one (OCR1A + 1 ticks) read 1765.0.
+    assert abs(state["servo_us"] - 1764.5) <= 0.25
     body = bridge.turntable_body()
     assert body["angle"] == pytest.approx(0.7853981633974483, abs=1e-4) and body["rate"] == 0
+
+
+def test_servo_pulse_is_1500_us_with_the_head_centred(board, bridge):
+    # half a tick long (1500.5 us) was a 0.085 deg head offset, enough to flip the verdict
+    # of a symmetric scene (uniform-clear went right under simavr)
+    _, state = run(board, bridge, 100)
+    assert abs(state["servo_us"] - 1500.0) <= 0.25
+    bridge.send_turntable(math.radians(-1.0), 1.0)  # -100 cdeg: -11 ticks of 0.5 us
+    _, state = run(board, bridge, 200)
+    assert abs(state["servo_us"] - 1494.5) <= 0.25
 
 
 class CorruptingSerial:

@@ -97,10 +97,15 @@ static void enc_left_isr(void) { enc_ticks[0] += wheel_mm_s[0] >= 0 ? 1 : -1; }
 static void enc_right_isr(void) { enc_ticks[1] += wheel_mm_s[1] >= 0 ? 1 : -1; }
 
 /* ---- turntable servo on Timer1 (no Servo library in the Debian core) ---- */
+/* Fast PWM holds the pin high from BOTTOM through the compare match: OCR1A + 1 ticks
+   (datasheet: duty = (OCR1A + 1) / (TOP + 1)). Writing the pulse length itself made every
+   pulse 0.5 us long, a 0.085 deg head offset that flipped uniform-clear's verdict. */
+static uint16_t servo_ocr(uint16_t pulse_ticks) { return pulse_ticks - 1; }
+
 static void servo_write_ticks(uint16_t ticks) {
   if (ticks == servo_ticks_now) return;
   servo_ticks_now = ticks;
-  OCR1A = ticks;
+  OCR1A = servo_ocr(ticks);
 #ifdef CARMI_SIMAVR
   /* simavr 1.6 takes a new OCR1A only when the clock restarts (fixed upstream). */
   uint8_t b = TCCR1B;
@@ -114,7 +119,8 @@ static void servo_begin(void) {
   TCCR1B = 0;
   TCCR1A = _BV(COM1A1) | _BV(WGM11); /* fast PWM, TOP = ICR1 (mode 14) */
   ICR1 = 39999;                      /* 20 ms at 0.5 us; set before the clock (simavr 1.6) */
-  OCR1A = servo_ticks_now = carmi_servo_ticks(0);
+  servo_ticks_now = carmi_servo_ticks(0);
+  OCR1A = servo_ocr(servo_ticks_now);
   TCCR1B = _BV(WGM13) | _BV(WGM12) | _BV(CS11); /* prescaler 8 */
 }
 
