@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from services.referee import generate, oracle
-from services.referee.scenario import load_scenario
+from services.referee.profile import load_profile
+from services.referee.scenario import load_scenario, parse_scenario
+from services.referee.world import World
 
 
 @pytest.fixture(scope="module")
@@ -81,3 +83,43 @@ def test_walks_keep_off_the_walls_even_round_an_l_corner():
         assert 1.0 <= math.dist(a, b) <= 3.0
         assert oracle.segment_segment_distance(a, b, walls[:, 0], walls[:, 1]).min() >= 0.5
     assert kept > 20
+
+
+HIDDEN_VEST = """
+name = "vest-hidden"
+time_limit_s = 240
+seed = 1
+[room]
+polygon = [[0, 0], [6.052, 0], [6.052, 5.888], [3.738, 5.888], [3.738, 9.043], [0, 9.043]]
+[robot]
+pose = [0.681, 2.983, 1.518]
+[[person]]
+id = "child"
+role = "subject"
+pose = [1.482, 6.620, -1.787]
+[[obstacle]]
+kind = "box"
+center = [1.062, 4.849]
+size = [0.342, 0.882]
+z = [0.0, 0.8]
+"""
+DECOY_IN_FRONT = """
+[[person]]
+id = "decoy-1"
+role = "decoy"
+pose = [1.507, 5.984, -1.840]
+"""
+
+
+def test_a_room_whose_decoy_hides_her_vest_from_the_start_is_not_seen():
+    # room 67 of seed 1002: a low box on the way and the decoy 0.64 m in front of her leave
+    # her chest's centre in the depth camera's sight but only 1 vest LED for the IR camera
+    # (airmt needs 2), so she could never be locked; without the decoy 2 show
+    alone = parse_scenario(HIDDEN_VEST)
+    behind = parse_scenario(HIDDEN_VEST + DECOY_IN_FRONT)
+    assert generate.seen_from_start(alone)
+    assert not generate.seen_from_start(behind)
+    world = World(behind, load_profile(behind.robot_profile), 0)
+    world.head = generate.head_toward(world, world.subject_chest())
+    assert world.line_of_sight(world.depth_camera_pose()[:3], world.subject_chest(), ("child",))
+    assert generate.vest_leds_in_view(world) == 1

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from services.common.params import load_params
 from services.referee import oracle
 from services.referee.scenario import ScenarioError, parse_scenario
 
@@ -302,21 +303,44 @@ def scenario_toml(name: str, seed: int, room: Room) -> str:
 
 
 def seen_from_start(sc) -> bool:
-    """The subject is in sight of the depth camera from the robot's start, once it turns.
+    """The subject is in sight from the robot's start, once the head turns to her: her chest
+    to the depth camera, and enough of her vest's LEDs to the IR camera for airmt to call
+    it a marker (its `min_blobs`).
 
     The paper's robot halts and scans in place until it finds her; it has no search. A
-    room where she is hidden from the start tests a search the model does not have.
+    room where she is hidden from the start tests a search the model does not have. The
+    chest alone was not enough: in room 67 of seed 1002 a decoy 0.64 m in front of her hid
+    every LED facing the robot while the chest's centre showed past him, so nothing was
+    ever locked and the robot scanned for the whole time limit.
     """
     from services.referee.profile import load_profile
     from services.referee.world import World
 
     profile = load_profile(sc.robot_profile)
     world = World(sc, profile, 0)
-    eye = world.depth_camera_pose()[:3]
     chest = world.subject_chest()
+    world.head = head_toward(world, chest)
+    eye = world.depth_camera_pose()[:3]
     reach = profile["depth"].get("body_max_range_m", profile["depth"]["max_range_m"])
     near = math.dist(eye[:2], chest[:2]) <= reach
-    return near and world.line_of_sight(eye, chest, ignore=(sc.subject.id,))
+    if not (near and world.line_of_sight(eye, chest, ignore=(sc.subject.id,))):
+        return False
+    return vest_leds_in_view(world) >= load_params("airmt")["min_blobs"]
+
+
+def head_toward(world, xyz) -> float:
+    """The head angle that points the cameras at a world point (past the turntable's limit
+    the scan turns the body, so any bearing is reached)."""
+    bearing = math.atan2(xyz[1] - world.y, xyz[0] - world.x) - world.yaw
+    return (bearing + math.pi) % (2 * math.pi) - math.pi
+
+
+def vest_leds_in_view(world) -> int:
+    """How many of the subject's vest LEDs the IR camera sees now (strays left out)."""
+    from services.referee import sensors
+
+    world.strays = []
+    return len(sensors.ir_spots(world))
 
 
 def draw_room(seed: int, k: int) -> str:
