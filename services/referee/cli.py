@@ -48,7 +48,9 @@ def add_parser(sub) -> None:
             help="scenarios run at once, each worker with its own services (not with --board)",
         )
         r.add_argument("--robot", default="carmi")
-        r.add_argument("--timeout", type=float, default=10.0, help="service answer limit, s")
+        r.add_argument(
+            "--timeout", type=float, help="service answer limit, s (default: the engine's, 10)"
+        )
         r.add_argument(
             "--connect",
             action="append",
@@ -91,9 +93,11 @@ def scenario_files(args) -> list[Path]:
 
 def run_command(args) -> int:
     from services.referee import runner
-    from services.referee.engine import Engine, TrialError
+    from services.referee.engine import SERVICE_TIMEOUT_S, Engine, TrialError
     from services.referee.local import services_up
 
+    if args.timeout is None:
+        args.timeout = SERVICE_TIMEOUT_S
     try:
         scenarios = [load_scenario(f) for f in scenario_files(args)]
     except ScenarioError as e:
