@@ -331,16 +331,16 @@ def seen_from_start(sc) -> bool:
 def head_toward(world, xyz) -> float:
     """The head angle that points the cameras at a world point (past the turntable's limit
     the scan turns the body, so any bearing is reached)."""
-    bearing = math.atan2(xyz[1] - world.y, xyz[0] - world.x) - world.yaw
-    return (bearing + math.pi) % (2 * math.pi) - math.pi
+    from services.referee.world import wrap_angle
+
+    return wrap_angle(math.atan2(xyz[1] - world.y, xyz[0] - world.x) - world.yaw)
 
 
 def vest_leds_in_view(world) -> int:
     """How many of the subject's vest LEDs the IR camera sees now (strays left out)."""
     from services.referee import sensors
 
-    world.strays = []
-    return len(sensors.ir_spots(world))
+    return len(sensors.ir_spots(world, strays=False))
 
 
 def draw_room(seed: int, k: int) -> str:

@@ -262,14 +262,16 @@ def faces_camera(xyz, normal_yaw: float, cam_xyz, limit: float) -> bool:
     return float(to @ n) >= math.cos(limit) * float(np.linalg.norm(to))
 
 
-def ir_spots(world: World) -> list[tuple[float, float, float]]:
-    """Visible bright spots (u, v, radius_px): vest LEDs and strays facing the IR camera."""
+def ir_spots(world: World, strays: bool = True) -> list[tuple[float, float, float]]:
+    """Visible bright spots (u, v, radius_px): vest LEDs and (unless `strays` is False) stray
+    spots facing the IR camera."""
     ir = world.profile["ir"]
     cam = world.ir_camera_pose()
     limit = math.radians(ir["facing_limit_deg"])
     subject = world.scenario.subject.id
     sources = [(xyz, n, ir["blob_radius_px_at_1m"], (subject,)) for xyz, n in vest_leds(world)]
-    sources += [(xyz, n, ir["stray_radius_px_at_1m"], ()) for xyz, n in world.strays]
+    if strays:
+        sources += [(xyz, n, ir["stray_radius_px_at_1m"], ()) for xyz, n in world.strays]
     spots, ends, ignores = [], [], []
     for xyz, normal, r1, ignore in sources:
         xr, yu, zf = camera_frame_of(cam, xyz)
