@@ -37,7 +37,8 @@ class ScenarioRun:
 
 def _overrides(options: RunOptions, force: str | None = None) -> dict:
     overrides = {name: dict(params) for name, params in options.overrides.items()}
-    overrides.setdefault("statemachine", {})["force_first_verdict"] = force
+    if force is not None:  # else a --set statemachine.force_first_verdict stands
+        overrides.setdefault("statemachine", {})["force_first_verdict"] = force
     if options.decider_mode:
         overrides.setdefault("decider", {})["mode"] = options.decider_mode
     return overrides
