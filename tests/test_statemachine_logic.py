@@ -600,3 +600,49 @@ def test_a_step_heads_back_inside_the_swept_corridor(side):
     logic.step(inputs(head=math.radians(-side * 60)), T)
     assert logic.mem.phase == "step"
     assert logic.mem.heading_ref == pytest.approx(-side * logic.p["step_back_rad"])
+
+
+# a sweep toward `side` from heading 0 to 0.7 rad, (offset from its start, front range):
+# open ahead, then a wall across the last 0.3 rad (as beside a passage)
+WALLED_SWEEP = [(0.0, 3.0), (0.1, 3.0), (0.2, 3.0), (0.3, 2.0), (0.4, 1.6), (0.5, 1.2), (0.6, 1.0)]
+
+
+@pytest.mark.parametrize("side", [loops.LEFT, loops.RIGHT])
+def test_a_step_beside_a_wall_heads_where_the_sweep_read_far(side):
+    p = Logic().p
+    swept = [(side * a, r) for a, r in WALLED_SWEEP] + [(side * 0.7, 0.9)]
+    # 0.1 back from the end read 1.0 m < step_far_m: the nearest heading beyond it is 0.4
+    assert loops.step_heading(side * 0.7, swept, side, p) == pytest.approx(side * 0.4)
+    open_sweep = [(h, 3.0) for h, _ in swept]
+    assert loops.step_heading(side * 0.7, open_sweep, side, p) == pytest.approx(side * 0.6)
+    short_sweep = [(h, 1.0) for h, _ in swept]  # nothing read far: the usual step
+    assert loops.step_heading(side * 0.7, short_sweep, side, p) == pytest.approx(side * 0.6)
+
+
+@pytest.mark.parametrize("side", [loops.LEFT, loops.RIGHT])
+def test_the_turn_records_its_clear_sweep_for_the_step(side):
+    logic = prime("maneuver", side=side, phase="turn", maneuver_t0=T)
+    logic.mem.last_pose = (0.0, 0.0, 0.0)
+    for k, (a, r) in enumerate(WALLED_SWEEP + [(0.7, 0.9)]):
+        logic.mem.last_pose = (0.0, 0.0, side * (a - 0.1)) if k else (0.0, 0.0, 0.0)
+        logic.step(inputs(ranges=front(r), pose=(0.0, 0.0, side * a)), T + 0.1 * k)
+    assert logic.mem.phase == "step"
+    assert logic.mem.heading_ref == pytest.approx(side * 0.4)
+    # an obstructed tick starts the sweep again, and forgets what it read
+    logic.mem.phase = "turn"
+    logic.step(inputs(ranges=front(0.5), pose=(0.0, 0.0, side * 0.8)), T + 1.0)
+    assert (logic.mem.sweep, logic.mem.swept) == (0.0, [])
+
+
+@pytest.mark.parametrize("side", [loops.LEFT, loops.RIGHT])
+def test_a_turn_about_to_pass_the_reset_angle_steps_after_a_shorter_sweep(side):
+    # 31.5 deg swept clear, less than clear_sweep_rad (40 deg) but more than min_sweep_rad
+    def turned_with_her_at(theta):
+        logic = prime("maneuver", side=side, phase="turn", sweep=0.55, maneuver_t0=T)
+        logic.step(inputs(head=-side * theta), T)
+        return logic.mem.phase
+
+    p = Logic().p
+    limit = p["reset_angle_rad"] - p["turn_stop_rad"]
+    assert turned_with_her_at(limit + 0.01) == "step"  # one more tick would abort: step now
+    assert turned_with_her_at(limit - 0.01) == "turn"  # room to turn on: the full sweep
