@@ -42,13 +42,11 @@ PHASES = (
         "turn on the spot toward the chosen side",
         "the front read clear (beyond `standpoint_step_m + step_margin_m`) over"
         " `clear_sweep_rad` of turn: the sweeping front cone covers the blind gaps between"
-        " the ring's cones (over `min_sweep_rad` when turning on would pass the reset angle)",
+        " the ring's cones",
     ),
     (
         "step",
-        "drive `standpoint_step_m` straight on (heading held): `step_back_rad` back from where"
-        " the sweep ended, or, where the front read nearer than `step_far_m` there (a wall"
-        " across it), the nearest heading of the sweep that read beyond",
+        "drive `standpoint_step_m` straight on (heading held)",
         "the step is done (-> `evaluate`) or the front / a diagonal is too near (-> `turn`)",
     ),
     (

@@ -44,7 +44,6 @@ class Memory:
     step_start: tuple[float, float] | None = None
     heading_ref: float = 0.0
     sweep: float = 0.0
-    swept: list = field(default_factory=list)  # (yaw, front range) of each tick of the clear sweep
     extended: bool = False
     # local-minimum escape
     aborts: int = 0
@@ -582,8 +581,7 @@ def decide_escape(ctx: Ctx) -> None:
 
 def start_maneuver(ctx: Ctx) -> None:
     m = ctx.mem
-    m.travel, m.maneuver_t0 = 0.0, ctx.t
-    start_turn(m)
+    m.phase, m.sweep, m.travel, m.maneuver_t0 = "turn", 0.0, 0.0, ctx.t
     wander(ctx)
 
 
@@ -645,7 +643,7 @@ def wander(ctx: Ctx) -> None:
     m = ctx.mem
     m.travel += ctx.moved
     if m.phase not in PHASES:
-        start_turn(m)
+        m.phase, m.sweep = "turn", 0.0
     PHASES[m.phase](ctx)
 
 
@@ -660,38 +658,17 @@ def phase_seek(ctx: Ctx) -> None:
     ctx.v = 0.0
     error = (ctx.theta or 0.0) - m.side * p["clear_sweep_rad"]
     if not front_clear_for_step(ctx) or abs(error) <= p["align_tol_rad"] / 2:
-        start_turn(m)
+        m.phase, m.sweep = "turn", 0.0
         ctx.w = m.side * p["maneuver_w"]
         return
     ctx.w = control.clip(control.turn_rate(error, p), -p["maneuver_w"], p["maneuver_w"])
 
 
-def sweep_needed(ctx: Ctx) -> float:
-    """`clear_sweep_rad`, or `min_sweep_rad` once the body is within `turn_stop_rad` of the
-    reset angle (turning on, or braking, would pass it: an abort). Without it a way round
-    that needs the body that far from her was never taken (room 1003-8, left). 30 deg of
-    sweep still leaves no blind gap between the swept front cone and the diagonal's."""
-    p = ctx.p
-    if p["min_sweep_rad"] <= 0 or ctx.theta is None:
-        return p["clear_sweep_rad"]
-    near_reset = abs(ctx.theta) + p["turn_stop_rad"] > p["reset_angle_rad"]
-    return p["min_sweep_rad"] if near_reset else p["clear_sweep_rad"]
-
-
-def start_turn(m: Memory) -> None:
-    m.phase, m.sweep, m.swept = "turn", 0.0, []
-
-
 def phase_turn(ctx: Ctx) -> None:
-    """Turn toward the chosen side until the front stayed clear over `sweep_needed`."""
+    """Turn toward the chosen side until the front stayed clear over `clear_sweep_rad`."""
     m = ctx.mem
-    if front_clear_for_step(ctx):
-        m.sweep += abs(ctx.turned)
-        if ctx.pose is not None:
-            m.swept.append((ctx.pose[2], front_range(ctx)))
-    else:
-        m.sweep, m.swept = 0.0, []
-    if m.sweep >= sweep_needed(ctx):
+    m.sweep = m.sweep + abs(ctx.turned) if front_clear_for_step(ctx) else 0.0
+    if m.sweep >= ctx.p["clear_sweep_rad"]:
         if m.extended:
             m.phase = "wall"
             phase_wall(ctx)
@@ -708,24 +685,9 @@ def begin_step(ctx: Ctx) -> None:
     m = ctx.mem
     m.phase = "step"
     m.step_start = ctx.pose[:2] if ctx.pose else None
-    m.heading_ref = step_heading(ctx.pose[2], m.swept, m.side, ctx.p) if ctx.pose else 0.0
+    back = m.side * ctx.p["step_back_rad"]
+    m.heading_ref = sensing.wrap(ctx.pose[2] - back) if ctx.pose else 0.0
     phase_step(ctx)
-
-
-def step_heading(yaw: float, swept, side: int, p: dict) -> float:
-    """`step_back_rad` back from the sweep's end, unless the front read short there (a wall
-    across the end, as beside a passage): then the heading nearest it that read beyond
-    `step_far_m`. Without this a step beside a wall heads into it, and the next turn faces
-    it until the 120 deg reset (nonuniform-scatter-right, forced right)."""
-    back = p["step_back_rad"]
-    heading = sensing.wrap(yaw - side * back)
-    behind = sorted(
-        (abs(sensing.wrap(yaw - h)), h, r) for h, r in swept if abs(sensing.wrap(yaw - h)) >= back
-    )
-    if not behind or behind[0][2] >= p["step_far_m"]:
-        return heading
-    far = [h for _, h, r in behind if r >= p["step_far_m"]]
-    return far[0] if far else heading
 
 
 def phase_step(ctx: Ctx) -> None:
@@ -735,7 +697,7 @@ def phase_step(ctx: Ctx) -> None:
     if not done:
         done = math.dist(ctx.pose[:2], m.step_start) >= p["standpoint_step_m"]
     if front_range(ctx) < p["obstacle_m"] or diagonal_range(ctx) < p["obstacle_diag_m"]:
-        start_turn(m)
+        m.phase, m.sweep = "turn", 0.0
         ctx.v, ctx.w = 0.0, m.side * p["maneuver_w"]
         return
     if done:
