@@ -194,6 +194,20 @@ def publish_ticks(endpoint: str, ticks: int) -> None:
     conf = bus.build_config(mode="peer", connect=[endpoint], cfg=["listen/endpoints:[]"])
     with bus.open_session(conf) as session:
         put_when_watched(session, range(ticks))
+        wait_logged(session, ticks * len(messages(0)))
+
+
+def wait_logged(session, count: int, timeout_s: float = 30.0) -> None:
+    """Until the monitor says it drew `count` messages: stopped earlier, a loaded machine
+    lost the last tick still queued in it (CI, 2026-12-17)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        replies = list(session.get(bus.key("carmi", "monitor/status"), timeout=5.0))
+        status = [msgpack.unpackb(r.ok.payload.to_bytes()) for r in replies if r.ok]
+        if status and status[0]["logged"] >= count:
+            return
+        assert time.monotonic() < deadline, f"the monitor drew {status} of {count} messages"
+        time.sleep(0.1)
 
 
 def put_when_watched(session, ticks, timeout_s: float = 30.0) -> None:

@@ -277,6 +277,12 @@ class Monitor:
     def on_sample(self, sample) -> None:
         self.handle(str(sample.key_expr), bytes(sample.payload.to_bytes()))
 
+    def on_status(self, query) -> None:
+        """What it logged and dropped so far: an operator (or a test) can tell that the
+        messages it sent have been drawn before stopping the monitor."""
+        status = {"logged": self.logged, "dropped": self.dropped}
+        query.reply(str(query.key_expr), msgpack.packb(status))
+
     def handle(self, key_expr: str, payload: bytes) -> bool:
         topic = bus.topic_of(key_expr, self.robot)
         view = VIEWS.get(topic)
@@ -356,6 +362,7 @@ def run(args: argparse.Namespace) -> int:
         monitor = Monitor(recording, args.robot, load_room(args.scenario))
         with bus.open_session(bus.config_from_args(args)) as session:
             session.declare_subscriber(f"carmi/{args.robot}/**", monitor.on_sample)
+            session.declare_queryable(f"carmi/{args.robot}/monitor/status", monitor.on_status)
             print(f"carmi monitor: watching carmi/{args.robot}/**", flush=True)
             stop.wait(args.duration)
         recording.flush(timeout_sec=10.0)
