@@ -600,19 +600,3 @@ def test_a_step_heads_back_inside_the_swept_corridor(side):
     logic.step(inputs(head=math.radians(-side * 60)), T)
     assert logic.mem.phase == "step"
     assert logic.mem.heading_ref == pytest.approx(-side * logic.p["step_back_rad"])
-
-
-@pytest.mark.parametrize("side", [loops.LEFT, loops.RIGHT])
-def test_a_turn_about_to_pass_the_reset_angle_steps_after_a_shorter_sweep(side):
-    # 31.5 deg swept clear, less than clear_sweep_rad (40 deg) but more than min_sweep_rad
-    def turned_with_her_at(theta, range_m=4.0):
-        logic = prime("maneuver", side=side, phase="turn", sweep=0.55, maneuver_t0=T)
-        logic.step(inputs(head=-side * theta, range_m=range_m), T)
-        return logic.mem.phase
-
-    p = Logic().p
-    limit = p["reset_angle_rad"] - p["turn_stop_rad"]
-    assert turned_with_her_at(limit + 0.01) == "step"  # one more tick would abort: step now
-    assert turned_with_her_at(limit - 0.01) == "turn"  # room to turn on: the full sweep
-    # she is in the follow zone: the full sweep (an abort stops the robot near her)
-    assert turned_with_her_at(limit + 0.01, range_m=2.8) == "turn"

@@ -42,8 +42,7 @@ PHASES = (
         "turn on the spot toward the chosen side",
         "the front read clear (beyond `standpoint_step_m + step_margin_m`) over"
         " `clear_sweep_rad` of turn: the sweeping front cone covers the blind gaps between"
-        " the ring's cones (over `min_sweep_rad` when turning on would pass the reset angle"
-        " with her beyond the follow zone)",
+        " the ring's cones",
     ),
     (
         "step",

@@ -581,8 +581,7 @@ def decide_escape(ctx: Ctx) -> None:
 
 def start_maneuver(ctx: Ctx) -> None:
     m = ctx.mem
-    m.travel, m.maneuver_t0 = 0.0, ctx.t
-    start_turn(m)
+    m.phase, m.sweep, m.travel, m.maneuver_t0 = "turn", 0.0, 0.0, ctx.t
     wander(ctx)
 
 
@@ -644,7 +643,7 @@ def wander(ctx: Ctx) -> None:
     m = ctx.mem
     m.travel += ctx.moved
     if m.phase not in PHASES:
-        start_turn(m)
+        m.phase, m.sweep = "turn", 0.0
     PHASES[m.phase](ctx)
 
 
@@ -659,37 +658,17 @@ def phase_seek(ctx: Ctx) -> None:
     ctx.v = 0.0
     error = (ctx.theta or 0.0) - m.side * p["clear_sweep_rad"]
     if not front_clear_for_step(ctx) or abs(error) <= p["align_tol_rad"] / 2:
-        start_turn(m)
+        m.phase, m.sweep = "turn", 0.0
         ctx.w = m.side * p["maneuver_w"]
         return
     ctx.w = control.clip(control.turn_rate(error, p), -p["maneuver_w"], p["maneuver_w"])
 
 
-def sweep_needed(ctx: Ctx) -> float:
-    """`clear_sweep_rad`, or `min_sweep_rad` once the body is within `turn_stop_rad` of the
-    reset angle (turning on, or braking, would pass it: an abort). Without it a way round
-    that needs the body that far from her was never taken (room 1003-8, left). 30 deg of
-    sweep still leaves no blind gap between the swept front cone and the diagonal's. Only
-    while she is beyond the follow zone: inside it the abort lets the robot stop and hold
-    her (room 4242-71, left: she walked into the zone while the robot went round)."""
-    p = ctx.p
-    if p["min_sweep_rad"] <= 0 or ctx.theta is None:
-        return p["clear_sweep_rad"]
-    if ctx.range_m is None or ctx.range_m <= p["follow_max_m"]:
-        return p["clear_sweep_rad"]
-    near_reset = abs(ctx.theta) + p["turn_stop_rad"] > p["reset_angle_rad"]
-    return p["min_sweep_rad"] if near_reset else p["clear_sweep_rad"]
-
-
-def start_turn(m: Memory) -> None:
-    m.phase, m.sweep = "turn", 0.0
-
-
 def phase_turn(ctx: Ctx) -> None:
-    """Turn toward the chosen side until the front stayed clear over `sweep_needed`."""
+    """Turn toward the chosen side until the front stayed clear over `clear_sweep_rad`."""
     m = ctx.mem
     m.sweep = m.sweep + abs(ctx.turned) if front_clear_for_step(ctx) else 0.0
-    if m.sweep >= sweep_needed(ctx):
+    if m.sweep >= ctx.p["clear_sweep_rad"]:
         if m.extended:
             m.phase = "wall"
             phase_wall(ctx)
@@ -718,7 +697,7 @@ def phase_step(ctx: Ctx) -> None:
     if not done:
         done = math.dist(ctx.pose[:2], m.step_start) >= p["standpoint_step_m"]
     if front_range(ctx) < p["obstacle_m"] or diagonal_range(ctx) < p["obstacle_diag_m"]:
-        start_turn(m)
+        m.phase, m.sweep = "turn", 0.0
         ctx.v, ctx.w = 0.0, m.side * p["maneuver_w"]
         return
     if done:
