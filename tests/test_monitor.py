@@ -204,6 +204,8 @@ def wait_logged(session, count: int, timeout_s: float = 30.0) -> None:
     while True:
         replies = list(session.get(bus.key("carmi", "monitor/status"), timeout=5.0))
         status = [msgpack.unpackb(r.ok.payload.to_bytes()) for r in replies if r.ok]
+        # named like a service's status: readers of <robot>/*/status key replies by it
+        assert all(st["service"] == "monitor" for st in status), status
         if status and status[0]["logged"] >= count:
             return
         assert time.monotonic() < deadline, f"the monitor drew {status} of {count} messages"
@@ -363,3 +365,20 @@ def test_the_monitor_plots_every_state_of_the_loops():
 
     assert monitor.BASE_STATES == loops.BASE_STATES
     assert set(monitor.HEAD_STATES) == set(tables.states_of(loops.HEAD_TABLE))
+
+
+def test_a_monitor_on_the_bus_does_not_upset_the_launchers_status_wait(tmp_path):
+    # the monitor's status shares <robot>/*/status with the services' (a reply without
+    # `service` made wait_connected raise KeyError)
+    from services.referee.local import wait_connected
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = start_monitor(tmp_path / "wait.rrd", endpoint)
+    try:
+        conf = bus.build_config(mode="peer", connect=[endpoint], cfg=["listen/endpoints:[]"])
+        with bus.open_session(conf) as session:
+            assert wait_connected(session, "carmi", ["kinect"], timeout=1.0) == ["kinect"]
+    finally:
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+        proc.stdout.close()

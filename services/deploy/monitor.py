@@ -279,8 +279,10 @@ class Monitor:
 
     def on_status(self, query) -> None:
         """What it logged and dropped so far: an operator (or a test) can tell that the
-        messages it sent have been drawn before stopping the monitor."""
-        status = {"logged": self.logged, "dropped": self.dropped}
+        messages it sent have been drawn before stopping the monitor. The key sits among
+        the services' `<robot>/*/status`, whose readers (referee, launcher) key replies by
+        `service`, so the reply names itself too."""
+        status = {"service": "monitor", "logged": self.logged, "dropped": self.dropped}
         query.reply(str(query.key_expr), msgpack.packb(status))
 
     def handle(self, key_expr: str, payload: bytes) -> bool:
