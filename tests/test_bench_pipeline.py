@@ -28,7 +28,9 @@ def test_stage_breakdown_is_per_key_from_each_ticks_first_put_in_arrival_order()
 
 def test_bench_pipeline_prints_the_contract_and_breaks_the_chain_down(tmp_path):
     path = tmp_path / "breakdown.json"
-    out = bench_pipeline(n=30, breakdown=str(path))
+    # "other": a real-time policy would stay with this process's Zenoh threads, and with
+    # every process the rest of the suite starts (the services' own is test_sched's)
+    out = bench_pipeline(n=30, breakdown=str(path), sched="other")
     assert set(out) == {"pipeline", "raw_hop", "hops"} and out["hops"] == 5
     for figures in (out["pipeline"], out["raw_hop"]):
         assert set(figures) == {"p50_us", "p99_us", "n"} and figures["n"] == 30

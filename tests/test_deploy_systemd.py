@@ -132,3 +132,13 @@ def test_every_unit_is_well_hardened(tmp_path):
         )
         score = done.stdout.strip().splitlines()[-1]
         assert done.returncode == 0, score
+
+
+def test_the_services_run_real_time_and_the_router_does_not():
+    units = systemd.render_units(systemd.load_topology())
+    for name in systemd.robot_services(systemd.load_topology()):
+        got = dict(settings(units[systemd.unit_name(name)]))
+        assert (got["CPUSchedulingPolicy"], got["CPUSchedulingPriority"]) == ("fifo", "10"), name
+        # what the unit sets the service cannot raise itself above
+        assert got["RestrictRealtime"] == "yes", name
+    assert "CPUSchedulingPolicy" not in dict(settings(units["carmi-router.service"]))

@@ -29,6 +29,12 @@ def add_parser(sub) -> None:
                 metavar="FILE",
                 help="also write each service output's arrival, per key, as JSON",
             )
+            b.add_argument(
+                "--sched",
+                metavar="POLICY",
+                help="CPU scheduling of the services and the bench: other, fifo:PRIO, rr:PRIO"
+                " (default: fifo:10, as the systemd units)",
+            )
         b.set_defaults(func=bench_command)
 
 
@@ -38,6 +44,8 @@ def bench_command(args) -> int:
     kwargs = {} if args.n is None else {"n": args.n}
     if getattr(args, "breakdown", None):
         kwargs["breakdown"] = args.breakdown
+    if getattr(args, "sched", None):
+        kwargs["sched"] = args.sched
     result = fn(**kwargs)
     print(json.dumps(result))
     return 0

@@ -6,6 +6,11 @@ times from the first sensor put to the arrival of that tick's `cmd/drive`, which
 IR frame -> airmt -> locker -> decider -> statemachine. The raw Zenoh hop (put -> callback
 between two sessions on loopback) is measured in the same run for the ratio.
 
+`--sched POLICY` (default fifo:10, as the systemd units run the services): the CPU
+scheduling of the service processes and of this one, which stands in for the sensor
+drivers; `--sched other` measures them under the normal scheduler. What each process got
+is printed to stderr (a refused policy falls back to the normal one, and says so).
+
 `--breakdown FILE` also writes when each service's output reached this process, from the
 same first put, per key (p50, p99): where the time goes along the chain; and the CPU each
 service process used per tick (/proc, Linux), which on a 2-core PC is what sets it.
@@ -23,7 +28,9 @@ import numpy as np
 
 from services.bench.bus import measure, percentiles
 from services.common.bus import key
+from services.common.sched import apply_sched, current_sched, parse_sched
 from services.common.topology import SERVICE_ORDER
+from services.deploy.systemd import SCHEDULING
 from services.referee import sensors
 from services.referee.engine import Engine
 from services.referee.local import services_up
@@ -33,6 +40,8 @@ from services.referee.world import World
 
 SCENARIO = Path(__file__).resolve().parents[1] / "referee" / "scenarios" / "uniform-clear.toml"
 HOPS = 5  # referee -> airmt -> locker -> decider -> statemachine -> referee
+# what the systemd units give the services
+SCHED = "{CPUSchedulingPolicy}:{CPUSchedulingPriority}".format(**dict(SCHEDULING))
 
 
 PUBLISHED = "referee/published"  # the breakdown's mark for the last sensor put returning
@@ -158,12 +167,36 @@ def pipeline_samples(engine: Engine, n: int, log: ArrivalLog | None = None) -> l
     return samples
 
 
-def bench_pipeline(n: int = 1000, breakdown: str | None = None) -> dict:
-    print("bench pipeline: starting the services as processes", file=sys.stderr)
-    with services_up(processes=True) as (session, _):
+def schedules(children: dict[str, int]) -> str:
+    """What each process runs under, as `name policy` pairs (for stderr)."""
+    got = {"bench": current_sched(0)}
+    for name, pid in children.items():
+        try:
+            got[name] = current_sched(pid)
+        except OSError:
+            continue  # it stopped
+    return ", ".join(f"{name} {s}" for name, s in got.items())
+
+
+def bench_pipeline(n: int = 1000, breakdown: str | None = None, sched: str = SCHED) -> dict:
+    """The contract's figures; this process runs under `sched` while it measures (Zenoh's
+    threads are per process: started now, they keep it, so an embedding process that
+    must stay on the normal scheduler passes "other")."""
+    wanted, previous = parse_sched(sched), current_sched()
+    apply_sched(wanted)  # before any session: Zenoh's threads inherit it
+    try:
+        return pipeline_figures(n, breakdown, wanted)
+    finally:
+        apply_sched(previous)
+
+
+def pipeline_figures(n: int, breakdown: str | None, sched) -> dict:
+    print(f"bench pipeline: starting the services as processes ({sched})", file=sys.stderr)
+    with services_up(processes=True, sched=sched) as (session, _):
         engine = Engine(session)
         log = ArrivalLog(engine) if breakdown else None
         children = service_children()
+        print(f"bench pipeline: scheduling {schedules(children)}", file=sys.stderr)
         before = cpu_now(children)
         samples = pipeline_samples(engine, n, log)
         if log is not None:

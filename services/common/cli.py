@@ -4,6 +4,7 @@ import sys
 
 from services.common import bus
 from services.common.launch import (
+    add_sched_arg,
     configure_logging,
     free_ports,
     install_stop_handlers,
@@ -11,6 +12,7 @@ from services.common.launch import (
     spawn_processes,
     stop_processes,
 )
+from services.common.sched import apply_sched
 from services.common.topology import ALL_SERVICES, load_topology, mermaid
 
 
@@ -21,6 +23,7 @@ def add_parser(sub) -> None:
         "--processes", action="store_true", help="each service its own process, peers on loopback"
     )
     up.add_argument("--log-level", default="INFO")
+    add_sched_arg(up, "unchanged")
     up.set_defaults(func=up_command)
     topo = sub.add_parser("topology", help="print the service graph")
     topo.add_argument("--format", choices=["mermaid", "table"], default="table")
@@ -31,10 +34,14 @@ def up_command(args) -> int:
     configure_logging(args.log_level)
     stop = install_stop_handlers()
     if args.processes:
-        procs = spawn_processes(list(ALL_SERVICES), free_ports(len(ALL_SERVICES)), args.robot)
+        extra = [] if args.sched is None else ["--sched", str(args.sched)]
+        ports = free_ports(len(ALL_SERVICES))
+        procs = spawn_processes(list(ALL_SERVICES), ports, args.robot, extra)
         stop.wait()
         codes = stop_processes(procs)
         return 0 if all(c == 0 for c in codes) else 1
+    if args.sched is not None:
+        apply_sched(args.sched)  # before the session: Zenoh's threads inherit it
     conf = bus.config_from_args(args)
     if not (args.listen or args.connect or args.zenoh_config):
         conf = bus.isolated_config()

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from services.common import bus
 from services.common.runtime import ServiceShell
+from services.common.sched import apply_sched, parse_sched
 from services.common.stopping import SignalStop
 from services.common.topology import SERVICE_ORDER
 
@@ -58,6 +59,7 @@ def service_parser(name: str) -> argparse.ArgumentParser:
         "--config", metavar="FILE", help="TOML file whose [params] override the defaults"
     )
     p.add_argument("--log-level", default="INFO")
+    add_sched_arg(p, "inherited from the launcher")
     p.add_argument(
         "--parent-pid",
         type=int,
@@ -69,6 +71,23 @@ def service_parser(name: str) -> argparse.ArgumentParser:
     if own is not None and hasattr(own, "add_args"):
         own.add_args(p)  # a service with its own shell adds its own options (ultrasonic: --port)
     return p
+
+
+def add_sched_arg(parser: argparse.ArgumentParser, default_text: str, default=None) -> None:
+    parser.add_argument(
+        "--sched",
+        type=sched_arg,
+        default=default,
+        metavar="POLICY",
+        help=f"CPU scheduling: other, fifo:PRIO or rr:PRIO (default: {default_text})",
+    )
+
+
+def sched_arg(text: str):
+    try:
+        return parse_sched(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def service_module(name: str):
@@ -93,6 +112,8 @@ def service_main(name: str, argv: list[str] | None = None) -> int:
     args = service_parser(name).parse_args(argv)
     configure_logging(args.log_level)
     stop = install_stop_handlers()
+    if args.sched is not None:
+        apply_sched(args.sched)  # before the session: Zenoh's threads inherit it
     with bus.open_session(bus.config_from_args(args)) as session:
         shell = start_shell(
             session, name, args, robot=args.robot, realtime=args.realtime, max_ticks=args.max_ticks

@@ -74,20 +74,25 @@ def board_shells(session, robot: str, names, board_port: str) -> list:
     ]
 
 
-def spawn_board_processes(names, ports, robot: str, board_port: str) -> list:
+def spawn_board_processes(names, ports, robot: str, board_port: str, extra=()) -> list:
     """spawn_processes (same full mesh), but the ultrasonic process reads the board."""
     return spawn_processes(
-        list(names), ports, robot, extra_for={"ultrasonic": ["--port", board_port]}
+        list(names), ports, robot, extra, extra_for={"ultrasonic": ["--port", board_port]}
     )
 
 
 @contextlib.contextmanager
 def services_up(
-    processes: bool, robot: str = "carmi", names=SERVICE_ORDER, board_port: str | None = None
+    processes: bool,
+    robot: str = "carmi",
+    names=SERVICE_ORDER,
+    board_port: str | None = None,
+    sched=None,
 ):
     """A session on which every service answers; yields (session, exit_codes list).
 
     board_port: the ultrasonic service fronts the sensor board on that serial port.
+    sched: the service processes' CPU scheduling (a `sched.Sched`; None: this process's).
     """
     codes: list[int] = []
     if not processes:
@@ -103,10 +108,11 @@ def services_up(
                     shell.close()
         return
     ports = free_ports(len(names) + 1)
+    extra = [] if sched is None else ["--sched", str(sched)]
     if board_port:
-        procs = spawn_board_processes(list(names), ports, robot, board_port)
+        procs = spawn_board_processes(list(names), ports, robot, board_port, extra)
     else:
-        procs = spawn_processes(list(names), ports, robot)
+        procs = spawn_processes(list(names), ports, robot, extra)
     try:
         listen, connect = mesh_endpoints(ports, len(names))
         with bus.open_session(listen=listen, connect=connect) as session:
