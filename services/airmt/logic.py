@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 
 from services.common.params import ParamLogic
+from services.common.smallstats import column_medians, median
 
 
 def midpoint_origin(width: float, height: float) -> np.ndarray:
@@ -118,7 +119,7 @@ def cluster_radius(radii, k: float, min_px: float) -> float:
     radii = np.asarray(radii, dtype=float)
     if radii.size == 0:
         return float(min_px)
-    return float(max(min_px, k * np.median(radii)))
+    return float(max(min_px, k * median(radii)))
 
 
 def link_groups(centres, radius: float) -> np.ndarray:
@@ -155,8 +156,8 @@ def reject_outliers(centres, k: float, min_px: float) -> np.ndarray:
     centres = np.asarray(centres, dtype=float).reshape(-1, 2)
     if len(centres) == 0:
         return np.zeros(0, dtype=bool)
-    gaps = np.linalg.norm(centres - np.median(centres, axis=0), axis=1)
-    return gaps <= max(min_px, k * float(np.median(gaps)))
+    gaps = np.linalg.norm(centres - column_medians(centres), axis=1)
+    return gaps <= max(min_px, k * median(gaps))
 
 
 def neighbour_outliers(centres, k: float) -> np.ndarray:
@@ -171,7 +172,7 @@ def neighbour_outliers(centres, k: float) -> np.ndarray:
     gaps = np.linalg.norm(centres[:, None] - centres[None], axis=2)
     np.fill_diagonal(gaps, np.inf)
     nearest = gaps.min(axis=1)
-    return nearest <= k * float(np.median(nearest))
+    return nearest <= k * median(nearest)
 
 
 def size_outliers(areas, k: float, min_median: float) -> np.ndarray:
@@ -180,9 +181,9 @@ def size_outliers(areas, k: float, min_median: float) -> np.ndarray:
     Tiny blobs (median area < min_median px) are too quantised to compare: all kept.
     """
     areas = np.asarray(areas, dtype=float)
-    if len(areas) < 3 or k <= 0 or np.median(areas) < min_median:
+    if len(areas) < 3 or k <= 0 or median(areas) < min_median:
         return np.ones(len(areas), dtype=bool)
-    ratio = areas / float(np.median(areas))
+    ratio = areas / median(areas)
     return (ratio <= k) & (ratio >= 1.0 / k)
 
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from services.common.optics import focal_px
 from services.common.params import ParamLogic
+from services.common.smallstats import median
 from services.kinect.logic import normalise_bodies
 from services.locker.calibration import calibration_offset, load_calibration
 
@@ -85,7 +86,7 @@ def vest_depth(blobs, spacing_m: float, focal_y_px: float, max_slant: float, min
     gaps = ring_gaps(blobs, max_slant, min_gap_px)
     if gaps.size == 0:
         return None
-    return float(focal_y_px * spacing_m / np.median(gaps))
+    return float(focal_y_px * spacing_m / median(gaps))
 
 
 def ring_depths(blobs, drops_m, focal_y_px: float, centre_y_px: float, min_px: float) -> list:
@@ -95,7 +96,7 @@ def ring_depths(blobs, drops_m, focal_y_px: float, centre_y_px: float, min_px: f
     rows = np.asarray(blobs, dtype=float).reshape(-1, 2)[:, 1]
     if rows.size == 0:
         return []
-    below = float(np.median(rows)) - centre_y_px
+    below = median(rows) - centre_y_px
     if abs(below) < min_px:
         return []
     return [focal_y_px * d / below for d in drops_m if d * below > 0]
@@ -209,7 +210,7 @@ class Logic(ParamLogic):
         else:
             drops = [p["ir_camera_height_m"] - h for h in heights]
             depths = ring_depths(blobs, drops, focal_y, height / 2.0, p["ring_min_gap_px"])
-        u = float(np.median(np.asarray(blobs, dtype=float).reshape(-1, 2)[:, 0]))
+        u = median(np.asarray(blobs, dtype=float).reshape(-1, 2)[:, 0])
         focal_x = focal_px(width, hfov)
         return [depth_to_range(z, u, width / 2.0, focal_x) + p["vest_to_body_m"] for z in depths]
 
