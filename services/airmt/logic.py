@@ -24,6 +24,8 @@ and `Logic` searches an ROI around the last cluster first.
 
 from __future__ import annotations
 
+from collections import Counter
+
 import cv2
 import numpy as np
 
@@ -49,9 +51,19 @@ def marker_centroid(points) -> np.ndarray | None:
     return points.mean(axis=0)
 
 
+def label_type(binary: np.ndarray) -> int:
+    """16-bit labels when the image cannot hold more components than they count (8-connected:
+    one per 2 x 2 cell at most), else 32-bit. OpenCV's 32-bit path took 139 us on a 129 x 129
+    ROI here, the 16-bit one 42 us, with the same labels, stats and centres."""
+    height, width = binary.shape
+    return cv2.CV_16U if ((height + 1) // 2) * ((width + 1) // 2) < 65535 else cv2.CV_32S
+
+
 def label_components(binary: np.ndarray, x0: int = 0, y0: int = 0):
     """Components of a binary image: (stats [x, y, w, h, area], centres continuous), offset."""
-    _, _, stats, centres = cv2.connectedComponentsWithStats(binary, connectivity=8)
+    _, _, stats, centres = cv2.connectedComponentsWithStats(
+        binary, connectivity=8, ltype=label_type(binary)
+    )
     stats, centres = stats[1:].copy(), centres[1:] + 0.5
     stats[:, 0] += x0
     stats[:, 1] += y0
@@ -66,7 +78,10 @@ def coarse_boxes(binary: np.ndarray, step: int) -> np.ndarray:
     """
     height, width = binary.shape
     small = cv2.resize(binary, (width // step, height // step), interpolation=cv2.INTER_AREA)
-    _, _, stats, _ = cv2.connectedComponentsWithStats((small > 0).view(np.uint8), connectivity=8)
+    small = (small > 0).view(np.uint8)
+    _, _, stats, _ = cv2.connectedComponentsWithStats(
+        small, connectivity=8, ltype=label_type(small)
+    )
     return stats[1:, :4] * step
 
 
@@ -90,22 +105,30 @@ def find_components(image: np.ndarray, threshold: int, step: int = 0):
     return np.concatenate(stats), np.concatenate(centres)
 
 
+# A frame holds a handful of blobs: the per-blob work below runs on Python lists, because
+# each numpy call on a few values costs more in argument handling than the work itself.
+
+
 def bbox_peaks(image: np.ndarray, stats: np.ndarray) -> np.ndarray:
     """Brightest grey level inside each component's bounding box."""
-    return np.array([int(image[y : y + h, x : x + w].max()) for x, y, w, h, _ in stats], dtype=int)
+    boxes = np.asarray(stats).reshape(-1, 5).tolist()
+    return np.array([int(image[y : y + h, x : x + w].max()) for x, y, w, h, _ in boxes], dtype=int)
 
 
 def blob_filter(stats, peaks, min_area, max_area, min_fill, max_aspect, min_peak) -> np.ndarray:
     """Mask of components that look like one LED: size, roundness and a saturated core."""
-    stats = np.asarray(stats).reshape(-1, 5)
-    w, h, area = stats[:, 2], stats[:, 3], stats[:, 4]
-    fill = area / np.maximum(w * h, 1)
-    aspect = np.maximum(w, h) / np.maximum(np.minimum(w, h), 1)
-    return (
-        (area <= max_area)
-        & (fill >= min_fill)
-        & (aspect <= max_aspect)
-        & (np.asarray(peaks).reshape(-1) >= min_peak)
+    rows = np.asarray(stats).reshape(-1, 5).tolist()
+    return np.array(
+        [
+            area <= max_area
+            and area / max(w * h, 1) >= min_fill
+            and max(w, h) / max(min(w, h), 1) <= max_aspect
+            and peak >= min_peak
+            for (_, _, w, h, area), peak in zip(
+                rows, np.asarray(peaks).reshape(-1).tolist(), strict=True
+            )
+        ],
+        dtype=bool,
     )
 
 
@@ -122,18 +145,30 @@ def cluster_radius(radii, k: float, min_px: float) -> float:
     return float(max(min_px, k * median(radii)))
 
 
+def pair_distances(centres: np.ndarray) -> np.ndarray:
+    """(n, n) distances between points (n, 2): np.linalg.norm's own arithmetic, without
+    its argument handling."""
+    gaps = centres[:, None] - centres[None]
+    return np.sqrt(np.add.reduce(gaps * gaps, axis=2))
+
+
 def link_groups(centres, radius: float) -> np.ndarray:
-    """Single-linkage group label per point: points closer than `radius` share a label."""
+    """Single-linkage group label per point: points closer than `radius` share a label, the
+    smallest index in their group."""
     centres = np.asarray(centres, dtype=float).reshape(-1, 2)
-    n = len(centres)
-    adjacent = np.linalg.norm(centres[:, None] - centres[None], axis=2) <= radius
-    labels = np.arange(n)
-    for _ in range(n):
-        new = np.where(adjacent, labels[None, :], n).min(axis=1)
-        if np.array_equal(new, labels):
-            break
-        labels = new
-    return labels
+    adjacent = (pair_distances(centres) <= radius).tolist()
+    labels = [-1] * len(centres)
+    for first in range(len(centres)):
+        if labels[first] >= 0:
+            continue
+        labels[first], todo = first, [first]
+        while todo:
+            row = adjacent[todo.pop()]
+            for j, linked in enumerate(row):
+                if linked and labels[j] < 0:
+                    labels[j] = first
+                    todo.append(j)
+    return np.array(labels, dtype=int)
 
 
 def largest_cluster(centres, radius: float, prefer=None) -> np.ndarray:
@@ -142,12 +177,12 @@ def largest_cluster(centres, radius: float, prefer=None) -> np.ndarray:
     if len(centres) == 0:
         return np.zeros(0, dtype=int)
     labels = link_groups(centres, radius)
-    groups = np.unique(labels)
-    sizes = np.array([np.count_nonzero(labels == g) for g in groups])
-    candidates = groups[sizes == sizes.max()]
+    sizes = Counter(labels.tolist())
+    biggest = max(sizes.values())
+    candidates = sorted(g for g, size in sizes.items() if size == biggest)
     if prefer is not None and len(candidates) > 1:
         gaps = [np.linalg.norm(centres[labels == g].mean(axis=0) - prefer) for g in candidates]
-        candidates = candidates[[int(np.argmin(gaps))]]
+        candidates = [candidates[int(np.argmin(gaps))]]
     return np.flatnonzero(labels == candidates[0])
 
 
