@@ -3,6 +3,8 @@ by people; only what causality fixes is asserted)."""
 
 import json
 
+import pytest
+
 from services.bench.pipeline import (
     PUBLISHED,
     bench_pipeline,
@@ -51,3 +53,26 @@ def test_cpu_per_tick_is_the_difference_over_the_ticks_in_ms():
     before = {"airmt": 1.0, "gone": 2.0}
     after = {"airmt": 1.5}
     assert cpu_per_tick(before, after, 250) == {"airmt": 2.0}  # 0.5 s over 250 ticks
+
+
+def test_the_bench_runs_under_the_policy_asked_and_gives_its_caller_back_its_own(monkeypatch):
+    from services.bench import pipeline
+    from services.common.sched import Sched, apply_sched, current_sched
+
+    if not apply_sched(Sched("fifo", 1)):
+        pytest.skip("this machine refuses SCHED_FIFO to us")
+    apply_sched(Sched("other"))
+    seen = {}
+
+    def figures(n, breakdown, sched):  # the measuring itself is the test above
+        seen["during"], seen["asked"] = current_sched(), sched
+        return {}
+
+    monkeypatch.setattr(pipeline, "pipeline_figures", figures)
+    try:
+        pipeline.bench_pipeline(n=1, sched="fifo:7")
+        after = current_sched()
+    finally:
+        apply_sched(Sched("other"))  # whatever happened, the rest of the suite runs as before
+    assert seen == {"during": Sched("fifo", 7), "asked": Sched("fifo", 7)}
+    assert after == Sched("other")
