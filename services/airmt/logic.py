@@ -204,7 +204,7 @@ def neighbour_outliers(centres, k: float) -> np.ndarray:
     centres = np.asarray(centres, dtype=float).reshape(-1, 2)
     if len(centres) < 3 or k <= 0:
         return np.ones(len(centres), dtype=bool)
-    gaps = np.linalg.norm(centres[:, None] - centres[None], axis=2)
+    gaps = pair_distances(centres)
     np.fill_diagonal(gaps, np.inf)
     nearest = gaps.min(axis=1)
     return nearest <= k * median(nearest)

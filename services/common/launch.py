@@ -73,11 +73,10 @@ def service_parser(name: str) -> argparse.ArgumentParser:
     return p
 
 
-def add_sched_arg(parser: argparse.ArgumentParser, default_text: str, default=None) -> None:
+def add_sched_arg(parser: argparse.ArgumentParser, default_text: str) -> None:
     parser.add_argument(
         "--sched",
         type=sched_arg,
-        default=default,
         metavar="POLICY",
         help=f"CPU scheduling: other, fifo:PRIO or rr:PRIO (default: {default_text})",
     )

@@ -3,8 +3,8 @@
 On the robot's 2-core PC every tick wakes six service processes at once. Under the normal
 scheduler (SCHED_OTHER) a service woken by its input waits for the one running to use up
 its slice, and each hop of the chain pays for it. Under SCHED_FIFO a woken thread runs as
-soon as a core is free and keeps it until it blocks: `carmi bench pipeline`, 1000 samples,
-p50 6.2-6.6 -> 5.1-5.3 ms and p99 8.9-9.3 -> 6.9 ms (README, "Speed"). The services block
+soon as a core is free and keeps it until it blocks: `carmi bench pipeline`, 3 interleaved
+pairs of 1000 samples, medians p50 6.57 -> 5.15 ms, p99 8.85 -> 7.03 ms (README). The services block
 between ticks, so a real-time priority does not starve the machine; the kernel's real-time
 throttling (sched_rt_runtime_us) keeps a share for everything else regardless.
 
