@@ -34,9 +34,8 @@ def up_command(args) -> int:
     configure_logging(args.log_level)
     stop = install_stop_handlers()
     if args.processes:
-        extra = [] if args.sched is None else ["--sched", str(args.sched)]
         ports = free_ports(len(ALL_SERVICES))
-        procs = spawn_processes(list(ALL_SERVICES), ports, args.robot, extra)
+        procs = spawn_processes(list(ALL_SERVICES), ports, args.robot, sched=args.sched)
         stop.wait()
         codes = stop_processes(procs)
         return 0 if all(c == 0 for c in codes) else 1

@@ -180,16 +180,19 @@ def spawn_processes(
     robot: str = "carmi",
     extra: list[str] = (),
     extra_for: dict[str, list[str]] | None = None,
+    sched=None,
 ) -> list[subprocess.Popen]:
     """Each service its own process, peers on loopback in a full mesh on `ports`.
 
-    `extra` goes to every service, `extra_for[name]` to that one (ultrasonic: `--port DEV`).
+    `extra` goes to every service, `extra_for[name]` to that one (ultrasonic: `--port DEV`);
+    `sched` (a sched.Sched), when given, to every one as `--sched`.
     """
+    every = [*extra, *([] if sched is None else ["--sched", str(sched)])]
     procs = []
     for i, name in enumerate(names):
         listen, connect = mesh_endpoints(ports, i)
         own = (extra_for or {}).get(name, [])
-        argv = [sys.executable, "-m", f"services.{name}", "--robot", robot, *extra, *own]
+        argv = [sys.executable, "-m", f"services.{name}", "--robot", robot, *every, *own]
         argv += ["--parent-pid", str(os.getpid())]
         argv += [a for ep in listen for a in ("--listen", ep)]
         argv += [a for ep in connect for a in ("--connect", ep)]

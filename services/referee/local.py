@@ -74,10 +74,10 @@ def board_shells(session, robot: str, names, board_port: str) -> list:
     ]
 
 
-def spawn_board_processes(names, ports, robot: str, board_port: str, extra=()) -> list:
+def spawn_board_processes(names, ports, robot: str, board_port: str, sched=None) -> list:
     """spawn_processes (same full mesh), but the ultrasonic process reads the board."""
     return spawn_processes(
-        list(names), ports, robot, extra, extra_for={"ultrasonic": ["--port", board_port]}
+        list(names), ports, robot, extra_for={"ultrasonic": ["--port", board_port]}, sched=sched
     )
 
 
@@ -108,11 +108,10 @@ def services_up(
                     shell.close()
         return
     ports = free_ports(len(names) + 1)
-    extra = [] if sched is None else ["--sched", str(sched)]
     if board_port:
-        procs = spawn_board_processes(list(names), ports, robot, board_port, extra)
+        procs = spawn_board_processes(list(names), ports, robot, board_port, sched)
     else:
-        procs = spawn_processes(list(names), ports, robot, extra)
+        procs = spawn_processes(list(names), ports, robot, sched=sched)
     try:
         listen, connect = mesh_endpoints(ports, len(names))
         with bus.open_session(listen=listen, connect=connect) as session:
