@@ -86,8 +86,10 @@ A normal maneuver aborts (`abort_needed`) when body and head are more than
 `reset_angle_rad` (120 deg) apart or its budget (`maneuver_budget_m`, `maneuver_budget_s`)
 is spent. The first abort remembers a waypoint: the odometry position where that
 pathfinding began. The second abort (`escape_due`) drives back to the waypoint
-(`reset` with `returning`), then `back_at_waypoint` runs an extended pathfinding: the other
-side from the last aborted one, wall following, no abort condition, budgets times
+(`reset` with `returning`), then `back_at_waypoint` runs an extended pathfinding (from
+where it is when the drive back is shut: facing the waypoint with a front echo nearer
+than `return_blocked_m`, or a diagonal one inside `stop_m`, or after `retreat_budget_s`): the
+other side from the last aborted one, wall following, no abort condition, budgets times
 `extended_factor`. The committed side holds for the whole encounter (until `idle`, an
 abort or a loss); a decision (`decision` in the state message) is recorded only when a
 side is taken: `{left, right, verdict, decider, why}` with `why` one of `decider`,

@@ -393,15 +393,29 @@ def returning(ctx: Ctx) -> bool:
 
 
 def back_at_waypoint(ctx: Ctx) -> bool:
-    """Driving back and there (or driven back long enough: escape from where it is)."""
+    """Driving back and there (or driven back long enough, or the way back shut: escape from
+    where it is)."""
     m = ctx.mem
     if not m.returning:
         return False
-    if ctx.t - m.return_t0 > ctx.p["retreat_budget_s"]:
+    if ctx.t - m.return_t0 > ctx.p["retreat_budget_s"] or return_blocked(ctx):
         return True
     return ctx.pose is not None and (
         math.dist(ctx.pose[:2], m.waypoint or ctx.pose[:2]) <= ctx.p["waypoint_tol_m"]
     )
+
+
+def return_blocked(ctx: Ctx) -> bool:
+    """Facing the waypoint, a front echo nearer than `return_blocked_m` before it, or a
+    diagonal one inside the safety stop: the drive back is a straight line, so it would wait
+    there until the budget ran out."""
+    m, p = ctx.mem, ctx.p
+    if ctx.pose is None or m.waypoint is None:
+        return False
+    dist, bearing = sensing.polar_from(ctx.pose, m.waypoint)
+    if abs(bearing) > p["drive_align_rad"]:
+        return False
+    return front_range(ctx) < min(dist, p["return_blocked_m"]) or diagonal_range(ctx) < p["stop_m"]
 
 
 # ---------------------------------------------------------------- loop 2 actions
