@@ -149,6 +149,14 @@ BASE_CASES = [
         "reset",
     ),
     (
+        "maneuver-wall-gone",
+        "maneuver",
+        {"side": 1, "phase": "wall", "maneuver_t0": T, "extended": True, "wall_lost_turn": 6.3},
+        {"head": math.radians(-130)},
+        "wall_gone",
+        "reset",
+    ),
+    (
         "maneuver-clear",
         "maneuver",
         {"side": 1, "phase": "evaluate", "maneuver_t0": T},
@@ -440,6 +448,19 @@ def test_front_stop_whatever_the_state():
     logic = prime("maneuver", side=1, phase="wall", maneuver_t0=T, extended=True)
     out = logic.step(inputs(ranges=[0.1, NAN, 0.35, NAN, NAN, NAN, 0.35, NAN]), T)
     assert out["cmd/drive"]["v"] == 0.0
+
+
+def test_the_escape_wall_follow_counts_its_turn_only_while_the_wall_is_lost():
+    # wall kept on the right (side left); the robot turned 0.1 rad since the last tick
+    logic = prime("maneuver", side=1, phase="wall", maneuver_t0=T, extended=True)
+    logic.mem.last_pose = (0.0, 0.0, -0.1)
+    logic.mem.wall_lost_turn = 1.0
+    logic.step(inputs(head=math.radians(-40)), T)  # no echo anywhere: lost
+    assert logic.mem.wall_lost_turn == pytest.approx(1.1)
+    logic.mem.last_pose = (0.0, 0.0, -0.1)
+    wall = [NAN, NAN, NAN, NAN, NAN, NAN, 0.4, NAN]  # right side 0.4 m: the wall is there
+    logic.step(inputs(head=math.radians(-40), ranges=wall), T + 0.1)
+    assert logic.mem.wall_lost_turn == 0.0
 
 
 def test_back_stop_when_reversing():

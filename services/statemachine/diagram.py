@@ -65,7 +65,8 @@ PHASES = (
         "wall",
         "escape only: follow the obstruction's wall, kept on the far side of the chosen side",
         "`way_clear`: after `wall_min_travel_m`, with the subject within `escape_exit_rad`"
-        " ahead and the way clear to `clear_m * extended_factor`",
+        " ahead and the way clear to `clear_m * extended_factor`; `wall_gone` (a give-up):"
+        " turned `wall_gone_rad` with no wall in range, circling in open floor",
     ),
 )
 

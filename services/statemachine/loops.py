@@ -45,6 +45,7 @@ class Memory:
     heading_ref: float = 0.0
     sweep: float = 0.0
     extended: bool = False
+    wall_lost_turn: float = 0.0  # rad turned since the escape's wall was last in range
     # local-minimum escape
     aborts: int = 0
     waypoint: tuple[float, float] | None = None
@@ -366,6 +367,13 @@ def extended_spent(ctx: Ctx) -> bool:
     return ctx.mem.extended and maneuver_spent(ctx, ctx.p["extended_factor"])
 
 
+def wall_gone(ctx: Ctx) -> bool:
+    """The escape's wall follow turned `wall_gone_rad` without a wall in range: it is
+    circling in open floor (curving round a lost corner never ends there)."""
+    m = ctx.mem
+    return m.extended and m.phase == "wall" and m.wall_lost_turn >= ctx.p["wall_gone_rad"]
+
+
 def toward_subject_clear(ctx: Ctx, clear_m: float) -> bool:
     """The sensors in the subject's direction read beyond `clear_m` (or her own range)."""
     if ctx.theta is None or ctx.range_m is None:
@@ -596,6 +604,7 @@ def decide_escape(ctx: Ctx) -> None:
 def start_maneuver(ctx: Ctx) -> None:
     m = ctx.mem
     m.phase, m.sweep, m.travel, m.maneuver_t0 = "turn", 0.0, 0.0, ctx.t
+    m.wall_lost_turn = 0.0
     wander(ctx)
 
 
@@ -731,7 +740,10 @@ def phase_evaluate(ctx: Ctx) -> None:
 
 def phase_wall(ctx: Ctx) -> None:
     """Extended maneuver: follow the obstruction's wall, kept on the far side of `side`."""
-    ctx.v, ctx.w = control.wall_follow(ctx.ranges, -ctx.mem.side, ctx.p)
+    m, p = ctx.mem, ctx.p
+    lost = control.wall_lateral(ctx.ranges, -m.side) > p["wall_lost_m"]
+    m.wall_lost_turn = m.wall_lost_turn + abs(ctx.turned) if lost else 0.0
+    ctx.v, ctx.w = control.wall_follow(ctx.ranges, -m.side, p)
     ctx.v = min(ctx.v, control.obstacle_speed_cap(front_range(ctx), ctx.p))
 
 
@@ -765,6 +777,7 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, halt) for s in BASE_STA
     Transition("maneuver", "sense", "reset", escape_due, start_return),
     Transition("maneuver", "sense", "reset", abort_needed, abort),
     Transition("maneuver", "sense", "reset", extended_spent, give_up),
+    Transition("maneuver", "sense", "reset", wall_gone, give_up),
     Transition("maneuver", "sense", "approach", way_clear, end_maneuver),
     Transition("maneuver", "sense", "maneuver", None, wander),
     Transition("reset", "sense", "pathfinding", back_at_waypoint, decide_escape),
