@@ -406,6 +406,24 @@ def test_escape_takes_the_other_side_of_the_last_abort():
     assert logic.mem.waypoint is None and logic.mem.aborts == 0
 
 
+@pytest.mark.parametrize(
+    "ranges,side",
+    [
+        ([NAN] * 7 + [0.12], "left"),  # right-front diagonal inside stop_m: round it, leftward
+        ([NAN, 0.12] + [NAN] * 6, "right"),
+        ([0.2] + [NAN] * 7, "right"),  # front only: the other side of the last abort (left)
+    ],
+)
+def test_a_shut_return_escapes_round_what_shut_it(ranges, side):
+    logic = prime(
+        "reset", returning=True, return_t0=T, waypoint=(2.0, 0.0), last_aborted_side=loops.LEFT
+    )
+    out = logic.step(inputs(ranges=ranges), T)
+    state = out["statemachine/state"]
+    assert state["base"] == "pathfinding" and state["side"] == side
+    assert state["decision"]["why"] == "escape"
+
+
 def test_first_abort_remembers_where_pathfinding_began():
     logic = prime("approach")
     logic.step(inputs(ranges=front(0.5), pose=(1.0, 2.0, 0.0)), T)  # -> pathfinding

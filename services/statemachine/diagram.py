@@ -90,7 +90,8 @@ pathfinding began. The second abort (`escape_due`) drives back to the waypoint
 (`reset` with `returning`), then `back_at_waypoint` runs an extended pathfinding (from
 where it is when the drive back is shut: facing the waypoint with a front echo nearer
 than `return_blocked_m`, or a diagonal one inside `stop_m`, or after `retreat_budget_s`): the
-other side from the last aborted one, wall following, no abort condition, budgets times
+other side from the last aborted one (after a shut drive back: away from the nearer
+front-diagonal echo, round what shut it), wall following, no abort condition, budgets times
 `extended_factor`. The committed side holds for the whole encounter (until `idle`, an
 abort or a loss); a decision (`decision` in the state message) is recorded only when a
 side is taken: `{left, right, verdict, decider, why}` with `why` one of `decider`,

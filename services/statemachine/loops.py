@@ -594,11 +594,23 @@ def decide(ctx: Ctx) -> None:
 def decide_escape(ctx: Ctx) -> None:
     """Back at the waypoint: extended pathfinding on the other side, no abort condition."""
     m = ctx.mem
-    taken = -(m.last_aborted_side or LEFT)
+    taken = escape_side(ctx) if m.returning and return_blocked(ctx) else None
+    taken = taken or -(m.last_aborted_side or LEFT)
     m.side, m.extended, m.returning, m.waypoint, m.aborts = taken, True, False, None, 0
     record_decision(ctx, taken, "escape")
     ctx.v, ctx.w = 0.0, 0.0
     ctx.note = f"escape: extended {SIDE_NAME[taken]}"
+
+
+def escape_side(ctx: Ctx) -> int | None:
+    """Away from the nearer front-diagonal echo (None when they are equal): an escape that
+    starts where the way back was shut goes round what shut it, keeping it on that side."""
+    n = len(ctx.ranges)
+    left = sensing.echo(ctx.ranges, sensing.diagonal_index(LEFT, n))
+    right = sensing.echo(ctx.ranges, sensing.diagonal_index(RIGHT, n))
+    if left == right:
+        return None
+    return LEFT if right < left else RIGHT
 
 
 def start_maneuver(ctx: Ctx) -> None:
