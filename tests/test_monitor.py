@@ -14,6 +14,7 @@ import msgpack
 import numpy as np
 import pytest
 import rerun as rr
+import zenoh
 
 from services.common import bus, codec
 from services.common.vectors import samples
@@ -217,7 +218,14 @@ def put_when_watched(session, ticks, timeout_s: float = 30.0) -> None:
     every topic: a fixed wait lost messages on a loaded machine (here and through the
     router)."""
     topics = {topic for topic, _ in messages(0)}
-    pubs = {t: session.declare_publisher(bus.key("carmi", t)) for t in sorted(topics)}
+    # Block, not the default drop: a burst of 3 ticks (3.5 MB of images) on a loaded machine
+    # filled the queue and lost 17 of 27 messages in the publisher (CI, 2026-12-17), before
+    # the monitor under test saw them
+    block = zenoh.CongestionControl.BLOCK
+    pubs = {
+        t: session.declare_publisher(bus.key("carmi", t), congestion_control=block)
+        for t in sorted(topics)
+    }
     deadline = time.monotonic() + timeout_s
     while not all(p.matching_status.matching for p in pubs.values()):
         assert time.monotonic() < deadline, "the monitor never subscribed"
