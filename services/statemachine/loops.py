@@ -756,7 +756,7 @@ def phase_wall(ctx: Ctx) -> None:
     lost = control.wall_lateral(ctx.ranges, -m.side) > p["wall_lost_m"]
     m.wall_lost_turn = m.wall_lost_turn + abs(ctx.turned) if lost else 0.0
     ctx.v, ctx.w = control.wall_follow(ctx.ranges, -m.side, p)
-    ctx.v = min(ctx.v, control.obstacle_speed_cap(front_range(ctx), ctx.p))
+    ctx.v = min(ctx.v, control.obstacle_speed_cap(front_range(ctx), p))
 
 
 PHASES = {
