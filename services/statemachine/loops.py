@@ -492,10 +492,14 @@ def roomier_side(ranges_m) -> int:
     """LEFT or RIGHT, whichever side sensor (+-90 deg, across the way a sideways retreat
     will drive) has the farther echo; a tie goes left. The back diagonals are left out:
     they see the same wall that blocks backing off."""
-    n = len(ranges_m)
-    left = sensing.echo(ranges_m, sensing.side_index(LEFT, n))
-    right = sensing.echo(ranges_m, sensing.side_index(RIGHT, n))
+    left, right = side_echoes(ranges_m, sensing.side_index)
     return LEFT if left >= right else RIGHT
+
+
+def side_echoes(ranges_m, index_of) -> tuple[float, float]:
+    """(left, right) echoes of the sensor pair `index_of(side, n)` names (side, diagonal)."""
+    n = len(ranges_m)
+    return sensing.echo(ranges_m, index_of(LEFT, n)), sensing.echo(ranges_m, index_of(RIGHT, n))
 
 
 def retreat(ctx: Ctx) -> None:
@@ -605,9 +609,7 @@ def decide_escape(ctx: Ctx) -> None:
 def escape_side(ctx: Ctx) -> int | None:
     """Away from the nearer front-diagonal echo (None when they are equal): an escape that
     starts where the way back was shut goes round what shut it, keeping it on that side."""
-    n = len(ctx.ranges)
-    left = sensing.echo(ctx.ranges, sensing.diagonal_index(LEFT, n))
-    right = sensing.echo(ctx.ranges, sensing.diagonal_index(RIGHT, n))
+    left, right = side_echoes(ctx.ranges, sensing.diagonal_index)
     if left == right:
         return None
     return LEFT if right < left else RIGHT
