@@ -11,6 +11,7 @@ from services.statemachine import control, sensing
 P = load_params("statemachine")
 NAN = math.nan
 RING = np.arange(8) * (np.pi / 4)
+CLEAR_RING = [NAN] * 8
 
 
 def test_wrap_folds_into_minus_pi_to_pi():
@@ -34,6 +35,23 @@ def test_sensors_near_a_direction():
     assert sensing.sensors_near(RING, math.radians(22.5), math.radians(5)) == [0]
     # behind: -180 deg is sensor 4
     assert sensing.sensors_near(RING, -math.pi, 0.1) == [4]
+
+
+def test_an_echo_beside_the_line_to_her_is_in_the_corridor():
+    # she is at -54 deg; the right sensor (-90 deg) echoes 0.24 m off a 0.25 m ring: the
+    # echo sits 0.49 m from the centre, 36 deg off her line: 0.396 m along it, 0.288 m beside
+    side = [NAN, NAN, NAN, NAN, NAN, NAN, 0.24, NAN]
+    her = math.radians(-54)
+    assert sensing.echo_in_corridor(side, RING, her, 1.2, 0.35, 0.25)
+    assert not sensing.echo_in_corridor(side, RING, her, 1.2, 0.28, 0.25)  # narrower strip
+    assert not sensing.echo_in_corridor(side, RING, her, 0.39, 0.35, 0.25)  # shorter strip
+    # the same echo with her at +54 deg is 144 deg off her line: behind, never in the way
+    assert not sensing.echo_in_corridor(side, RING, -her, 1.2, 0.35, 0.25)
+    # straight ahead, 1.0 m off the ring is 1.25 m along: beyond a 1.2 m strip, inside 1.3
+    ahead = [1.0, NAN, NAN, NAN, NAN, NAN, NAN, NAN]
+    assert not sensing.echo_in_corridor(ahead, RING, 0.0, 1.2, 0.35, 0.25)
+    assert sensing.echo_in_corridor(ahead, RING, 0.0, 1.3, 0.35, 0.25)
+    assert not sensing.echo_in_corridor(CLEAR_RING, RING, 0.0, 5.0, 1.0, 0.25)
 
 
 def test_echo_and_nearest_treat_no_echo_as_infinite():

@@ -173,6 +173,15 @@ BASE_CASES = [
         "maneuver",
     ),
     (
+        "maneuver-corner-beside",  # the window toward her (-54 deg) reads clear, but the
+        # block's side 0.24 m off the right sensor lies 0.29 m beside the line to her
+        "maneuver",
+        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"head": math.radians(-54), "ranges": [NAN, NAN, NAN, NAN, NAN, NAN, 0.24, NAN]},
+        "",
+        "maneuver",
+    ),
+    (
         "reset-at-waypoint",
         "reset",
         {"returning": True, "return_t0": T, "waypoint": (0.1, 0.1), "last_aborted_side": 1},

@@ -381,7 +381,11 @@ def toward_subject_clear(ctx: Ctx, clear_m: float) -> bool:
     p = ctx.p
     near = sensing.sensors_near(ctx.bearings, ctx.theta, p["clear_window_rad"])
     need = sensing.way_clear_threshold(clear_m, ctx.range_m, p["subject_clear_m"])
-    return sensing.nearest_in(ctx.ranges, near) > need
+    if sensing.nearest_in(ctx.ranges, near) <= need:
+        return False
+    return not sensing.echo_in_corridor(
+        ctx.ranges, ctx.bearings, ctx.theta, need, p["corridor_half_m"], p["ring_radius_m"]
+    )
 
 
 def way_clear(ctx: Ctx) -> bool:

@@ -77,3 +77,20 @@ def polar_from(pose, point) -> tuple[float, float]:
 def way_clear_threshold(clear_m: float, subject_range: float, subject_clear_m: float) -> float:
     """Clear distance toward the subject, shortened so the subject's own echo does not block."""
     return max(0.0, min(clear_m, subject_range - subject_clear_m))
+
+
+def echo_in_corridor(
+    ranges_m, bearings, direction: float, length_m: float, half_width_m: float, ring_m: float
+) -> bool:
+    """An echo lies in the straight strip `half_width_m` either side of `direction`, within
+    `length_m` ahead of the body centre. Each echo is put on its sensor's axis, `ring_m` (the
+    ring's radius) plus its range from the centre: the window of sensors toward her misses a
+    corner beside the body that the body's own width would hit on the way."""
+    for r, b in zip(ranges_m, bearings, strict=True):
+        if math.isnan(r):
+            continue
+        reach, off = ring_m + float(r), wrap(float(b) - direction)
+        along, lateral = reach * math.cos(off), reach * math.sin(off)
+        if 0.0 < along <= length_m and abs(lateral) < half_width_m:
+            return True
+    return False
