@@ -182,6 +182,19 @@ BASE_CASES = [
         "maneuver",
     ),
     (
+        "maneuver-clear-from-the-zone",  # the same echo, but she is in the zone: the
+        # approach only turns toward her, so nothing beside the line is in its way
+        "maneuver",
+        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {
+            "head": math.radians(-54),
+            "range_m": 2.6,
+            "ranges": [NAN, NAN, NAN, NAN, NAN, NAN, 0.24, NAN],
+        },
+        "way_clear",
+        "approach",
+    ),
+    (
         "reset-at-waypoint",
         "reset",
         {"returning": True, "return_t0": T, "waypoint": (0.1, 0.1), "last_aborted_side": 1},

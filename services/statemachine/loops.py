@@ -383,8 +383,10 @@ def toward_subject_clear(ctx: Ctx, clear_m: float) -> bool:
     need = sensing.way_clear_threshold(clear_m, ctx.range_m, p["subject_clear_m"])
     if sensing.nearest_in(ctx.ranges, near) <= need:
         return False
+    # only as far as the approach will drive: from inside the zone it turns in place
+    drive_m = min(need, ctx.range_m - control.inner_zone(p)[1])
     return not sensing.echo_in_corridor(
-        ctx.ranges, ctx.bearings, ctx.theta, need, p["corridor_half_m"], p["ring_radius_m"]
+        ctx.ranges, ctx.bearings, ctx.theta, drive_m, p["corridor_half_m"], p["ring_radius_m"]
     )
 
 
