@@ -228,7 +228,7 @@ def front_range(ctx: Ctx) -> float:
 
 def diagonal_range(ctx: Ctx) -> float:
     """Nearer of the two front-diagonal (+-45 deg) echoes."""
-    return min(sensing.echo(ctx.ranges, 1), sensing.echo(ctx.ranges, -1))
+    return min(side_echoes(ctx.ranges, sensing.diagonal_index))
 
 
 def seen_by_marker(ctx: Ctx) -> bool:
@@ -375,7 +375,8 @@ def wall_gone(ctx: Ctx) -> bool:
 
 
 def toward_subject_clear(ctx: Ctx, clear_m: float) -> bool:
-    """The sensors in the subject's direction read beyond `clear_m` (or her own range)."""
+    """The sensors in the subject's direction read beyond `clear_m` (or her own range), and
+    no echo lies in the body's corridor to her over the distance the approach will drive."""
     if ctx.theta is None or ctx.range_m is None:
         return False
     p = ctx.p
