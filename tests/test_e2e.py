@@ -206,3 +206,24 @@ def test_a_service_that_does_not_answer_its_status_either_is_named_first():
         why = engine._who_is_late(5)
         engine.close()
     assert why == "service airmt did not answer tick 5 (nor its status)"
+
+
+def test_an_engine_told_its_answers_completes_a_tick_on_those_alone():
+    from services.common import bus
+    from services.common.runtime import Outbox
+    from services.referee.engine import TrialError
+
+    commands = {"cmd/drive": {"v": 0.1, "w": 0.0}, "cmd/turntable": {"angle": 0.0, "rate": 0.0}}
+    with bus.open_session(bus.isolated_config()) as session:
+        judged = Engine(session, service_timeout_s=0.3)
+        drivers = Engine(session, service_timeout_s=0.3, answers=tuple(commands))
+        out = Outbox(session, "carmi", commands, judged.topology, "statemachine")
+        for topic, body in commands.items():
+            out.put(topic, body, stamp_ns=0, tick=7)
+        answers = drivers.wait_answers(7)
+        with pytest.raises(TrialError):  # the judged keys never came
+            judged.wait_answers(7)
+        out.close()
+        drivers.close()
+        judged.close()
+    assert set(answers) == set(commands) and answers["cmd/drive"]["v"] == 0.1

@@ -44,6 +44,9 @@ HOPS = 5  # referee -> airmt -> locker -> decider -> statemachine -> referee
 SCHED = "{CPUSchedulingPolicy}:{CPUSchedulingPriority}".format(**dict(SCHEDULING))
 
 
+# On the robot the drive and turntable commands' only listeners are the motor drivers: the
+# referee's judged keys (the state, the verdict, the lock) are not waited for here.
+DRIVERS_LISTEN = ("cmd/drive", "cmd/turntable")
 PUBLISHED = "referee/published"  # the breakdown's mark for the last sensor put returning
 
 
@@ -193,7 +196,7 @@ def bench_pipeline(n: int = 1000, breakdown: str | None = None, sched: str = SCH
 def pipeline_figures(n: int, breakdown: str | None, sched) -> dict:
     print(f"bench pipeline: starting the services as processes ({sched})", file=sys.stderr)
     with services_up(processes=True, sched=sched) as (session, _):
-        engine = Engine(session)
+        engine = Engine(session, answers=DRIVERS_LISTEN)
         log = ArrivalLog(engine) if breakdown else None
         children = service_children()
         print(f"bench pipeline: scheduling {schedules(children)}", file=sys.stderr)

@@ -73,10 +73,13 @@ class Engine:
         session: zenoh.Session,
         robot: str = "carmi",
         service_timeout_s: float = SERVICE_TIMEOUT_S,
+        answers: tuple[str, ...] | None = None,
     ):
         self.session, self.robot = session, robot
         self.topology = load_topology()
         self.spec = self.topology.services["referee"]
+        # a tick is answered when every one of these arrived: the judged keys by default
+        self.answer_topics = tuple(answers or self.spec.inputs)
         self.timeout = service_timeout_s
         self.tick = 0
         self._answers: dict[int, dict] = {}
@@ -89,7 +92,7 @@ class Engine:
         # Only the judged keys are subscribed: who is late is asked of the services' status
         # when a tick is late, not watched on every tick (three deliveries per tick less).
         self._subs = [
-            session.declare_subscriber(key(robot, t), self._receiver(t)) for t in self.spec.inputs
+            session.declare_subscriber(key(robot, t), self._receiver(t)) for t in self.answer_topics
         ]
 
     def wait_ready(self, scenario, attempts: int = 30, probe_timeout_s: float = 1.0) -> None:
@@ -138,7 +141,7 @@ class Engine:
     def wait_answers(self, tick: int, timeout: float | None = None) -> dict:
         deadline = time.monotonic() + (timeout or self.timeout)
         with self._cond:
-            while len(self._answers.get(tick, {})) < len(self.spec.inputs):
+            while len(self._answers.get(tick, {})) < len(self.answer_topics):
                 left = deadline - time.monotonic()
                 if left <= 0:
                     break
