@@ -48,7 +48,7 @@ run: venv no-analytics
 	@echo "report: $(abspath $(OUT))/report.md"
 
 systemd: venv
-	$(BIN)/python -m services.deploy.systemd deploy/systemd
+	$(BIN)/python -m services.ops.systemd deploy/systemd
 
 flash-arduino flash-micropython: venv
 	$(MAKE) -f firmware/firmware.mk $@ PORT=$(PORT)

@@ -9,12 +9,12 @@ import sys
 COMMANDS = (
     "services.common.cli",
     "services.referee.cli",
-    "services.bench.cli",
+    "services.tools.bench.cli",
 )
 OPTIONAL = (
-    "services.locker.cli",
-    "services.decider.cli",
-    "services.deploy.cli",
+    "services.tools.calibrate",
+    "services.tools.decider_cli",
+    "services.ops.cli",
 )
 
 

@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from services.bench.pipeline import (
+from services.tools.bench.pipeline import (
     PUBLISHED,
     bench_pipeline,
     cpu_per_tick,
@@ -56,8 +56,8 @@ def test_cpu_per_tick_is_the_difference_over_the_ticks_in_ms():
 
 
 def test_the_bench_runs_under_the_policy_asked_and_gives_its_caller_back_its_own(monkeypatch):
-    from services.bench import pipeline
     from services.common.sched import Sched, apply_sched, current_sched
+    from services.tools.bench import pipeline
 
     if not apply_sched(Sched("fifo", 1)):
         pytest.skip("this machine refuses SCHED_FIFO to us")

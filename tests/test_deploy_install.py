@@ -78,7 +78,7 @@ def test_script_parses():
 
 def test_installed_session_config_logs_in_to_the_installed_router(root):
     from services.common import bus
-    from services.deploy.testing import free_port, start_router, stop
+    from services.ops.acl_probe import free_port, start_router, stop
 
     etc = root / "etc/carmi"
     endpoint = f"tcp/127.0.0.1:{free_port()}"

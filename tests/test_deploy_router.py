@@ -1,4 +1,4 @@
-"""The deploy router config, run as `python -m services.deploy.router`, enforces its ACL."""
+"""The deploy router config, run as `python -m services.ops.router`, enforces its ACL."""
 
 import signal
 import socket
@@ -11,10 +11,10 @@ import msgpack
 import pytest
 import zenoh
 
+from services.common import sdnotify
 from services.common.bus import build_config
-from services.deploy import router as router_module
-from services.deploy import sdnotify
-from services.deploy.testing import (
+from services.ops import router as router_module
+from services.ops.acl_probe import (
     MONITOR,
     REPO,
     ROUTER_CONFIG,
@@ -26,8 +26,8 @@ from services.deploy.testing import (
     stop,
     write_dictionary,
 )
-from services.deploy.zconfig import credentials as credentials_for
-from services.deploy.zconfig import listen_endpoints
+from services.ops.zconfig import credentials as credentials_for
+from services.ops.zconfig import listen_endpoints
 
 SETTLE_S = 0.5  # declarations crossing the router
 DRIVE = "carmi/carmi/cmd/drive"
@@ -139,7 +139,7 @@ def test_the_router_runs_in_a_thread_too(tmp_path):
 
 def test_module_runs_as_a_script():
     done = subprocess.run(
-        [sys.executable, "-m", "services.deploy.router", "--help"], cwd=REPO, capture_output=True
+        [sys.executable, "-m", "services.ops.router", "--help"], cwd=REPO, capture_output=True
     )
     assert done.returncode == 0 and b"--config" in done.stdout
 

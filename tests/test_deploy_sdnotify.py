@@ -4,7 +4,7 @@ import socket
 
 import pytest
 
-from services.deploy import sdnotify
+from services.common import sdnotify
 
 
 @pytest.fixture

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from services.common import bus, codec
-from services.deploy.testing import (
+from services.ops.acl_probe import (
     MONITOR,
     REPO,
     ROUTER_CONFIG,

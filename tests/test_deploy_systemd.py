@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from services.deploy import systemd
+from services.ops import systemd
 
 REPO = Path(__file__).resolve().parents[1]
 COMMITTED = REPO / "deploy" / "systemd"

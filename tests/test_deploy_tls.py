@@ -8,7 +8,7 @@ import pytest
 import zenoh
 
 from services.common.bus import build_config
-from services.deploy.testing import (
+from services.ops.acl_probe import (
     MONITOR,
     ROUTER_CONFIG,
     ROUTER_TLS_CONFIG,

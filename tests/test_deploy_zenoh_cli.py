@@ -16,7 +16,7 @@ import pytest
 
 from services.common import codec
 from services.common.vectors import samples
-from services.deploy.testing import (
+from services.ops.acl_probe import (
     MONITOR,
     REPO,
     ROUTER_CONFIG,

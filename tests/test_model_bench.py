@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from services.airmt.logic import Logic as Airmt
-from services.bench.stages import bench_stages, main, synthetic_depth, synthetic_ir
+from services.tools.bench.stages import bench_stages, main, synthetic_depth, synthetic_ir
 
 STAGES = {
     "kinect.depth_array",

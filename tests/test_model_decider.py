@@ -6,7 +6,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from services.bench.stages import room_scene
 from services.decider.logic import (
     Logic,
     force_sum,
@@ -17,6 +16,7 @@ from services.decider.logic import (
     verdict,
 )
 from services.kinect.logic import Logic as Kinect
+from services.tools.bench.stages import room_scene
 from services.ultrasonic.logic import Logic as Ultrasonic
 
 

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from services.airmt.logic import Logic as Airmt
-from services.bench.stages import bodies_message, room_scene, synthetic_ir
 from services.common.codec import decode, encode
 from services.decider.logic import Logic as Decider
 from services.kinect.logic import Logic as Kinect
 from services.locker.logic import Logic as Locker
+from services.tools.bench.stages import bodies_message, room_scene, synthetic_ir
 from services.ultrasonic.logic import Logic as Ultrasonic
 
 SCHEMA = {

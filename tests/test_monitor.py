@@ -18,7 +18,7 @@ import zenoh
 
 from services.common import bus, codec
 from services.common.vectors import samples
-from services.deploy import monitor
+from services.ops import monitor
 from services.statemachine import tables
 
 REPO = Path(__file__).resolve().parents[1]
@@ -181,7 +181,7 @@ def messages(tick: int) -> list[tuple[str, bytes]]:
 
 
 def start_monitor(rrd: Path, endpoint: str) -> subprocess.Popen:
-    argv = [sys.executable, "-m", "services.deploy.monitor", "--mode", "peer"]
+    argv = [sys.executable, "-m", "services.ops.monitor", "--mode", "peer"]
     argv += ["--listen", endpoint, "--cfg", "connect/endpoints:[]", "--save", str(rrd)]
     argv += ["--duration", "60"]  # a bound only: the test stops it with SIGINT
     argv += ["--scenario", str(REPO / "services/referee/scenarios/uniform-scatter-left.toml")]
@@ -301,7 +301,7 @@ def test_each_tick_is_on_the_stamp_timeline(recording):
 
 
 def test_monitor_logs_in_through_the_router_and_records(tmp_path):
-    from services.deploy.testing import (
+    from services.ops.acl_probe import (
         MONITOR,
         ROUTER_CONFIG,
         SERVICES,
@@ -310,12 +310,12 @@ def test_monitor_logs_in_through_the_router_and_records(tmp_path):
         stop,
         write_dictionary,
     )
-    from services.deploy.zconfig import credentials
+    from services.ops.zconfig import credentials
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_router(ROUTER_CONFIG, endpoint, write_dictionary(tmp_path))
     rrd = tmp_path / "remote.rrd"
-    argv = [sys.executable, "-m", "services.deploy.monitor", "--mode", "client"]
+    argv = [sys.executable, "-m", "services.ops.monitor", "--mode", "client"]
     argv += ["--connect", endpoint, "--save", str(rrd), "--duration", "60"]
     for item in credentials(*MONITOR):
         argv += ["--cfg", item]
@@ -346,7 +346,7 @@ def stop_monitor(proc: subprocess.Popen) -> int:
 
 def test_serve_binds_loopback_and_stops_its_server(tmp_path):
     port = free_port()
-    argv = [sys.executable, "-m", "services.deploy.monitor", "--mode", "peer"]
+    argv = [sys.executable, "-m", "services.ops.monitor", "--mode", "peer"]
     argv += ["--cfg", "connect/endpoints:[]", "--listen", f"tcp/127.0.0.1:{free_port()}"]
     argv += ["--serve", "--port", str(port), "--duration", "60"]
     env = quiet_rerun_env(tmp_path)

@@ -254,7 +254,7 @@ def test_stray_spots_show_on_the_walls_in_view():
 
 
 def test_bench_render_reports_every_renderer():
-    from services.referee.bench_render import bench_render, bench_scenario
+    from services.tools.bench.render import bench_render, bench_scenario
 
     sc = bench_scenario(obstacles=50, seed=0)
     assert len(sc.obstacles) == 50 and len(sc.persons) == 3 and sc.subject.id == "child"

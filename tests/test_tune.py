@@ -81,7 +81,7 @@ def test_write_weights_writes_a_loadable_params_file(tmp_path):
 
 
 def test_rooms_driven_on_two_workers_match_one_worker():
-    from services.decider.cli import drive_rooms
+    from services.tools.decider_cli import drive_rooms
 
     one = drive_rooms(2, 2026, False, jobs=1)
     two = drive_rooms(2, 2026, False, jobs=2)

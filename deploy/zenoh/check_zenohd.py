@@ -9,7 +9,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from services.deploy.testing import (
+from services.ops.acl_probe import (
     MONITOR,
     ROUTER_CONFIG,
     SERVICES,

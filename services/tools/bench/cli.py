@@ -4,14 +4,17 @@ import importlib
 import json
 
 BENCHES = {
-    "bus": ("services.bench.bus", "a message through 1 and 4 service shells vs a raw Zenoh hop"),
+    "bus": (
+        "services.tools.bench.bus",
+        "a message through 1 and 4 service shells vs a raw Zenoh hop",
+    ),
     "render": (
-        "services.referee.bench_render",
+        "services.tools.bench.render",
         "each simulated sensor's render time, 50 obstacles",
     ),
-    "stages": ("services.bench.stages", "each service's logic step on realistic inputs"),
+    "stages": ("services.tools.bench.stages", "each service's logic step on realistic inputs"),
     "pipeline": (
-        "services.bench.pipeline",
+        "services.tools.bench.pipeline",
         "sensor frame -> drive command through every service process",
     ),
 }

@@ -10,10 +10,9 @@ import sys
 
 import zenoh
 
-from services.common import bus
+from services.common import bus, sdnotify
 from services.common.stopping import SignalStop
-from services.deploy import sdnotify
-from services.deploy.zconfig import listen_endpoints
+from services.ops.zconfig import listen_endpoints
 
 
 def build_config(path: str, listen=(), cfg=()) -> zenoh.Config:

@@ -10,7 +10,7 @@ from pathlib import Path
 import zenoh
 
 from services.common.bus import build_config
-from services.deploy.zconfig import credentials
+from services.ops.zconfig import credentials
 
 REPO = Path(__file__).resolve().parents[2]
 ROUTER_CONFIG = REPO / "deploy" / "zenoh" / "router.json5"
@@ -33,7 +33,7 @@ def write_dictionary(directory: Path, users=(SERVICES, MONITOR)) -> Path:
 
 
 def router_argv(config: Path, endpoint: str, dictionary: Path, cfg=()) -> list[str]:
-    argv = [sys.executable, "-m", "services.deploy.router", "--config", str(config)]
+    argv = [sys.executable, "-m", "services.ops.router", "--config", str(config)]
     argv += ["--listen", endpoint]
     argv += ["--cfg", f'transport/auth/usrpwd/dictionary_file:"{dictionary}"']
     for item in cfg:
@@ -42,7 +42,7 @@ def router_argv(config: Path, endpoint: str, dictionary: Path, cfg=()) -> list[s
 
 
 def start_router(config: Path, endpoint: str, dictionary: Path, cfg=(), timeout_s=20.0):
-    """Start `python -m services.deploy.router` and wait for its ready line."""
+    """Start `python -m services.ops.router` and wait for its ready line."""
     proc = subprocess.Popen(
         router_argv(config, endpoint, dictionary, cfg), cwd=REPO, stdout=subprocess.PIPE, text=True
     )

@@ -1,10 +1,10 @@
 """`carmi router` and `carmi monitor` (registered by services/cli.py)."""
 
-from services.deploy import monitor_args, router
+from services.ops import monitor_args, router
 
 
 def run_monitor(args) -> int:
-    from services.deploy import monitor  # imports Rerun: only when the command runs
+    from services.ops import monitor  # imports Rerun: only when the command runs
 
     return monitor.run(args)
 

@@ -29,7 +29,7 @@ import rerun.blueprint as rrb
 
 from services.common import bus, codec
 from services.common.stopping import SignalStop
-from services.deploy.monitor_args import add_arguments  # noqa: F401  (re-exported)
+from services.ops.monitor_args import add_arguments  # noqa: F401  (re-exported)
 
 log = logging.getLogger("carmi.monitor")
 TIMELINE = "stamp"

@@ -76,7 +76,7 @@ def drive_one_room(crew, item):
 
 
 def paper_outcomes(rooms, weights) -> dict:
-    from services.decider.tune import side_of_mode
+    from services.tools.tune import side_of_mode
 
     outcomes = []
     for r in rooms:
@@ -87,7 +87,7 @@ def paper_outcomes(rooms, weights) -> dict:
 
 def per_room(room, weights) -> dict:
     """One room's routes and each decider's side, for the record."""
-    from services.decider.tune import side_of_mode
+    from services.tools.tune import side_of_mode
 
     modes = ("paper", "always-left", "target-only")
     sides = {m: side_of_mode(room.arrays, m, weights) for m in modes} if room.arrays else None

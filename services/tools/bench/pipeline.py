@@ -26,19 +26,19 @@ from pathlib import Path
 import msgpack
 import numpy as np
 
-from services.bench.bus import measure, percentiles
 from services.common.bus import key
 from services.common.sched import apply_sched, current_sched, parse_sched
 from services.common.topology import SERVICE_ORDER
-from services.deploy.systemd import SCHEDULING
+from services.ops.systemd import SCHEDULING
 from services.referee import sensors
 from services.referee.engine import Engine
 from services.referee.local import services_up
 from services.referee.profile import load_profile
 from services.referee.scenario import load_scenario
 from services.referee.world import World
+from services.tools.bench.bus import measure, percentiles
 
-SCENARIO = Path(__file__).resolve().parents[1] / "referee" / "scenarios" / "uniform-clear.toml"
+SCENARIO = Path(__file__).resolve().parents[2] / "referee" / "scenarios" / "uniform-clear.toml"
 HOPS = 5  # referee -> airmt -> locker -> decider -> statemachine -> referee
 # what the systemd units give the services
 SCHED = "{CPUSchedulingPolicy}:{CPUSchedulingPriority}".format(**dict(SCHEDULING))
