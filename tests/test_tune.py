@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from services.decider import tune
 from services.decider.logic import target_attraction
+from services.tools import tune
 
 N = 512
 

@@ -19,7 +19,7 @@ from services.common import bus, codec
 from services.common.params import load_params
 
 SCENARIO = (
-    Path(__file__).resolve().parents[2] / "referee" / "scenarios" / "extra" / "calibration.toml"
+    Path(__file__).resolve().parents[1] / "referee" / "scenarios" / "extra" / "calibration.toml"
 )
 SETTLE_S = 1.0  # after the start and after her step, before frames count
 

@@ -64,7 +64,7 @@ def drive_rooms(count: int, seed: int, processes: bool, jobs: int = 1) -> list:
 
 def drive_one_room(crew, item):
     """One room driven both ways (tune.Room), logged as it ends."""
-    from services.decider import tune
+    from services.tools import tune
 
     k, count, sc = item
     room = tune.drive_room(crew.engine, sc, sc.seed)
@@ -96,7 +96,7 @@ def per_room(room, weights) -> dict:
 
 
 def compare_command(args) -> int:
-    from services.decider import tune
+    from services.tools import tune
 
     weights = tune.current_weights()
     rooms = drive_rooms(args.count, args.seed, args.processes, args.jobs)
@@ -115,7 +115,7 @@ def compare_command(args) -> int:
 
 
 def tune_command(args) -> int:
-    from services.decider import tune
+    from services.tools import tune
 
     current = tune.current_weights()
     train = drive_rooms(args.count, args.train_seed, args.processes, args.jobs)
