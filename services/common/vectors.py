@@ -36,7 +36,14 @@ def samples() -> dict[str, dict]:
         },
         "kinect.depth": {"image": np.array([[0, 500, 2000], [4500, 65535, 1]], dtype=np.uint16)},
         "kinect.bodies": {
-            "bodies": [{"id": 4, "pixel": [256.5, 180.0], "position": [0.0, -0.18, 2.5]}]
+            "bodies": [
+                {
+                    "id": 4,
+                    "pixel": [256.5, 180.0],
+                    "position": [0.0, -0.18, 2.5],
+                    "chest_state": "inferred",
+                }
+            ]
         },
         "kinect.depth_array": {"means_m": np.array([1.0, 0.5, 2.0, 4.5]), "repulsion": cells},
         "ultrasonic.raw": {"ranges_mm": [1200, 0, 4000, 20, 3500, 800, 65535, 1], "board_ms": 4242},

@@ -25,6 +25,7 @@ from services.referee.profile import load_profile
 from services.referee.world import World
 
 log = logging.getLogger("carmi.referee")
+BODY_FIELDS = ("id", "pixel", "position", "chest_state")  # what the camera reports of a body
 SENSOR_TOPICS = (
     "airmt/frame",
     "kinect/depth",
@@ -250,7 +251,7 @@ class Engine:
         yield "airmt/frame", {"image": sensors.render_ir(world, rng)}
         yield (
             "kinect/bodies",
-            {"bodies": [{k: b[k] for k in ("id", "pixel", "position")} for b in bodies]},
+            {"bodies": [{k: b[k] for k in BODY_FIELDS} for b in bodies]},
         )
         ranges = sensors.render_ultrasonic(world, rng)
         yield (

@@ -234,7 +234,9 @@ class BodyTracker:
             self._tracks[p.id] = (tid, world.t)
             u, v = depth_pixel_of(world, chest)
             xr, yu, zf = world.depth_frame_of(chest)
-            bodies.append({"id": tid, "pixel": [u, v], "position": [xr, yu, zf]})
+            bodies.append(
+                {"id": tid, "pixel": [u, v], "position": [xr, yu, zf], "chest_state": "tracked"}
+            )
         bodies.sort(key=lambda b: b["pixel"][0])
         return bodies
 

@@ -173,7 +173,9 @@ def bodies_message(rng: np.random.Generator) -> dict:
     for j, x in enumerate((-0.6, 0.0, 0.6)):
         z = 3.0 + float(rng.uniform(-0.2, 0.2))
         u = 256 - (256 / math.tan(DEPTH_FOV[0] / 2)) * (-x / z)
-        bodies.append({"id": j + 1, "pixel": [u, 212.0], "position": [x, 0.0, z]})
+        bodies.append(
+            {"id": j + 1, "pixel": [u, 212.0], "position": [x, 0.0, z], "chest_state": "tracked"}
+        )
     return {"bodies": bodies}
 
 
