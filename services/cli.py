@@ -14,6 +14,7 @@ COMMANDS = (
 OPTIONAL = (
     "services.tools.calibrate",
     "services.tools.decider_cli",
+    "services.tools.results",
     "services.ops.cli",
 )
 

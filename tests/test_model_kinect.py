@@ -5,15 +5,14 @@ import math
 import numpy as np
 import pytest
 
+from services.common.bodies import body_range, normalise_bodies
 from services.common.params import load_params
 from services.kinect.logic import (
     Logic,
     average_cells,
-    body_range,
     depth_column_means,
     depth_repulsion,
     floor_trim_rows,
-    normalise_bodies,
 )
 
 

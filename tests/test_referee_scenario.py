@@ -1,4 +1,4 @@
-"""Scenario loader: defaults, the example of SCENARIOS.md, and every refusal by file and field."""
+"""Scenario loader: defaults, the example of docs/scenarios.md, every refusal by file and field."""
 
 import re
 from pathlib import Path
@@ -20,7 +20,7 @@ role = "subject"
 pose = [5.0, 2.0, 3.1416]
 """
 
-SPEC = Path("/work/shared/design/SCENARIOS.md")
+SPEC = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
 
 
 def refused(text: str, field: str, problem: str = ""):
@@ -50,7 +50,7 @@ def test_defaults_are_the_documented_ones():
     assert sc.obstacles == ()
 
 
-def test_the_design_example_loads(tmp_path):
+def test_the_documented_example_loads(tmp_path):
     text = re.search(r"```toml\n(.*?)```", SPEC.read_text(), re.S).group(1)
     f = tmp_path / "ex.toml"
     f.write_text(text)
@@ -59,7 +59,10 @@ def test_the_design_example_loads(tmp_path):
     assert sc.subject.path == ((6.8, 3.5), (6.8, 5.0))
     box = sc.obstacles[0]
     assert box.kind == "box" and box.size == (0.8, 0.8) and box.z == (0.0, 0.8)
-    assert box.radius is None  # the example's cylinder-only field is dropped for a box
+    assert box.radius is None
+    cylinder = sc.obstacles[1]
+    assert cylinder.kind == "cylinder" and cylinder.radius == 0.3 and cylinder.z == (0.0, 1.0)
+    assert sc.ir_strays == 0 and sc.robot_head == 0.0 and sc.wall_height == 2.4
     assert sc.expect_first_verdict == "right" and sc.expect_outcome == "success"
     assert sc.file == str(f)
 

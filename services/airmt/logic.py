@@ -31,16 +31,7 @@ import numpy as np
 
 from services.common.params import ParamLogic
 from services.common.smallstats import column_medians, median
-
-
-def midpoint_origin(width: float, height: float) -> np.ndarray:
-    """Eq 1: the midpoint-adjusted origin O = (W/2, H/2) of a W x H view."""
-    return np.array([width / 2.0, height / 2.0])
-
-
-def to_midpoint_frame(points, origin) -> np.ndarray:
-    """Eq 2: raw pixels (k, 2) -> midpoint frame p' = p - O (x grows right, y grows down)."""
-    return np.asarray(points, dtype=float).reshape(-1, 2) - np.asarray(origin, dtype=float)
+from services.common.viewspace import midpoint_origin, to_midpoint_frame
 
 
 def marker_centroid(points) -> np.ndarray | None:

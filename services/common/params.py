@@ -4,16 +4,19 @@ import importlib.resources
 import tomllib
 from pathlib import Path
 
+from services.common.robot import resolve
+
 
 def load_params(
     package: str, overrides: dict | None = None, path: str | Path | None = None
 ) -> dict:
     """Defaults from `services/<package>/config.toml` [params], then a file, then overrides.
 
+    A default written `"robot:<section>.<key>"` is the robot description's value (robot.toml).
     A key that the defaults do not know is refused: a typo must not pass silently.
     """
     text = importlib.resources.files(f"services.{package}").joinpath("config.toml").read_text()
-    params = dict(tomllib.loads(text).get("params", {}))
+    params = {k: resolve(v) for k, v in tomllib.loads(text).get("params", {}).items()}
     layers = []
     if path is not None:
         layers.append((str(path), tomllib.loads(Path(path).read_text()).get("params", {})))

@@ -10,7 +10,7 @@ Modes (per trial, `reset(overrides={"mode": ...})`): `paper` (eq 20-22), `always
 `always-right` (the sums as in `paper`, the verdict forced), `target-only` (D' and R'
 weighted 0: only P' decides).
 
-Recorded contradiction (MODEL.md section 2): two of the paper's logs disagree with its own
+Recorded contradiction (docs/model.md, section 2): two of the paper's logs disagree with its own
 eq 22 (non-uniform clear, L = -109.1 vs R = -109.4 reported as "right"; non-uniform right,
 -155.8 vs -108.2 reported as "left"). Eq 22 is the rule here: those sums give "left" and
 "right" (tests/test_model_decider.py::test_verdict_eq22_with_the_papers_logged_sums).
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from services.common.forces import ATTRACTIVE, inverse_square_force
 from services.common.params import ParamLogic
 
 MODES = ("paper", "always-left", "always-right", "target-only")
@@ -37,11 +38,14 @@ def target_attraction(cells: int, p: float | None, c_p: float = 1.0) -> np.ndarr
     """Eq 19: P'_i = c_P / r_i^2, so a cell at the target holds c_P; all 0 without a target."""
     if p is None:
         return np.zeros(cells)
-    return c_p / target_distance(cells, p) ** 2
+    return inverse_square_force(target_distance(cells, p), c_p, ATTRACTIVE)
 
 
 def force_sum(depth, perimeter, target, w_d: float, w_r: float, w_p: float, c_t: float):
-    """Eq 20: T_i = c_T * (w_D * D'_i + w_R * R'_i + w_P * P'_i)."""
+    """Eq 20: T_i = c_T * (w_D * D'_i + w_R * R'_i + w_P * P'_i).
+
+    This is eq 10's one-dimensional field, T_i = F_att,i + F_rep,i, with each force weighted.
+    """
     return c_t * (w_d * np.asarray(depth) + w_r * np.asarray(perimeter) + w_p * np.asarray(target))
 
 

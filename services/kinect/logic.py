@@ -1,8 +1,5 @@
 """Kinect: depth frame (uint16 mm) -> column means (eq 13) -> depth repulsion D' (eq 14).
 
-Also `normalise_bodies`, the body-frame helper the locker uses (midpoint-frame pixel,
-range and bearing of each tracked body).
-
 Speed: the means are a masked sum done by hand (the sum of each column and the count of
 its nonzero pixels), not `np.ma`, so a 512 x 424 frame takes well under a millisecond.
 """
@@ -13,8 +10,8 @@ import math
 
 import numpy as np
 
-from services.airmt.logic import midpoint_origin, to_midpoint_frame
-from services.common.optics import focal_px, pixel_to_bearing
+from services.common.forces import REPULSIVE, inverse_square_force
+from services.common.optics import focal_px
 from services.common.params import ParamLogic
 
 
@@ -64,30 +61,9 @@ def average_cells(values: np.ndarray, cells: int) -> np.ndarray:
 def depth_repulsion(means_m: np.ndarray, d_min_m: float) -> np.ndarray:
     """Eq 14: D'_i = -c_D / D_i^2 with c_D = d_min^2; D is held at >= d_min so D' >= -1."""
     c_d = d_min_m**2
-    return -c_d / np.maximum(np.asarray(means_m, dtype=float), d_min_m) ** 2
-
-
-def body_range(position) -> float:
-    """Range (m) of a camera-frame position [x_right, y_up, z_forward]: its norm."""
-    return float(np.linalg.norm(np.asarray(position, dtype=float)))
-
-
-def normalise_bodies(bodies, width: int, height: int, hfov: float) -> list[dict]:
-    """Each body with `offset` (midpoint-frame pixel, eq 2), `range_m` and `bearing` (+ left)."""
-    origin = midpoint_origin(width, height)
-    out = []
-    for body in bodies or []:
-        u, v = (float(x) for x in body["pixel"])
-        out.append(
-            {
-                "id": int(body["id"]),
-                "pixel": [u, v],
-                "offset": to_midpoint_frame([u, v], origin)[0].tolist(),
-                "range_m": body_range(body["position"]),
-                "bearing": pixel_to_bearing(u, width, hfov),
-            }
-        )
-    return out
+    return inverse_square_force(
+        np.maximum(np.asarray(means_m, dtype=float), d_min_m), c_d, REPULSIVE
+    )
 
 
 class Logic(ParamLogic):

@@ -1,6 +1,6 @@
 """Subject locking: the IR marker mapped into the depth view, the nearest body (eq 4-8).
 
-Beyond the paper (MODEL.md section 1): a gate (no lock when the nearest body is farther
+Beyond the paper (docs/model.md, section 1): a gate (no lock when the nearest body is farther
 than `gate_px` from the mapped marker, or farther than `gate_m` metres across the line of
 sight at that body's range: how = "gated"; pixels alone cannot separate a subject close by
 from a decoy 0.7 m beside her far away), a hold (while the marker is hidden,
@@ -24,10 +24,10 @@ import math
 
 import numpy as np
 
+from services.common.bodies import normalise_bodies
 from services.common.optics import focal_px
 from services.common.params import ParamLogic
 from services.common.smallstats import median
-from services.kinect.logic import normalise_bodies
 from services.locker.calibration import calibration_offset, load_calibration
 
 

@@ -28,6 +28,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from services.common import bus, codec
+from services.common.robot import robot
 from services.common.stopping import SignalStop
 from services.ops.monitor_args import add_arguments  # noqa: F401  (re-exported)
 
@@ -38,7 +39,7 @@ SUBJECT_COLOR = (40, 200, 80)
 BYSTANDER_COLOR = (160, 160, 160)
 ROBOT_COLOR = (60, 120, 230)
 ODOMETRY_COLOR = (230, 150, 40)
-ROBOT_RADIUS_M = 0.25
+ROBOT_RADIUS_M = robot().radius_m
 PERSON_RADIUS_M = 0.2
 ARROW_M = 0.5  # length of heading arrows in the room view
 VERDICT_CODE = {"left": 1.0, "right": -1.0, None: 0.0}  # + = left, as bearings

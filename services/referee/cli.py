@@ -1,4 +1,4 @@
-"""`carmi referee run|suite|generate`: the referee's commands (SCENARIOS.md)."""
+"""`carmi referee run|suite|generate`: the referee's commands (docs/scenarios.md)."""
 
 import contextlib
 import json

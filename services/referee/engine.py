@@ -271,6 +271,18 @@ class Engine:
         for topic in SENSOR_TOPICS:
             self._put(topic, frames[topic], tick, stamp_ns)
 
+    def publish_tick(self, frames: dict, stamp_ns: int) -> int:
+        """Publish one instant's sensor frames under the next tick and return that tick.
+
+        For tools that step a world of their own (calibration runs, the pipeline bench):
+        with `wait_answers(tick)` it is one lock-step exchange, and the tick count stays the
+        engine's, so a late answer of one run is never taken for the next.
+        """
+        tick = self.tick
+        self.tick += 1
+        self.publish_frames(frames, tick, stamp_ns)
+        return tick
+
     def _publish_sensors(self, world, rng, bodies, tick: int, stamp_ns: int) -> None:
         for topic, body in self.sensor_stream(world, rng, bodies, stamp_ns):
             self._put(topic, body, tick, stamp_ns)

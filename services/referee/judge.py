@@ -1,6 +1,6 @@
 """Judging: each tick's outcome, each trial's result, the run's summary (pure, no I/O).
 
-The result document is exactly the JSON of /work/shared/design/SCENARIOS.md.
+The result document is exactly the JSON of docs/result-json.md.
 
 A per-tick record (built by the referee's engine) is a dict with:
 ``t`` (s), ``robot`` [x, y, yaw], ``head`` (rad), ``subject`` [x, y], ``people`` {id: [x, y]},
@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import math
 
-FOLLOW_ZONE_M = (2.0, 3.0)
+from services.common.robot import robot
+
+FOLLOW_ZONE_M = robot().follow_zone_m
 DIGITS = 3  # rounding of every float in the result
 OUTCOMES = ("success", "collision", "timeout", "error")
 

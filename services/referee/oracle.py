@@ -27,11 +27,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-ROBOT_RADIUS_M = 0.25
-FOLLOW_ZONE_M = (2.0, 3.0)
-EYE_Z_M = 0.9  # depth camera height
+from services.common.robot import robot
+
+ROBOT_RADIUS_M = robot().radius_m
+FOLLOW_ZONE_M = robot().follow_zone_m
+EYE_Z_M = robot().eye_height_m  # depth camera height
 ROBOT_TOP_M = 1.2  # the body collides with anything whose z range meets [0, this]
-CHEST_FRACTION = 0.72  # chest height / body height: where the camera must see her
+CHEST_FRACTION = robot().chest_height_ratio  # chest height / body height: where to see her
 CLEAR_MARGIN_M = 1e-3  # keeps graph vertices strictly outside the inflated obstacles
 CORNER_SIDES = 16  # polygon around a corner's arc
 DISC_SIDES = 32  # polygon around a cylinder or a person

@@ -8,6 +8,17 @@ import importlib.resources
 import re
 import tomllib
 
+from services.common.robot import robot
+
+# (section, key) of the profile that the robot description gives: written once, there
+FROM_DESCRIPTION = {
+    ("body", "radius_m"): "radius_m",
+    ("body", "height_m"): "height_m",
+    ("depth", "mount_height_m"): "eye_height_m",
+    ("depth", "chest_height_ratio"): "chest_height_ratio",
+    ("ultrasonic", "mount_radius_m"): "ring_radius_m",
+}
+
 _NAME = re.compile(r"[a-z0-9-]+")
 
 
@@ -22,4 +33,15 @@ def load_profile(name: str = "carmi") -> dict:
     if not _NAME.fullmatch(name) or name not in profile_names():
         raise KeyError(f"unknown robot profile {name!r} (known: {', '.join(profile_names())})")
     folder = importlib.resources.files("services.referee").joinpath("profiles")
-    return tomllib.loads(folder.joinpath(f"{name}.toml").read_text())
+    profile = tomllib.loads(folder.joinpath(f"{name}.toml").read_text())
+    return with_description(profile)
+
+
+def with_description(profile: dict) -> dict:
+    """The profile with the robot description's body, eye height, ring and chest ratio."""
+    desc = robot()
+    for (section, key), field in FROM_DESCRIPTION.items():
+        if key in profile.get(section, {}):
+            raise ValueError(f"profile [{section}] {key}: given by the robot description")
+        profile.setdefault(section, {})[key] = getattr(desc, field)
+    return profile

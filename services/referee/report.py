@@ -26,13 +26,14 @@ import numpy as np
 from services.referee import judge
 from services.referee.oracle import (
     EYE_Z_M,
+    ROBOT_RADIUS_M,
     box_corners,
     final_position,
     oracle_path,
     side_oracle_length,
 )
 
-# The paper's Tables 1 and 2 (MODEL.md section 4): side, distance, alternate, time, improvement
+# The paper's Tables 1 and 2 (docs/model.md): side, distance, alternate, time, improvement
 PAPER = {
     "empty": ("-", 2.29, None, 22, None),
     "uniform-clear": ("left (5/5)", 3.029, 3.005, 35, 0.799),
@@ -203,7 +204,7 @@ def draw_person(cv: Canvas, person) -> None:
                 0.4, colour, 1, cv2.LINE_AA)  # fmt: skip
 
 
-def draw_robot(cv: Canvas, pose, radius: float = 0.25) -> None:
+def draw_robot(cv: Canvas, pose, radius: float = ROBOT_RADIUS_M) -> None:
     """The robot's start: its body disc and heading."""
     c = cv.px(pose[:2])
     cv2.circle(cv.img, c, int(round(radius * cv.s)), ROBOT, 2, cv2.LINE_AA)

@@ -50,7 +50,7 @@ def run_scenario(
     options: RunOptions,
     progress: Callable[[str], None] | None = None,
 ) -> ScenarioRun:
-    """Every trial of a scenario (and its alternate), judged as SCENARIOS.md says."""
+    """Every trial of a scenario (and its alternate), judged as docs/scenarios.md says."""
     trials = options.trials if options.trials is not None else scenario.trials
     base_seed = options.seed if options.seed is not None else scenario.seed
     oracle_m = oracle_length(scenario)
@@ -99,7 +99,7 @@ def run_suite(engine: Engine, scenarios: list[Scenario], options: RunOptions, pr
 
 
 def suite_document(runs: list[ScenarioRun], wall_s: float) -> dict:
-    """The result document of a suite's runs (SCENARIOS.md)."""
+    """The result document of a suite's runs (docs/scenarios.md)."""
     return judge.result_document([r.result for r in runs], sim_s=simulated_s(runs), wall_s=wall_s)
 
 

@@ -1,6 +1,6 @@
 """Scenario files: the frozen dataclasses the referee runs on, and their strict loader.
 
-Format: /work/shared/design/SCENARIOS.md. Units: metres, seconds, radians.
+Format: docs/scenarios.md. Units: metres, seconds, radians.
 
 One extension beyond that format: an optional table ``[ir]`` with ``strays = N``
 (int >= 0, default 0): N stray bright spots (sun patches, reflections) fixed in the
@@ -11,7 +11,7 @@ unknown fields at any level, wrong types, missing required fields, a bad name, a
 is not a simple counter-clockwise polygon of >= 3 corners, spawn poses that overlap (robot
 disc, people, obstacles whose height range meets the body, walls), not exactly one subject,
 duplicate person ids, bad enums, z bottom >= top, sizes or radii <= 0, an unknown profile.
-One leniency: SCENARIOS.md's own example gives a box a cylinder's ``radius``; a field of the
+One leniency: docs/scenarios.md's example gives a box a cylinder's ``radius``; a field of the
 other obstacle kind is type-checked and then dropped, not refused.
 """
 
@@ -243,7 +243,7 @@ def _parse_person(file, i: int, table: dict) -> Person:
 def _parse_obstacle(file, i: int, table: dict) -> Obstacle:
     r = _Reader(file, table, f"obstacle[{i}]", _OBSTACLE)
     kind = r.string("kind", choices=KINDS)
-    # SCENARIOS.md's own example gives a box a radius too: a field of the other kind is
+    # docs/scenarios.md's example gives a box a radius too: a field of the other kind is
     # type-checked, then left out (stored as None / 0), not refused.
     size = r.vector("size", 2) if kind == "box" or "size" in table else None
     yaw = r.number("yaw", 0.0)

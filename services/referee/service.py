@@ -1,7 +1,7 @@
 """The referee as a service on the bus: `carmi/<robot>/referee/run` runs scenarios on request.
 
 The query carries MessagePack `{"scenario": NAME or "toml": TEXT, "trials", "seed",
-"alternate", "decider_mode"}`; the reply is the JSON result document (SCENARIOS.md). While
+"alternate", "decider_mode"}`; the reply is the JSON result document (docs/scenarios.md). While
 it runs, each finished trial goes out on `referee/progress` and every tick's truth on
 `referee/truth`. Runs are served one at a time, in order.
 """

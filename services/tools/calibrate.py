@@ -67,7 +67,7 @@ def pose_at(scenario, t: float) -> str | None:
 
 def sample_poses(engine, tap: MarkerTap, scenario, sampler, overrides=None) -> dict:
     """Drive the scenario with the robot still; feed the sampler; count the locker's locks."""
-    from services.kinect.logic import normalise_bodies
+    from services.common.bodies import normalise_bodies
     from services.referee import sensors
     from services.referee.profile import load_profile
     from services.referee.world import World
@@ -82,9 +82,7 @@ def sample_poses(engine, tap: MarkerTap, scenario, sampler, overrides=None) -> d
     for _ in range(int(scenario.time_limit_s / dt)):
         bodies = tracker.frame(world)
         stamp_ns = int(round(world.t * 1e9))
-        tick = engine.tick
-        engine.tick += 1
-        engine.publish_frames(engine.render_sensors(world, rng, bodies, stamp_ns), tick, stamp_ns)
+        tick = engine.publish_tick(engine.render_sensors(world, rng, bodies, stamp_ns), stamp_ns)
         answers = engine.wait_answers(tick)
         pose = pose_at(scenario, world.t)
         if pose:

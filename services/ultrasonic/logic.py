@@ -31,6 +31,7 @@ import math
 
 import numpy as np
 
+from services.common.forces import REPULSIVE, inverse_square_force
 from services.common.optics import focal_px
 from services.common.params import ParamLogic
 
@@ -89,7 +90,7 @@ def trim_perimeter(perimeter_m, drop) -> np.ndarray:
 def perimeter_repulsion(perimeter_m, r_min_m: float) -> np.ndarray:
     """Eq 17: R'_i = -c_R / R_i^2, c_R = r_min^2, R held at >= r_min; 0 where trimmed (nan)."""
     perimeter = np.asarray(perimeter_m, dtype=float)
-    force = -(r_min_m**2) / np.maximum(perimeter, r_min_m) ** 2
+    force = inverse_square_force(np.maximum(perimeter, r_min_m), r_min_m**2, REPULSIVE)
     return np.where(np.isnan(perimeter), 0.0, force)
 
 

@@ -1,4 +1,4 @@
-"""`carmi bench bus|render|stages|pipeline`: each prints one JSON object (BENCHMARKS.md)."""
+"""`carmi bench bus|render|stages|pipeline`: each prints one JSON object (docs/benchmarks.md)."""
 
 import importlib
 import json

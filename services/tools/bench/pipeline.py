@@ -152,10 +152,8 @@ def pipeline_samples(engine: Engine, n: int, log: ArrivalLog | None = None) -> l
     samples, sent_at = [], {}
     for i in range(n + 20):
         frames = engine.render_sensors(world, rng, tracker.frame(world), int(world.t * 1e9))
-        tick = engine.tick
-        engine.tick += 1
         sent = time.perf_counter_ns()
-        engine.publish_frames(frames, tick, int(world.t * 1e9))
+        tick = engine.publish_tick(frames, int(world.t * 1e9))
         if log is not None:
             log.marks[tick][PUBLISHED] = time.perf_counter_ns()
         answers = engine.wait_answers(tick)

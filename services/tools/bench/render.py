@@ -1,4 +1,4 @@
-"""`carmi bench render`: time each sensor renderer on a generated room (BENCHMARKS.md).
+"""`carmi bench render`: time each sensor renderer on a generated room (docs/benchmarks.md).
 
 Prints {"obstacles": 50, "depth": {"median_ms", "p99_ms", "n"}, "ir": {...},
 "ultrasonic": {...}, "bodies": {...}} as one JSON object.
