@@ -6,7 +6,8 @@ os.environ.setdefault("RERUN_ANALYTICS", "false")
 
 # Test tiers. `pytest -m unit` is the developer's fast loop (pure functions and Logic
 # classes, no bus, no processes); `make test` runs every tier. A file not named here is
-# `integration` (services on a Zenoh session, processes, routers, the CLI).
+# `integration`: parts together (services on a Zenoh session, processes, routers, the CLI,
+# the oracle and the report on whole scenarios).
 TIERS = {
     "unit": {
         "test_airmt_exact",
@@ -22,8 +23,6 @@ TIERS = {
         "test_model_ultrasonic",
         "test_readme",
         "test_referee_judge",
-        "test_referee_oracle",
-        "test_referee_report",
         "test_referee_scenario",
         "test_referee_sensors",
         "test_referee_world",
