@@ -1,4 +1,4 @@
-"""airmt: LED blobs -> vest cluster -> centroid (eq 1-3), strays, ROI, camera source."""
+"""airmt: LED blobs -> vest cluster -> centroid (eq 1-3), strays, ROI, the frame's own size."""
 
 import dataclasses
 from pathlib import Path
@@ -11,15 +11,12 @@ from services.airmt.logic import (
     Logic,
     blob_filter,
     blob_radius,
-    camera_from_params,
     cluster_radius,
     find_components,
     largest_cluster,
     link_groups,
     marker_centroid,
     midpoint_origin,
-    open_camera,
-    read_ir_frame,
     reject_outliers,
     roi_box,
     to_midpoint_frame,
@@ -203,36 +200,14 @@ def test_missing_frame_publishes_nothing():
     assert Logic().step({"airmt/frame": None}, 0.0) == {}
 
 
-class FakeCapture:
-    def __init__(self, device, frames=(), opened=True):
-        self.device, self.frames, self.opened = device, list(frames), opened
-
-    def isOpened(self):
-        return self.opened
-
-    def read(self):
-        return (True, self.frames.pop(0)) if self.frames else (False, None)
-
-
-def test_open_camera_passes_an_index_or_a_path():
-    assert open_camera("0", factory=FakeCapture).device == 0
-    assert open_camera("/dev/video2", factory=FakeCapture).device == "/dev/video2"
-    with pytest.raises(RuntimeError):
-        open_camera("1", factory=lambda d: FakeCapture(d, opened=False))
-
-
-def test_camera_from_params_opens_only_a_named_device():
-    assert camera_from_params({"device": ""}, factory=FakeCapture) is None
-    assert camera_from_params({"device": "0"}, factory=FakeCapture).device == 0
-
-
-def test_read_ir_frame_gives_grey_uint8_of_the_configured_size():
-    colour = np.zeros((240, 320, 3), dtype=np.uint8)
-    colour[:, :, :] = 100
-    capture = FakeCapture(0, [colour])
-    image = read_ir_frame(capture, 640, 480)
-    assert image.shape == (480, 640) and image.dtype == np.uint8 and image[0, 0] == 100
-    assert read_ir_frame(capture, 640, 480) is None
+def test_the_image_size_is_the_frames_own():
+    image = np.zeros((240, 320), dtype=np.uint8)
+    for u, v in ((150, 100), (172, 100)):
+        image[v - 2 : v + 3, u - 2 : u + 3] = 255
+    m = Logic().step({"airmt/frame": {"image": image}}, 0.0)["airmt/marker"]
+    assert (m["width"], m["height"]) == (320, 240)
+    # centres 150.5 and 172.5 (continuous pixels), origin (160, 120)
+    assert m["centroid"] == pytest.approx([161.5 - 160.0, 100.5 - 120.0])
 
 
 def test_logic_runs_opencv_on_the_threads_its_config_names():

@@ -1,7 +1,8 @@
 """AIRMT: IR camera frame -> LED blobs -> vest cluster -> marker centroid (paper eq 1-3).
 
-Pure logic: no Zenoh, no I/O (the optional real camera is opened by `open_camera`, which
-the shell calls; nothing here needs hardware).
+Pure logic: no Zenoh, no I/O. The frames come from the bus: the referee's in simulation,
+the ircam source's on the robot. The image size is each frame's own (a camera's real
+resolution): the midpoint origin (eq 1) and the marker's width/height follow it.
 
 Pixel coordinates are continuous (INTERFACES.md): the centre of column i is u = i + 0.5,
 so the centre OpenCV reports for a blob (in pixel indices) is shifted by +0.5.
@@ -274,34 +275,6 @@ def marker_body(centres, rejected: int, width: int, height: int) -> dict:
         "width": int(width),
         "height": int(height),
     }
-
-
-def open_camera(device: str, factory=None):
-    """Open a real IR camera: `device` "0" -> index 0, anything else a path or URL."""
-    factory = cv2.VideoCapture if factory is None else factory
-    device = str(device)
-    capture = factory(int(device) if device.isdigit() else device)
-    if not capture.isOpened():
-        raise RuntimeError(f"airmt: cannot open camera {device!r}")
-    return capture
-
-
-def camera_from_params(params: dict, factory=None):
-    """The real camera named by the `device` param, or None when it names none ("")."""
-    device = str(params.get("device", ""))
-    return open_camera(device, factory) if device else None
-
-
-def read_ir_frame(capture, width: int, height: int) -> np.ndarray | None:
-    """One frame from `capture` as uint8 (height, width) grey, or None when it gave none."""
-    ok, frame = capture.read()
-    if not ok or frame is None:
-        return None
-    if frame.ndim == 3:
-        frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-    if frame.shape != (height, width):
-        frame = cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
-    return np.ascontiguousarray(frame, dtype=np.uint8)
 
 
 class Logic(ParamLogic):

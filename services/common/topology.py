@@ -7,6 +7,10 @@ from functools import cache
 
 SERVICE_ORDER = ("airmt", "kinect", "ultrasonic", "locker", "decider", "statemachine")
 ALL_SERVICES = (*SERVICE_ORDER, "referee")
+# The robot's device sources (`source = true` in the topology): they stand in for the referee
+# on the robot and never run in simulation.
+SOURCES = ("ircam", "depthcam")
+ROBOT_SERVICES = (*SOURCES, *SERVICE_ORDER)
 
 
 @dataclass(frozen=True)
@@ -19,6 +23,9 @@ class ServiceSpec:
     # a service that can front a device instead (the ultrasonic service and its board)
     board_inputs: tuple[str, ...] = ()
     board_outputs: tuple[str, ...] = ()
+    # a device source on the robot (a camera): no inputs, free-running; in simulation the
+    # referee publishes its outputs instead, so lock-step runs never start it
+    source: bool = False
 
 
 @dataclass(frozen=True)
@@ -28,6 +35,10 @@ class Topology:
 
     def schema_of(self, topic: str) -> str:
         return self.keys[topic]
+
+    def sources(self) -> list[str]:
+        """The robot's device sources (`source = true`), in topology order."""
+        return [s.name for s in self.services.values() if s.source]
 
     def publishers_of(self, topic: str) -> list[str]:
         return [s.name for s in self.services.values() if topic in s.outputs]
@@ -55,6 +66,9 @@ def parse_topology(text: str) -> Topology:
         for topic in (*spec["inputs"], *spec["outputs"], *board_inputs, *board_outputs):
             if topic not in keys:
                 raise ValueError(f"topology: service {name}: key {topic!r} has no schema in [keys]")
+        source = bool(spec.get("source", False))
+        if source and spec["inputs"]:
+            raise ValueError(f"topology: service {name}: a source takes no inputs")
         services[name] = ServiceSpec(
             name=name,
             description=spec.get("description", ""),
@@ -63,6 +77,7 @@ def parse_topology(text: str) -> Topology:
             stale_s=float(spec.get("stale_s", 0.3)),
             board_inputs=board_inputs,
             board_outputs=board_outputs,
+            source=source,
         )
     return Topology(keys=keys, services=services)
 
@@ -74,10 +89,13 @@ def load_topology() -> Topology:
     )
 
 
-def mermaid(topology: Topology | None = None) -> str:
-    """The service graph as a Mermaid flowchart (for the README)."""
+def mermaid(topology: Topology | None = None, sources: bool = False) -> str:
+    """The service graph as a Mermaid flowchart (for the README): the simulation's wiring,
+    or with `sources` also the robot's device sources that stand in for the referee."""
     topology = topology or load_topology()
+    skip = set() if sources else set(topology.sources())
     lines = ["flowchart LR"]
     for pub, topic, sub in topology.edges():
-        lines.append(f"  {pub} -- {topic} --> {sub}")
+        if pub not in skip:
+            lines.append(f"  {pub} -- {topic} --> {sub}")
     return "\n".join(lines)

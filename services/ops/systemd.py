@@ -19,9 +19,15 @@ WATCHDOG_S = 5  # a service that misses pings this long is killed and restarted
 RESTART_S = 2
 # On the robot the hardware plays the referee's part; it is started by hand in simulation.
 SIMULATION_ONLY = ("referee",)
-# Services that open the sensor board's serial port (USB CDC-ACM or a USB-serial bridge).
-SERIAL_SERVICES = ("ultrasonic",)
-SERIAL_DEVICES = ("char-ttyACM rw", "char-ttyUSB rw")
+# Services that open a device: the device classes they may open (DeviceAllow) and the group
+# the udev rules in deploy/udev/ give those devices. The sensor board's serial port (USB
+# CDC-ACM or a USB-serial bridge); the IR camera's V4L2 node; the depth camera's USB device
+# (libfreenect2 and OpenNI2 drive it through libusb, /dev/bus/usb/*).
+DEVICE_ACCESS = {
+    "ultrasonic": (("char-ttyACM rw", "char-ttyUSB rw"), "dialout"),
+    "ircam": (("char-video4linux rw",), "video"),
+    "depthcam": (("char-usb_device rw",), "video"),
+}
 # Per-service parameter files (/etc/carmi/<service>.toml) wait for a --config option in the
 # service shells; turn this on and regenerate when they take it.
 PARAMS_FILES = True  # --config /etc/carmi/<service>.toml (install.sh puts the defaults there)
@@ -88,14 +94,15 @@ def escape(text: str) -> str:
 
 
 def device_settings(service: str) -> list[tuple[str, str]]:
-    """No devices at all, except the serial port for the services that open it."""
-    if service not in SERIAL_SERVICES:
+    """No devices at all, except its own device class for a service that opens one."""
+    if service not in DEVICE_ACCESS:
         return [("PrivateDevices", "yes")]
+    devices, group = DEVICE_ACCESS[service]
     return [
         ("PrivateDevices", "no"),
         ("DevicePolicy", "closed"),
-        *(("DeviceAllow", device) for device in SERIAL_DEVICES),
-        ("SupplementaryGroups", "dialout"),
+        *(("DeviceAllow", device) for device in devices),
+        ("SupplementaryGroups", group),
     ]
 
 

@@ -1,0 +1,5 @@
+import sys
+
+from services.common.source import source_main
+
+sys.exit(source_main("ircam"))
