@@ -1,6 +1,8 @@
 """`carmi up` and `carmi topology`."""
 
+import argparse
 import sys
+from pathlib import Path
 
 from services.common import bus
 from services.common.launch import (
@@ -8,12 +10,12 @@ from services.common.launch import (
     configure_logging,
     free_ports,
     install_stop_handlers,
-    run_all_in_process,
     spawn_processes,
+    start_shell,
     stop_processes,
 )
 from services.common.sched import apply_sched
-from services.common.topology import ALL_SERVICES, load_topology, mermaid
+from services.common.topology import ALL_SERVICES, ROBOT_SERVICES, load_topology, mermaid
 
 
 def add_parser(sub) -> None:
@@ -22,20 +24,59 @@ def add_parser(sub) -> None:
     up.add_argument(
         "--processes", action="store_true", help="each service its own process, peers on loopback"
     )
+    up.add_argument(
+        "--sources",
+        action="store_true",
+        help="on the robot: the camera sources (ircam, depthcam) instead of the referee",
+    )
+    up.add_argument(
+        "--config-dir",
+        metavar="DIR",
+        help="each service's --config DIR/<service>.toml where that file exists (/etc/carmi)",
+    )
     up.add_argument("--log-level", default="INFO")
     add_sched_arg(up, "unchanged")
     up.set_defaults(func=up_command)
     topo = sub.add_parser("topology", help="print the service graph")
     topo.add_argument("--format", choices=["mermaid", "table"], default="table")
+    topo.add_argument(
+        "--sources", action="store_true", help="mermaid: with the robot's camera sources"
+    )
     topo.set_defaults(func=topology_command)
+
+
+def up_names(sources: bool) -> list[str]:
+    """Simulation: the pipeline and the referee. The robot (--sources): the camera sources
+    and the pipeline; the referee never runs beside the sources (both publish the frames)."""
+    return list(ROBOT_SERVICES if sources else ALL_SERVICES)
+
+
+def service_configs(config_dir: str | None, names: list[str]) -> dict[str, str]:
+    """Service -> DIR/<service>.toml, for those that have that file."""
+    if not config_dir:
+        return {}
+    paths = {name: Path(config_dir) / f"{name}.toml" for name in names}
+    return {name: str(path) for name, path in paths.items() if path.is_file()}
+
+
+def service_args(configs: dict[str, str], name: str) -> argparse.Namespace | None:
+    """What a service's own shell reads of its command line, in one process: --config."""
+    return argparse.Namespace(config=configs[name]) if name in configs else None
 
 
 def up_command(args) -> int:
     configure_logging(args.log_level)
     stop = install_stop_handlers()
+    names = up_names(args.sources)
+    configs = service_configs(args.config_dir, names)
     if args.processes:
-        ports = free_ports(len(ALL_SERVICES))
-        procs = spawn_processes(list(ALL_SERVICES), ports, args.robot, sched=args.sched)
+        ports = free_ports(len(names))
+        extra_for = {name: ["--config", path] for name, path in configs.items()}
+        # on the robot everything runs free on the clock (the sources stamp tick -1)
+        extra = ["--realtime"] if args.sources else []
+        procs = spawn_processes(
+            names, ports, args.robot, extra=extra, extra_for=extra_for, sched=args.sched
+        )
         stop.wait()
         codes = stop_processes(procs)
         return 0 if all(c == 0 for c in codes) else 1
@@ -45,8 +86,13 @@ def up_command(args) -> int:
     if not (args.listen or args.connect or args.zenoh_config):
         conf = bus.isolated_config()
     with bus.open_session(conf) as session:
-        shells = run_all_in_process(session, args.robot, ALL_SERVICES)
-        print(f"carmi up: {', '.join(ALL_SERVICES)} on one session", file=sys.stderr)
+        shells = [
+            start_shell(
+                session, n, service_args(configs, n), robot=args.robot, realtime=args.sources
+            )
+            for n in names
+        ]
+        print(f"carmi up: {', '.join(names)} on one session", file=sys.stderr)
         stop.wait()
         for shell in shells:
             shell.close()
@@ -56,7 +102,7 @@ def up_command(args) -> int:
 def topology_command(args) -> int:
     topo = load_topology()
     if args.format == "mermaid":
-        print(mermaid(topo))
+        print(mermaid(topo, sources=args.sources))
         return 0
     for s in topo.services.values():
         print(f"{s.name:13s} in: {', '.join(s.inputs)}")
