@@ -9,6 +9,8 @@ SUDO := $(shell [ "$$(id -u)" -eq 0 ] || echo sudo)
 APT_FILES := $(wildcard firmware/apt.txt deploy/apt.txt)
 OUT ?= out/paper-suite
 TRIALS ?= 5
+PORT ?= /dev/carmi-board
+include firmware/port-check.mk
 
 .PHONY: run test lint format apt venv firmware systemd flash-arduino flash-micropython clean no-analytics
 

@@ -9,6 +9,10 @@ BUILD := $(ROOT)/build
 PY ?= $(ROOT)/.venv/bin/python
 MPY_CROSS ?= $(ROOT)/.venv/bin/mpy-cross
 PORT ?= /dev/carmi-board
+# s: a flash that has not finished by then has hung (a port that answers nothing); a Mega's
+# 256 KiB at 115200 Bd takes well under a minute
+FLASH_TIMEOUT_S ?= 120
+include $(FW)/port-check.mk
 ARDUINO_SRC := $(wildcard $(FW)/arduino/*.ino $(FW)/arduino/*.cpp $(FW)/arduino/*.h)
 MPY_SRC := $(wildcard $(FW)/micropython/*.py)
 MPY_TEST_SRC := $(wildcard $(FW)/micropython/test/*.py)
@@ -79,12 +83,17 @@ mpy-test: $(FW)/micropython/test/node_modules
 test: host-test harness build mpy-check mpy-test
 	$(ROOT)/.venv/bin/pytest -q $(ROOT)/tests/test_firmware_*.py $(ROOT)/tests/test_serial_*.py
 
-# Real hardware (never run by the tests).
+# Real hardware (the tests run these only with make -n). `timeout` ends a flash that hangs
+# (exit 124) with one line saying so.
+HUNG = || { rc=$$?; [ $$rc -ne 124 ] || echo "$(1): no answer from $(PORT) in $(FLASH_TIMEOUT_S) s: is it the board? (FLASH_TIMEOUT_S=...)" >&2; exit $$rc; }
+
 flash-arduino: $(BUILD)/arduino/mega/carmi_board.hex
-	avrdude -p atmega2560 -c wiring -P $(PORT) -b 115200 -D -U flash:w:$<:i
+	timeout $(FLASH_TIMEOUT_S) avrdude -p atmega2560 -c wiring -P $(PORT) -b 115200 -D -U flash:w:$<:i \
+		$(call HUNG,avrdude)
 
 flash-micropython: mpy-check
-	$(ROOT)/.venv/bin/mpremote connect $(PORT) fs cp $(MPY_SRC) : + reset
+	timeout $(FLASH_TIMEOUT_S) $(ROOT)/.venv/bin/mpremote connect $(PORT) fs cp $(MPY_SRC) : + reset \
+		$(call HUNG,mpremote)
 
 clean:
 	rm -rf $(BUILD)/arduino $(BUILD)/host $(BUILD)/mpy $(BUILD)/carmi_harness
