@@ -3,11 +3,14 @@
 #
 #   sudo deploy/install.sh            # robot name "carmi"
 #   sudo CARMI_ROBOT=carmi2 deploy/install.sh
+#   sudo CARMI_IRCAM_USB=0c45:6366 deploy/install.sh   # the IR camera's USB ids (lsusb)
 #
 # It creates the system user `carmi`, a venv under /opt/carmi with carmi installed in it,
 # /etc/carmi/ (router and session configs, fresh random passwords, carmi.env), copies the
-# systemd units from deploy/systemd/, reloads systemd and enables carmi.target. Running it
-# again upgrades the code and units but keeps /etc/carmi as it is (passwords included).
+# systemd units from deploy/systemd/ and the udev rules from deploy/udev/ (the sensor board's
+# /dev/carmi-board, the depth cameras' USB access, and with CARMI_IRCAM_USB the IR camera's
+# /dev/carmi-ircam), reloads systemd and udev and enables carmi.target. Running it again
+# upgrades the code, units and rules but keeps /etc/carmi as it is (passwords included).
 #
 # For a dry run into a directory: DESTDIR=/tmp/root CARMI_SKIP_USER=1 CARMI_SKIP_VENV=1 \
 #   CARMI_SKIP_SYSTEMCTL=1 deploy/install.sh
@@ -72,7 +75,7 @@ install_configs() {
   done
   # Each service's parameters (the units pass --config /etc/carmi/<service>.toml): the
   # shipped defaults the first time, the builder's edits kept afterwards.
-  for svc in airmt kinect ultrasonic locker decider statemachine; do
+  for svc in ircam depthcam airmt kinect ultrasonic locker decider statemachine; do
     [[ -e "$etc/$svc.toml" ]] || install -m 0644 "$REPO/services/$svc/config.toml" "$etc/$svc.toml"
   done
   if [[ ! -e "$etc/carmi.env" ]]; then
@@ -88,6 +91,30 @@ install_units() {
     "$ROOT$UNITS/"
 }
 
+install_udev() {
+  local rules="$ROOT/etc/udev/rules.d"
+  say "udev rules in $rules"
+  install -d -m 0755 "$rules"
+  install -m 0644 "$REPO/deploy/udev/99-carmi-board.rules" "$REPO/deploy/udev/99-carmi-cameras.rules" \
+    "$rules/"
+  local usb=${CARMI_IRCAM_USB:-}
+  if [[ -n "$usb" ]]; then
+    if [[ ! "$usb" =~ ^[0-9a-fA-F]{4}:[0-9a-fA-F]{4}$ ]]; then
+      say "CARMI_IRCAM_USB=$usb: expected vendor:product, four hex digits each (lsusb)" >&2
+      exit 2
+    fi
+    sed -e "s/@VENDOR@/${usb%%:*}/" -e "s/@PRODUCT@/${usb##*:}/" \
+      "$REPO/deploy/udev/99-carmi-ircam.rules.in" >"$rules/99-carmi-ircam.rules"
+    chmod 0644 "$rules/99-carmi-ircam.rules"
+  elif [[ ! -e "$rules/99-carmi-ircam.rules" ]]; then
+    say "no CARMI_IRCAM_USB=vendor:product: no /dev/carmi-ircam yet (docs/cameras.md)"
+  fi
+}
+
+reload_udev() {
+  udevadm control --reload && udevadm trigger || say "udev not reloaded: replug the cameras"
+}
+
 enable_target() {
   systemctl daemon-reload
   systemctl enable carmi.target
@@ -100,6 +127,8 @@ main() {
   install_schemas
   install_configs
   install_units
+  install_udev
+  [[ -n "${CARMI_SKIP_SYSTEMCTL:-}" ]] || reload_udev
   [[ -n "${CARMI_SKIP_SYSTEMCTL:-}" ]] || enable_target
   say "the monitor password is in $ETC/monitor.json5 (copy that file to the watching machine)"
 }
