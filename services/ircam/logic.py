@@ -54,8 +54,9 @@ def missing_reason(device: int | str, kind: str) -> str | None:
     if not path.exists():
         if kind == "v4l2":
             return (
-                f"no V4L2 device {path} (plug the IR camera in; deploy/udev/99-carmi-cameras.rules"
-                " names it /dev/carmi-ircam; or set device in the [params] of ircam's config)"
+                f"no V4L2 device {path} (plug the IR camera in; deploy/install.sh with"
+                " CARMI_IRCAM_USB=vendor:product names it /dev/carmi-ircam; or set device in"
+                " the [params] of ircam's config)"
             )
         return f"no such file {path} (set device in the [params] of ircam's config)"
     return None
