@@ -8,7 +8,6 @@ never be mistaken for one of the next. Truth goes out under `referee/**` only.
 """
 
 import logging
-import threading
 import time
 from dataclasses import dataclass, field
 
@@ -16,8 +15,8 @@ import msgpack
 import numpy as np
 import zenoh
 
-from services.common import codec
 from services.common.bus import key
+from services.common.lockstep import TickAnswers, reset_services
 from services.common.runtime import Outbox
 from services.common.topology import SERVICE_ORDER, load_topology
 from services.referee import judge, sensors
@@ -83,18 +82,19 @@ class Engine:
         self.answer_topics = tuple(answers or self.spec.inputs)
         self.timeout = service_timeout_s
         self.tick = 0
-        self._answers: dict[int, dict] = {}
-        self.arrivals: dict[int, dict[str, int]] = {}  # tick -> topic -> perf_counter_ns
-        self._seen: dict[str, int] = {}
-        self._cond = threading.Condition()
         self._outbox = Outbox(session, robot, self.spec.outputs, self.topology, "referee")
         self._truth = session.declare_publisher(key(robot, "referee/truth"))
         self._event = session.declare_publisher(key(robot, "referee/event"))
         # Only the judged keys are subscribed: who is late is asked of the services' status
         # when a tick is late, not watched on every tick (three deliveries per tick less).
-        self._subs = [
-            session.declare_subscriber(key(robot, t), self._receiver(t)) for t in self.answer_topics
-        ]
+        self._board = TickAnswers(
+            session, robot, self.answer_topics, self.topology.schema_of, "referee"
+        )
+
+    @property
+    def arrivals(self) -> dict[int, dict[str, int]]:
+        """tick -> topic -> perf_counter_ns of each answer's arrival (the pipeline bench)."""
+        return self._board.arrivals
 
     def wait_ready(self, scenario, attempts: int = 30, probe_timeout_s: float = 1.0) -> None:
         """Run probe ticks until one goes round the whole graph.
@@ -121,35 +121,10 @@ class Engine:
 
     # ------------------------------------------------------------ receiving
 
-    def _receiver(self, topic: str):
-        schema = self.topology.schema_of(topic)
-
-        def on_sample(sample):
-            try:
-                msg = codec.decode(sample.payload.to_bytes(), schema)
-            except codec.MessageError as e:
-                log.warning("referee: dropped %s: field %s: %s", topic, e.field, e.reason)
-                return
-            arrived_ns = time.perf_counter_ns()
-            with self._cond:
-                self._answers.setdefault(msg["header"]["tick"], {})[topic] = msg
-                self.arrivals.setdefault(msg["header"]["tick"], {})[topic] = arrived_ns
-                self._seen[topic] = max(self._seen.get(topic, -1), msg["header"]["tick"])
-                self._cond.notify_all()
-
-        return on_sample
-
     def wait_answers(self, tick: int, timeout: float | None = None) -> dict:
-        deadline = time.monotonic() + (timeout or self.timeout)
-        with self._cond:
-            while len(self._answers.get(tick, {})) < len(self.answer_topics):
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    break
-                self._cond.wait(left)
-            else:
-                self.arrivals.pop(tick - 1, None)  # kept one tick for the pipeline benchmark
-                return self._answers.pop(tick)
+        answers = self._board.wait(tick, timeout or self.timeout)
+        if answers is not None:
+            return answers
         # asked outside the lock: the status replies may come on the threads that deliver
         # samples, which wait for it
         raise TrialError(self._who_is_late(tick))
@@ -162,7 +137,7 @@ class Engine:
             if name not in published:
                 return f"service {name} did not answer tick {tick} (nor its status)"
             for topic in self.topology.services[name].outputs:
-                if max(published[name].get(topic, -1), self._seen.get(topic, -1)) < tick:
+                if max(published[name].get(topic, -1), self._board.seen.get(topic, -1)) < tick:
                     return (
                         f"service {name} did not answer tick {tick} ({topic})"
                         f" within {self.timeout:g} s"
@@ -182,14 +157,7 @@ class Engine:
     # ------------------------------------------------------------ trials
 
     def reset_services(self, seed: int, trial: int, overrides: dict) -> None:
-        request = msgpack.packb({"seed": seed, "trial": trial, "overrides": overrides})
-        replies = self.session.get(
-            key(self.robot, "*/reset"), payload=request, timeout=self.timeout
-        )
-        answered = set()
-        for reply in replies:
-            if reply.ok is not None and msgpack.unpackb(reply.ok.payload.to_bytes()).get("ok"):
-                answered.add(str(reply.ok.key_expr).split("/")[-2])
+        answered = reset_services(self.session, self.robot, seed, trial, overrides, self.timeout)
         missing = [n for n in SERVICE_ORDER if n not in answered]
         if missing:
             raise TrialError(f"service {missing[0]} is not running (no reply to its reset)")
@@ -328,6 +296,7 @@ class Engine:
         self._event.put(msgpack.packb(body))
 
     def close(self) -> None:
-        for entity in (*self._subs, self._truth, self._event):
+        self._board.close()
+        for entity in (self._truth, self._event):
             entity.undeclare()
         self._outbox.close()
