@@ -182,12 +182,13 @@ def messages(tick: int) -> list[tuple[str, bytes]]:
 
 def start_monitor(rrd: Path, endpoint: str) -> subprocess.Popen:
     argv = [sys.executable, "-m", "services.ops.monitor", "--mode", "peer"]
-    argv += ["--listen", endpoint, "--cfg", "connect/endpoints:[]", "--save", str(rrd)]
+    argv += ["--listen", endpoint, "--cfg", "connect/endpoints:[]", "--save", str(rrd), "--raw"]
     argv += ["--duration", "60"]  # a bound only: the test stops it with SIGINT
     argv += ["--scenario", str(REPO / "services/referee/scenarios/uniform-scatter-left.toml")]
     proc = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, text=True)
     ready, _, _ = select.select([proc.stdout], [], [], 30)
-    assert ready and "watching carmi/carmi/**" in proc.stdout.readline()
+    line = proc.stdout.readline()
+    assert ready and "watching carmi/carmi/" in line and "kinect/depth," in line
     return proc
 
 
@@ -316,7 +317,7 @@ def test_monitor_logs_in_through_the_router_and_records(tmp_path):
     router = start_router(ROUTER_CONFIG, endpoint, write_dictionary(tmp_path))
     rrd = tmp_path / "remote.rrd"
     argv = [sys.executable, "-m", "services.ops.monitor", "--mode", "client"]
-    argv += ["--connect", endpoint, "--save", str(rrd), "--duration", "60"]
+    argv += ["--connect", endpoint, "--save", str(rrd), "--duration", "60", "--raw"]
     for item in credentials(*MONITOR):
         argv += ["--cfg", item]
     proc = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, text=True)
@@ -390,3 +391,32 @@ def test_a_monitor_on_the_bus_does_not_upset_the_launchers_status_wait(tmp_path)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0
         proc.stdout.close()
+
+
+def test_by_default_the_monitor_takes_the_previews_not_the_raw_frames():
+    default, raw = monitor.watched_topics(), monitor.watched_topics(raw=True)
+    assert {"preview/ir", "preview/depth"} <= set(default)
+    assert not {"airmt/frame", "kinect/depth"} & set(default)
+    assert {"airmt/frame", "kinect/depth"} <= set(raw)
+    assert not {"preview/ir", "preview/depth"} & set(raw)
+    assert set(default) - {"preview/ir", "preview/depth"} == set(raw) - {
+        "airmt/frame",
+        "kinect/depth",
+    }
+
+
+def test_previews_are_drawn_as_encoded_jpeg_or_as_depth_from_a_16_bit_png():
+    import cv2
+
+    depth = np.array([[0, 1000], [4500, 65535]], dtype=np.uint16)
+    png = cv2.imencode(".png", depth)[1].tobytes()
+    jpeg = cv2.imencode(".jpg", np.zeros((4, 4), np.uint8))[1].tobytes()
+    ((path, image),) = monitor.view_preview_ir({"data": jpeg})
+    assert path == "camera/ir/image" and isinstance(image, rr.EncodedImage)
+    ((path, image),) = monitor.view_preview_depth({"encoding": "mono16", "data": png})
+    assert path == "camera/depth/image" and isinstance(image, rr.DepthImage)
+    assert (monitor.decode_png16(png) == depth).all()
+    ((_, image),) = monitor.view_preview_depth({"encoding": "bgr8", "data": jpeg})
+    assert isinstance(image, rr.EncodedImage)
+    with pytest.raises(ValueError):
+        monitor.decode_png16(jpeg)  # 8-bit: not the millimetres

@@ -16,6 +16,8 @@ def from_json(value):
         return np.frombuffer(bytes.fromhex(value["data_hex"]), value["dtype"]).reshape(
             value["shape"]
         )
+    if isinstance(value, dict) and set(value) == {"bin_hex"}:
+        return bytes.fromhex(value["bin_hex"])
     if isinstance(value, dict):
         return {k: from_json(v) for k, v in value.items()}
     if isinstance(value, list):

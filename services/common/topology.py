@@ -6,7 +6,10 @@ from dataclasses import dataclass
 from functools import cache
 
 SERVICE_ORDER = ("airmt", "kinect", "ultrasonic", "locker", "decider", "statemachine")
-ALL_SERVICES = (*SERVICE_ORDER, "referee")
+# robot nodes no lock-step run waits for (nothing the referee judges depends on them): the
+# robot and `carmi up` run them, a referee run does not start them
+ROBOT_EXTRAS = ("preview",)
+ALL_SERVICES = (*SERVICE_ORDER, *ROBOT_EXTRAS, "referee")
 
 
 @dataclass(frozen=True)

@@ -96,6 +96,14 @@ def samples() -> dict[str, dict]:
         "cmd.turntable": {"angle": 0.5, "rate": 2.0944},
         "state.turntable": {"angle": 0.48, "rate": 0.0},
         "state.odometry": {"x": 1.5, "y": 3.5, "yaw": 0.0, "v": 0.0, "w": 0.0},
+        "preview.image": {
+            "format": "jpeg",
+            "encoding": "bgr8",
+            "width": 512,
+            "height": 424,
+            "data": bytes.fromhex("ffd8ffd9"),  # a JPEG's first and last marker: bytes as bin
+            "depth_max_mm": 4500.0,
+        },
     }
 
 
@@ -115,6 +123,7 @@ def refused() -> list[dict]:
             "image.data",
         ),
         ("array dtype", "kinect.depth", {"image": np.zeros((2, 2), np.float32)}, "image.dtype"),
+        ("enum", "preview.image", {**samples()["preview.image"], "format": "gif"}, "format"),
     ]
     out = []
     for name, schema, body, field in cases:
@@ -140,6 +149,8 @@ def to_json(value):
             "dtype": value.dtype.name,
             "data_hex": value.tobytes().hex(),
         }
+    if isinstance(value, bytes):  # a bin field that is not an array (preview.image's data)
+        return {"bin_hex": value.hex()}
     if isinstance(value, dict):
         return {k: to_json(v) for k, v in value.items()}
     if isinstance(value, list | tuple):

@@ -3,10 +3,12 @@
     carmi monitor --zenoh-config deploy/zenoh/monitor.json5 --serve
     carmi monitor --connect tcp/127.0.0.1:7447 --save run.rrd --duration 30
 
-It subscribes to carmi/<robot>/** and turns each message into Rerun archetypes: the room
-from above (referee truth, and the dead-reckoned pose), the depth and IR images with the
-blobs, centroid and locked subject drawn on them, the decider's arrays, L, R and verdicts,
-and both state machines' states. Each message's time is its header stamp, on one timeline.
+It subscribes to the keys it draws under carmi/<robot>/ and turns each message into Rerun
+archetypes: the room from above (referee truth, and the dead-reckoned pose), the depth and
+IR images with the blobs, centroid and locked subject drawn on them, the decider's arrays,
+L, R and verdicts, and both state machines' states. The cameras come as the robot's
+compressed previews (services/preview: preview/ir, preview/depth) unless `--raw` asks for
+the raw frames. Each message's time is its header stamp, on one timeline.
 The viewer is never spawned: `--save` writes an .rrd, `--serve` starts the rerun CLI's gRPC
 server bound to loopback (by default) for a viewer to connect to.
 """
@@ -22,6 +24,7 @@ import threading
 import time
 from pathlib import Path
 
+import cv2
 import msgpack
 import numpy as np
 import rerun as rr
@@ -116,6 +119,25 @@ def view_ir_frame(msg: dict) -> list[tuple[str, object]]:
     return [("camera/ir/image", rr.Image(msg["image"]))]
 
 
+def view_preview_ir(msg: dict) -> list[tuple[str, object]]:
+    return [("camera/ir/image", rr.EncodedImage(contents=msg["data"], media_type="image/jpeg"))]
+
+
+def decode_png16(data: bytes) -> np.ndarray:
+    """A 16-bit PNG depth preview back to millimetres (a bad file raises ValueError)."""
+    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if image is None or image.dtype != np.uint16:
+        raise ValueError("preview/depth: not a 16-bit PNG")
+    return image
+
+
+def view_preview_depth(msg: dict) -> list[tuple[str, object]]:
+    """A 16-bit PNG is the millimetres themselves (a depth image); a JPEG, a picture."""
+    if msg["encoding"] == "mono16":
+        return [("camera/depth/image", rr.DepthImage(decode_png16(msg["data"]), meter=1000.0))]
+    return [("camera/depth/image", rr.EncodedImage(contents=msg["data"], media_type="image/jpeg"))]
+
+
 def view_marker(msg: dict) -> list[tuple[str, object]]:
     blobs = np.asarray(msg["blobs"], dtype=float).reshape(-1, 2)
     views = [("camera/ir/blobs", rr.Points2D(blobs, radii=4.0, colors=(255, 200, 0)))]
@@ -178,6 +200,8 @@ VIEWS = {
     "state/odometry": view_odometry,
     "kinect/depth": view_depth,
     "airmt/frame": view_ir_frame,
+    "preview/ir": view_preview_ir,
+    "preview/depth": view_preview_depth,
     "airmt/marker": view_marker,
     "locker/subject": view_subject,
     "decider/verdict": view_verdict,
@@ -186,6 +210,16 @@ VIEWS = {
     "cmd/drive": view_drive,
 }
 RAW_TOPICS = ("referee/truth",)  # plain MessagePack from the referee, no header or schema
+RAW_FRAMES = ("airmt/frame", "kinect/depth")  # about 740 KB a tick: only with --raw
+PREVIEWS = ("preview/ir", "preview/depth")
+
+
+def watched_topics(raw: bool = False) -> list[str]:
+    """The keys a monitor subscribes to: every key it draws, with the compressed previews
+    (default) or the raw camera frames (--raw) for the cameras. Subscribing key by key,
+    not to `**`, is what keeps the frames on the robot's side of a router."""
+    skip = PREVIEWS if raw else RAW_FRAMES
+    return [t for t in VIEWS if t not in skip]
 
 
 def decode(topic: str, payload: bytes) -> dict:
@@ -363,9 +397,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         monitor = Monitor(recording, args.robot, load_room(args.scenario))
         with bus.open_session(bus.config_from_args(args)) as session:
-            session.declare_subscriber(f"carmi/{args.robot}/**", monitor.on_sample)
+            topics = watched_topics(args.raw)
+            for topic in topics:
+                session.declare_subscriber(bus.key(args.robot, topic), monitor.on_sample)
             session.declare_queryable(f"carmi/{args.robot}/monitor/status", monitor.on_status)
-            print(f"carmi monitor: watching carmi/{args.robot}/**", flush=True)
+            print(f"carmi monitor: watching carmi/{args.robot}/: {', '.join(topics)}", flush=True)
             stop.wait(args.duration)
         recording.flush(timeout_sec=10.0)
         log.info("logged %d messages, dropped %d", monitor.logged, monitor.dropped)

@@ -15,4 +15,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, help="stop after S seconds")
     parser.add_argument("--recording-id", default=None, help="share one recording id")
     parser.add_argument("--scenario", metavar="FILE.toml", help="draw this scenario's room")
+    parser.add_argument(
+        "--raw",
+        action="store_true",
+        help="the raw camera frames (about 740 KB a tick) instead of the compressed previews",
+    )
     parser.add_argument("--log-level", default="INFO")
