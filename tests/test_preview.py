@@ -115,3 +115,15 @@ def test_a_referee_trial_with_the_preview_node_running_is_the_same_trial():
             engine.close()
     assert runs[1].result["trials"][0]["outcome"] == "success"
     assert trajectory(runs[0]) == trajectory(runs[1])
+
+
+def test_bench_monitor_counts_the_previews_for_a_default_monitor_and_frames_for_raw():
+    from services.tools.bench.monitor import bench_monitor
+
+    out = bench_monitor(n=30)
+    default, raw = out["monitor_default"]["per_key_bytes_per_s"], out["monitor_raw"]
+    assert {"preview/ir", "preview/depth"} <= set(default)
+    assert not {"airmt/frame", "kinect/depth"} & set(default)
+    assert {"airmt/frame", "kinect/depth"} <= set(raw["per_key_bytes_per_s"])
+    assert raw["bytes_per_s"] > out["monitor_default"]["bytes_per_s"] > 0
+    assert out["record_default_keys"]["messages"] > 0 and out["frames_published"] == 30

@@ -50,6 +50,28 @@ def decision_arrays(verdict: dict) -> dict:
     return {k: verdict[k] for k in keep}
 
 
+def sensor_stream(world, rng, bodies, stamp_ns: int):
+    """(topic, body) of every sensor at this instant, as the hardware would give them.
+
+    The IR frame comes first: its chain (airmt, locker, decider, state machine) is the
+    longest, so it runs on the services' cores while the depth image renders here.
+    """
+    yield "airmt/frame", {"image": sensors.render_ir(world, rng)}
+    yield (
+        "kinect/bodies",
+        {"bodies": [{k: b[k] for k in BODY_FIELDS} for b in bodies]},
+    )
+    ranges = sensors.render_ultrasonic(world, rng)
+    yield (
+        "ultrasonic/raw",
+        {"ranges_mm": [int(r) for r in ranges], "board_ms": int(stamp_ns // 1_000_000)},
+    )
+    yield "state/turntable", {"angle": float(world.head), "rate": float(world.head_rate)}
+    x, y, yaw, v, w = world.odometry()
+    yield "state/odometry", {"x": x, "y": y, "yaw": yaw, "v": v, "w": w}
+    yield "kinect/depth", {"image": sensors.render_depth(world, rng)}
+
+
 class TrialError(RuntimeError):
     """A trial that could not run: the message names the service and why."""
 
@@ -211,25 +233,8 @@ class Engine:
         world.step(drive["v"], drive["w"], head["angle"], head["rate"], dt)
 
     def sensor_stream(self, world, rng, bodies, stamp_ns: int):
-        """(topic, body) of every sensor at this instant, as the hardware would give them.
-
-        The IR frame comes first: its chain (airmt, locker, decider, state machine) is the
-        longest, so it runs on the services' cores while the depth image renders here.
-        """
-        yield "airmt/frame", {"image": sensors.render_ir(world, rng)}
-        yield (
-            "kinect/bodies",
-            {"bodies": [{k: b[k] for k in BODY_FIELDS} for b in bodies]},
-        )
-        ranges = sensors.render_ultrasonic(world, rng)
-        yield (
-            "ultrasonic/raw",
-            {"ranges_mm": [int(r) for r in ranges], "board_ms": int(stamp_ns // 1_000_000)},
-        )
-        yield "state/turntable", {"angle": float(world.head), "rate": float(world.head_rate)}
-        x, y, yaw, v, w = world.odometry()
-        yield "state/odometry", {"x": x, "y": y, "yaw": yaw, "v": v, "w": w}
-        yield "kinect/depth", {"image": sensors.render_depth(world, rng)}
+        """(topic, body) of every sensor at this instant (see `sensor_stream`)."""
+        return sensor_stream(world, rng, bodies, stamp_ns)
 
     def render_sensors(self, world, rng, bodies, stamp_ns: int) -> dict:
         """Every sensor message of this instant, by topic."""

@@ -1,4 +1,4 @@
-"""`carmi bench bus|render|stages|pipeline`: each prints one JSON object (BENCHMARKS.md)."""
+"""`carmi bench bus|render|stages|pipeline|monitor`: each prints one JSON object (BENCHMARKS.md)."""
 
 import importlib
 import json
@@ -16,6 +16,10 @@ BENCHES = {
     "pipeline": (
         "services.tools.bench.pipeline",
         "sensor frame -> drive command through every service process",
+    ),
+    "monitor": (
+        "services.tools.bench.monitor",
+        "bytes a default monitor pulls with 30 Hz cameras, and carmi record's size a minute",
     ),
 }
 
