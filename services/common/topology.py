@@ -6,11 +6,14 @@ from dataclasses import dataclass
 from functools import cache
 
 SERVICE_ORDER = ("airmt", "kinect", "ultrasonic", "locker", "decider", "statemachine")
-ALL_SERVICES = (*SERVICE_ORDER, "referee")
+# robot nodes no lock-step run waits for (nothing the referee judges depends on them): the
+# robot and `carmi up` run them, a referee run does not start them
+ROBOT_EXTRAS = ("preview",)
+ALL_SERVICES = (*SERVICE_ORDER, *ROBOT_EXTRAS, "referee")
 # The robot's device sources (`source = true` in the topology): they stand in for the referee
 # on the robot and never run in simulation.
 SOURCES = ("ircam", "depthcam")
-ROBOT_SERVICES = (*SOURCES, *SERVICE_ORDER)
+ROBOT_SERVICES = (*SOURCES, *SERVICE_ORDER, *ROBOT_EXTRAS)
 
 
 @dataclass(frozen=True)
