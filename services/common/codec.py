@@ -70,10 +70,14 @@ def _compile(s: dict, path: str = ""):
         checks.append(_check_enum(s["enum"], path))
     if "minimum" in s or "maximum" in s:
         checks.append(_check_range(s.get("minimum"), s.get("maximum"), path))
+    if s.get("x-finite"):
+        checks.append(_check_finite(path))
     if s.get("x-msgpack") == "bin":
         checks.append(_check_bin(path))
     if "properties" in s or "required" in s:
         checks.append(_compile_object(s, path))
+    if "x-shape-of" in s:
+        checks.append(_check_shape_of(s["x-shape-of"], path))
     if "items" in s or "minItems" in s or "maxItems" in s:
         checks.append(_compile_array(s, path))
     if len(checks) == 1:
@@ -114,6 +118,32 @@ def _check_range(lo, hi, path: str):
     def check(value):
         if (lo is not None and value < lo) or (hi is not None and value > hi):
             raise MessageError(path, f"{value} outside [{lo}, {hi}]")
+        return value
+
+    return check
+
+
+def _check_finite(path: str):
+    """x-finite: a number that is neither nan nor infinite (a position, a size)."""
+
+    def check(value):
+        if not math.isfinite(value):
+            raise MessageError(path, f"{value} is not finite")
+        return value
+
+    return check
+
+
+def _check_shape_of(shape_of: dict, path: str):
+    """x-shape-of {array: [size fields]}: the array's shape is those fields' values."""
+
+    def check(value):
+        for name, fields in shape_of.items():
+            want = [value[f] for f in fields]
+            got = list(np.shape(value[name]))
+            if got != want:
+                where = ", ".join(fields)
+                raise MessageError(_child(path, name), f"shape {got} is not [{where}] = {want}")
         return value
 
     return check

@@ -5,7 +5,7 @@ import tomllib
 from dataclasses import dataclass
 from functools import cache
 
-SERVICE_ORDER = ("airmt", "kinect", "ultrasonic", "locker", "decider", "statemachine")
+SERVICE_ORDER = ("airmt", "kinect", "ultrasonic", "mapper", "locker", "decider", "statemachine")
 ALL_SERVICES = (*SERVICE_ORDER, "referee")
 
 

@@ -96,6 +96,21 @@ def samples() -> dict[str, dict]:
         "cmd.turntable": {"angle": 0.5, "rate": 2.0944},
         "state.turntable": {"angle": 0.48, "rate": 0.0},
         "state.odometry": {"x": 1.5, "y": 3.5, "yaw": 0.0, "v": 0.0, "w": 0.0},
+        "mapper.grid": grid_sample(),
+    }
+
+
+def grid_sample() -> dict:
+    """A 3 x 4 grid: free, a cost, lethal and unknown cells."""
+    cells = np.array([[0, 0, 254, 255], [0, 128, 254, 255], [255, 255, 255, 255]], np.uint8)
+    return {
+        "origin": [-3.5, -1.5],
+        "resolution": 0.05,
+        "frame": "odom",
+        "width": 4,
+        "height": 3,
+        "robot": [1.5, 3.5, 0.0],
+        "cells": cells,
     }
 
 
@@ -115,6 +130,13 @@ def refused() -> list[dict]:
             "image.data",
         ),
         ("array dtype", "kinect.depth", {"image": np.zeros((2, 2), np.float32)}, "image.dtype"),
+        ("grid shape", "mapper.grid", {**grid_sample(), "width": 5}, "cells"),
+        (
+            "non-finite origin",
+            "mapper.grid",
+            {**grid_sample(), "origin": [np.nan, 0.0]},
+            "origin[0]",
+        ),
     ]
     out = []
     for name, schema, body, field in cases:

@@ -1,0 +1,469 @@
+"""Mapper: depth image, ultrasonic ring, head angle and odometry -> a rolling occupancy grid.
+
+The grid is square, `size_m` on a side in `resolution_m` cells, in the odometry frame, and
+follows the robot: when the robot is more than `recentre_m` from its centre it shifts by whole
+cells, so what stays inside is kept. Cell [j, i] (row j, column i) covers
+x in origin_x + [i, i + 1) * res and y in origin_y + [j, j + 1) * res (Nav2's row-major order:
+index = j * width + i).
+
+Two log-odds layers, one per sensor, because each sees only part of the body's band (the
+heights from `floor_margin_m` to `body_height_m`): the ring at its beam height (0.2 m), the
+depth camera over heights that grow with distance. A sensor clears only what it saw: the ring
+clears the ring layer (its beam passes under a table top, which must stay marked); the depth
+camera clears both, but only where it sees the whole band (see `full_band_m`). A cell's cost is
+the larger layer's: an obstacle either sensor saw wins.
+
+Depth. The head only yaws and the camera is level, so each image column is a vertical plane
+through the camera at the column's bearing. A pixel at forward depth z lies at horizontal range
+z * sqrt(1 + a^2) (a = the column's x/z slope) and height mount + z * s (s = the row's y/z slope).
+Points in the band mark their cells. Free space, per column: the nearest band point of the
+column (or, without one, the farthest return) bounds what the column saw through. Beyond
+`full_band_m` the view spans the whole band, so cells of the column's plane nearer than that
+bound were seen empty at every height; nearer cells are seen only partly and are not cleared.
+(A 2-D grid cannot clear a cell along a ray passing over a table top: the ray says nothing of
+the table's height. Clearing by the whole band keeps the table.) A column with zero pixels where
+the floor or an obstacle must return (something nearer than the camera's minimum range, or
+dropouts) clears nothing.
+
+People (kinect/bodies) move: cells within `body_clear_m` of a tracked body are not marked and
+are cleared (log-odds held at or below 0). Everything fades toward unknown with the time
+constant `decay_s`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.common.optics import focal_px
+from services.common.params import ParamLogic
+
+FREE, LETHAL, UNKNOWN = 0, 254, 255
+
+
+# ---------------------------------------------------------------- the grid's place
+
+
+def grid_cells(size_m: float, resolution_m: float) -> int:
+    """Cells on a side of the square grid."""
+    return int(round(size_m / resolution_m))
+
+
+def centred_origin(x: float, y: float, n: int, res: float) -> tuple[float, float]:
+    """Origin (m) of cell (0, 0) that puts the robot at (x, y) in cell (n // 2, n // 2)."""
+    return (math.floor(x / res) - n // 2) * res, (math.floor(y / res) - n // 2) * res
+
+
+def cell_of(x, y, origin, res: float):
+    """(i, j) integer cell indices (column, row) of odom points (x, y); may be off the grid."""
+    i = np.floor((np.asarray(x) - origin[0]) / res).astype(np.int64)
+    j = np.floor((np.asarray(y) - origin[1]) / res).astype(np.int64)
+    return i, j
+
+
+def needs_recentre(x: float, y: float, origin, n: int, res: float, recentre_m: float) -> bool:
+    """The robot is more than recentre_m (in x or y) from the grid's centre."""
+    cx, cy = origin[0] + n * res / 2.0, origin[1] + n * res / 2.0
+    return abs(x - cx) > recentre_m or abs(y - cy) > recentre_m
+
+
+def shift_layer(layer: np.ndarray, di: int, dj: int) -> np.ndarray:
+    """The layer seen from an origin moved by (di, dj) cells: new[j, i] = old[j + dj, i + di];
+    cells that come in are unknown (0)."""
+    n_rows, n_cols = layer.shape
+    out = np.zeros_like(layer)
+    src_j = slice(max(dj, 0), min(n_rows + dj, n_rows))
+    dst_j = slice(max(-dj, 0), min(n_rows - dj, n_rows))
+    src_i = slice(max(di, 0), min(n_cols + di, n_cols))
+    dst_i = slice(max(-di, 0), min(n_cols - di, n_cols))
+    if src_j.start < src_j.stop and src_i.start < src_i.stop:
+        out[dst_j, dst_i] = layer[src_j, src_i]
+    return out
+
+
+def flat_index(i, j, n: int) -> np.ndarray:
+    """Flat cell index j * n + i of the points (i, j) that are on the n x n grid."""
+    inside = (i >= 0) & (i < n) & (j >= 0) & (j < n)
+    return (j * n + i)[inside]
+
+
+def frame_marks(n: int, free_idx: np.ndarray, hit_idx: np.ndarray) -> np.ndarray:
+    """int8 (n * n,) of one frame: 0 untouched, 1 seen free, 2 hit (a hit wins in its cell)."""
+    marks = np.zeros(n * n, dtype=np.int8)
+    marks[free_idx] = 1
+    marks[hit_idx] = 2
+    return marks
+
+
+def evidence_table(l_hit: float, l_free: float) -> np.ndarray:
+    """Log-odds change per frame mark (untouched, free, hit)."""
+    return np.array([0.0, -l_free, l_hit], dtype=np.float32)
+
+
+# ---------------------------------------------------------------- depth camera tables
+
+
+@dataclass(frozen=True)
+class DepthTables:
+    """What is fixed for a camera: the sampled pixels' slopes and the free-space samples."""
+
+    rows: np.ndarray  # (R,) image rows sampled
+    cols: np.ndarray  # (C,) image columns sampled
+    slope_up: np.ndarray  # (R, 1) y/z slope of each sampled row (+ up)
+    bearing: np.ndarray  # (C,) head-frame bearing of each sampled column (+ left)
+    range_per_z: np.ndarray  # (C,) horizontal range per metre of forward depth: sqrt(1 + a^2)
+    must_return: np.ndarray  # (R,) rows whose ray meets the floor or stays in the band to clear_max
+    free_d: np.ndarray  # (K,) horizontal distances sampled along a column's plane for clearing
+
+
+def full_band_m(mount_m: float, floor_m: float, top_m: float, vfov: float, min_m: float) -> float:
+    """Horizontal distance from which the view spans the whole band [floor_m, top_m] (and the
+    camera's minimum range is passed)."""
+    half = math.tan(vfov / 2.0)
+    return max(min_m, (mount_m - floor_m) / half, (top_m - mount_m) / half)
+
+
+def depth_tables(p: dict, min_range_m: float = 0.5) -> DepthTables:
+    w, h, s = p["width_px"], p["height_px"], p["stride_px"]
+    hfov, vfov = math.radians(p["hfov_deg"]), math.radians(p["vfov_deg"])
+    rows, cols = np.arange(s // 2, h, s), np.arange(s // 2, w, s)
+    slope_up = (h / 2.0 - (rows + 0.5)) / focal_px(h, vfov)
+    a = (w / 2.0 - (cols + 0.5)) / focal_px(w, hfov)
+    # a row returns for sure when it meets the floor, or is still inside the band, within
+    # clear_max (the forward depth there is at most clear_max)
+    height_at_max = p["mount_height_m"] + slope_up * p["clear_max_m"]
+    must = (height_at_max <= p["body_height_m"]) & (slope_up < 0.05)
+    near = full_band_m(
+        p["mount_height_m"], p["floor_margin_m"], p["body_height_m"], vfov, min_range_m
+    )
+    step = p["resolution_m"] / 2.0
+    free_d = np.arange(near, p["clear_max_m"], step)
+    return DepthTables(
+        rows=rows,
+        cols=cols,
+        slope_up=slope_up[:, None],
+        bearing=np.arctan(a),
+        range_per_z=np.sqrt(1.0 + a * a),
+        must_return=must,
+        free_d=free_d,
+    )
+
+
+def sample_depth(depth_mm: np.ndarray, t: DepthTables) -> np.ndarray:
+    """Forward depth (m, float32) of the sampled pixels (R, C); 0 where nothing returned."""
+    r0, c0 = t.rows[0], t.cols[0]
+    rs, cs = t.rows[1] - r0, t.cols[1] - c0
+    return depth_mm[r0::rs, c0::cs].astype(np.float32) * np.float32(0.001)
+
+
+def point_heights(z: np.ndarray, t: DepthTables, mount_m: float) -> np.ndarray:
+    """Height above the floor (m) of each sampled pixel at forward depth z (R, C)."""
+    return mount_m + z * t.slope_up
+
+
+def point_ranges(z: np.ndarray, t: DepthTables) -> np.ndarray:
+    """Horizontal range (m) from the camera of each sampled pixel at forward depth z (R, C)."""
+    return z * t.range_per_z[None, :]
+
+
+def in_band(z, height, ranges, p: dict) -> np.ndarray:
+    """Pixels that are obstacles: a return, in the body's band, within mark_max_m."""
+    return (
+        (z > 0)
+        & (height >= p["floor_margin_m"])
+        & (height <= p["body_height_m"])
+        & (ranges <= p["mark_max_m"])
+    )
+
+
+def column_free_range(z, ranges, band, t: DepthTables, p: dict) -> np.ndarray:
+    """Per column, the horizontal range (m) up to which it saw through the band: the nearest
+    band point less one cell, or without one the farthest return (at most clear_max_m);
+    0 for a column with a zero pixel on a row that must return."""
+    nearest = np.where(band, ranges, np.inf).min(axis=0) - p["resolution_m"]
+    farthest = np.where(z > 0, ranges, 0.0).max(axis=0)
+    free = np.minimum(np.minimum(nearest, farthest), p["clear_max_m"])
+    dropout = ((z == 0) & t.must_return[:, None]).any(axis=0)
+    return np.where(dropout, 0.0, free)
+
+
+def camera_xy(pose, head: float, forward_m: float) -> tuple[float, float, float]:
+    """Camera (x, y) in odom and the yaw of the head's axis."""
+    yaw = pose[2] + head
+    return pose[0] + forward_m * math.cos(yaw), pose[1] + forward_m * math.sin(yaw), yaw
+
+
+def polar_points(cx: float, cy: float, angle, dist):
+    """Odom (x, y) of points at bearings `angle` (odom) and distances `dist` from (cx, cy)."""
+    return cx + dist * np.cos(angle), cy + dist * np.sin(angle)
+
+
+# ---------------------------------------------------------------- ultrasonic tables
+
+
+def ring_samples(p: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Spread angles (S,) across a cone and distances (K,) sampled along each of its rays."""
+    half = math.radians(p["cone_deg"]) / 2.0
+    spread = np.linspace(-half, half, p["cone_rays"])
+    return spread, np.arange(0.0, p["ring_max_m"], p["resolution_m"] / 2.0)
+
+
+def ring_rays(pose, bearings, ring_radius_m: float, spread):
+    """Origins (N, 1) x, y and odom angles (N, S) of every ray of every sensor's cone."""
+    yaw = pose[2] + np.asarray(bearings, dtype=float)
+    ox = pose[0] + ring_radius_m * np.cos(yaw)
+    oy = pose[1] + ring_radius_m * np.sin(yaw)
+    return ox[:, None], oy[:, None], yaw[:, None] + spread[None, :]
+
+
+def echo_ranges(ranges_m, ring_max_m: float) -> np.ndarray:
+    """Each sensor's echo (m), inf for none (nan, or at or beyond ring_max_m)."""
+    r = np.asarray(ranges_m, dtype=float)
+    return np.where(np.isfinite(r) & (r < ring_max_m), r, np.inf)
+
+
+# ---------------------------------------------------------------- people
+
+
+def bodies_xy(bodies, pose, head: float, forward_m: float) -> np.ndarray:
+    """Odom (x, y) of each body's chest (M, 2) from its camera-frame [x_right, y_up, z_fwd]."""
+    if not bodies:
+        return np.zeros((0, 2))
+    cx, cy, yaw = camera_xy(pose, head, forward_m)
+    pos = np.asarray([b["position"] for b in bodies], dtype=float)
+    fwd, left = pos[:, 2], -pos[:, 0]
+    x = cx + fwd * math.cos(yaw) - left * math.sin(yaw)
+    y = cy + fwd * math.sin(yaw) + left * math.cos(yaw)
+    keep = np.isfinite(x) & np.isfinite(y)
+    return np.stack([x[keep], y[keep]], axis=1)
+
+
+def near_bodies(x, y, people: np.ndarray, radius: float) -> np.ndarray:
+    """Points (x, y) within radius of any body."""
+    near = np.zeros(np.shape(x), dtype=bool)
+    for bx, by in people:
+        near |= (x - bx) ** 2 + (y - by) ** 2 <= radius * radius
+    return near
+
+
+def body_cells(people: np.ndarray, origin, res: float, n: int, radius: float) -> np.ndarray:
+    """Boolean (n * n,) of the cells whose centre lies within radius of any body."""
+    out = np.zeros(n * n, dtype=bool)
+    k = int(math.ceil(radius / res)) + 1
+    di, dj = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1))
+    for bx, by in people:
+        ci, cj = cell_of(bx, by, origin, res)
+        i, j = ci + di.ravel(), cj + dj.ravel()
+        xc = origin[0] + (i + 0.5) * res
+        yc = origin[1] + (j + 0.5) * res
+        inside = (xc - bx) ** 2 + (yc - by) ** 2 <= radius * radius
+        idx = flat_index(i[inside], j[inside], n)
+        out[idx] = True
+    return out
+
+
+# ---------------------------------------------------------------- evidence
+
+
+def decay_factor(dt: float, decay_s: float) -> float:
+    """Share of its log-odds a cell keeps over dt s (fading toward unknown, 0)."""
+    return math.exp(-max(dt, 0.0) / decay_s) if decay_s > 0 else 1.0
+
+
+def combined(depth: np.ndarray, ring: np.ndarray) -> np.ndarray:
+    """One log-odds per cell: the occupied evidence of either layer wins, else the surer free."""
+    hi = np.maximum(depth, ring)
+    return np.where(hi > 0, hi, np.minimum(depth, ring))
+
+
+def cost_of(logodds, p: dict):
+    """Nav2 cost (uint8) of log-odds: 255 unknown (|l| < unknown_l), 254 lethal
+    (l >= lethal_l), 0 free (l <= free_l), and between them 1..253 rising with the
+    probability of occupancy."""
+    logodds = np.asarray(logodds, dtype=float)
+    prob = 1.0 / (1.0 + np.exp(-logodds))
+    p_free, p_lethal = (1.0 / (1.0 + math.exp(-p[k])) for k in ("free_l", "lethal_l"))
+    scaled = np.clip(np.rint(253.0 * (prob - p_free) / (p_lethal - p_free)), 1, 253)
+    out = np.where(logodds >= p["lethal_l"], LETHAL, scaled)
+    out = np.where(logodds <= p["free_l"], FREE, out)
+    out = np.where(np.abs(logodds) < p["unknown_l"], UNKNOWN, out)
+    return out.astype(np.uint8)
+
+
+COST_STEPS_PER_UNIT = 1000  # log-odds quantised to 0.001 for the cost table (a cell's worth)
+
+
+def cost_table(p: dict) -> np.ndarray:
+    """cost_of at every log-odds step from l_min to l_max (one table, looked up per cell)."""
+    steps = int(round((p["l_max"] - p["l_min"]) * COST_STEPS_PER_UNIT)) + 1
+    return cost_of(p["l_min"] + np.arange(steps) / COST_STEPS_PER_UNIT, p)
+
+
+def costs(logodds: np.ndarray, table: np.ndarray, l_min: float) -> np.ndarray:
+    """Cost of every cell (log-odds clamped to [l_min, l_max]) through the table."""
+    k = np.rint((logodds - np.float32(l_min)) * np.float32(COST_STEPS_PER_UNIT)).astype(np.int32)
+    return table[np.clip(k, 0, table.size - 1)]
+
+
+# ---------------------------------------------------------------- the map
+
+
+class Grid:
+    """The two log-odds layers and where they lie."""
+
+    def __init__(self, p: dict):
+        self.p = p
+        self.n = grid_cells(p["size_m"], p["resolution_m"])
+        self.res = p["resolution_m"]
+        self.origin: tuple[float, float] | None = None
+        self.depth = np.zeros((self.n, self.n), dtype=np.float32)
+        self.ring = np.zeros((self.n, self.n), dtype=np.float32)
+        self.tables = depth_tables(p)
+        self.spread, self.ring_d = ring_samples(p)
+        self.cost_lut = cost_table(p)
+        self.ring_change = evidence_table(p["l_hit_ring"], p["l_free_ring"])
+        self.depth_change = evidence_table(p["l_hit_depth"], p["l_free_depth"])
+        # what the depth camera's frame does to the ring layer: it saw the beam height too
+        self.depth_on_ring = np.array([0.0, -p["l_free_depth"], 0.0], dtype=np.float32)
+
+    def follow(self, x: float, y: float) -> None:
+        """Place the grid round the robot at first, and recentre it when it has gone far."""
+        if self.origin is None:
+            self.origin = centred_origin(x, y, self.n, self.res)
+            return
+        if not needs_recentre(x, y, self.origin, self.n, self.res, self.p["recentre_m"]):
+            return
+        new = centred_origin(x, y, self.n, self.res)
+        di = int(round((new[0] - self.origin[0]) / self.res))
+        dj = int(round((new[1] - self.origin[1]) / self.res))
+        self.depth = shift_layer(self.depth, di, dj)
+        self.ring = shift_layer(self.ring, di, dj)
+        self.origin = (self.origin[0] + di * self.res, self.origin[1] + dj * self.res)
+
+    def fade(self, dt: float) -> None:
+        k = np.float32(decay_factor(dt, self.p["decay_s"]))
+        self.depth *= k
+        self.ring *= k
+
+    def index(self, x, y) -> np.ndarray:
+        """Flat indices of the cells that odom points (x, y) fall in (off-grid points dropped)."""
+        i, j = cell_of(np.ravel(x), np.ravel(y), self.origin, self.res)
+        return flat_index(i, j, self.n)
+
+    def add_ring(self, pose, ranges_m, bearings, people) -> None:
+        """Free up to each echo across its cone (to ring_max_m without one), occupied at it."""
+        p = self.p
+        echo = echo_ranges(ranges_m, p["ring_max_m"])
+        ox, oy, ang = ring_rays(pose, bearings, p["ring_radius_m"], self.spread)
+        rays = ang.shape[1]
+        reach = np.repeat(np.minimum(echo, p["ring_max_m"]) - self.res / 2.0, rays)
+        ray, k = np.nonzero(self.ring_d[None, :] < reach[:, None])
+        d = self.ring_d[k]
+        a = ang.reshape(-1)[ray]
+        fx = np.repeat(ox[:, 0], rays)[ray] + d * np.cos(a)
+        fy = np.repeat(oy[:, 0], rays)[ray] + d * np.sin(a)
+        seen = np.isfinite(echo)
+        hx, hy = polar_points(ox[seen], oy[seen], ang[seen], echo[seen][:, None])
+        keep = ~near_bodies(hx, hy, people, p["body_clear_m"])
+        marks = frame_marks(self.n, self.index(fx, fy), self.index(hx[keep], hy[keep]))
+        self.ring += self.ring_change[marks].reshape(self.ring.shape)
+
+    def add_depth(self, pose, head: float, depth_mm: np.ndarray, people) -> None:
+        """Band points mark their cells; each column clears its plane where it saw the band."""
+        p, t = self.p, self.tables
+        z = sample_depth(depth_mm, t)
+        heights = point_heights(z, t, p["mount_height_m"])
+        ranges = point_ranges(z, t)
+        band = in_band(z, heights, ranges, p)
+        cx, cy, yaw = camera_xy(pose, head, p["mount_forward_m"])
+        angle = yaw + t.bearing
+        cos_a, sin_a = np.cos(angle), np.sin(angle)
+        rows, cols = np.nonzero(band)
+        r = ranges[rows, cols]
+        hx, hy = cx + r * cos_a[cols], cy + r * sin_a[cols]
+        keep = ~near_bodies(hx, hy, people, p["body_clear_m"])
+        reach = column_free_range(z, ranges, band, t, p)
+        c, k = np.nonzero(t.free_d[None, :] < reach[:, None])
+        d = t.free_d[k]
+        fx, fy = cx + d * cos_a[c], cy + d * sin_a[c]
+        marks = frame_marks(self.n, self.index(fx, fy), self.index(hx[keep], hy[keep]))
+        self.depth += self.depth_change[marks].reshape(self.depth.shape)
+        self.ring += self.depth_on_ring[marks].reshape(self.ring.shape)
+
+    def clear_people(self, people) -> None:
+        cells = body_cells(people, self.origin, self.res, self.n, self.p["body_clear_m"])
+        for layer in (self.depth, self.ring):
+            flat = layer.reshape(-1)
+            flat[cells] = np.minimum(flat[cells], 0.0)
+
+    def clamp(self) -> None:
+        for layer in (self.depth, self.ring):
+            np.clip(layer, self.p["l_min"], self.p["l_max"], out=layer)
+
+    def cost_image(self) -> np.ndarray:
+        return costs(combined(self.depth, self.ring), self.cost_lut, self.p["l_min"])
+
+
+def finite_pose(odom: dict | None):
+    """(x, y, yaw) of an odometry message, or None when missing or not finite."""
+    if odom is None:
+        return None
+    pose = (float(odom["x"]), float(odom["y"]), float(odom["yaw"]))
+    return pose if all(math.isfinite(v) for v in pose) else None
+
+
+def head_angle(turntable: dict | None):
+    if turntable is None:
+        return None
+    angle = float(turntable["angle"])
+    return angle if math.isfinite(angle) else None
+
+
+class Logic(ParamLogic):
+    """kinect/depth, ultrasonic/ranges, state/turntable, state/odometry, kinect/bodies ->
+    mapper/grid."""
+
+    name = "mapper"
+
+    def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
+        self.trial_params(overrides)
+        self.grid = Grid(self.p)
+        self.last_t: float | None = None
+
+    def step(self, inputs: dict, t: float) -> dict:
+        pose = finite_pose(inputs.get("state/odometry"))
+        if pose is None:
+            return {}  # nowhere to put what is seen
+        g = self.grid
+        g.follow(pose[0], pose[1])
+        g.fade(0.0 if self.last_t is None else min(t - self.last_t, 1.0))
+        self.last_t = t
+        head = head_angle(inputs.get("state/turntable"))
+        bodies = (inputs.get("kinect/bodies") or {}).get("bodies") or []
+        # without the head angle the bodies cannot be placed (nor the depth image)
+        people = np.zeros((0, 2))
+        if head is not None:
+            people = bodies_xy(bodies, pose, head, self.p["mount_forward_m"])
+        ranges = inputs.get("ultrasonic/ranges")
+        if ranges is not None:
+            g.add_ring(pose, ranges["ranges_m"], ranges["bearings"], people)
+        depth = inputs.get("kinect/depth")
+        if depth is not None and head is not None:
+            g.add_depth(pose, head, np.asarray(depth["image"]), people)
+        g.clear_people(people)
+        g.clamp()
+        return {"mapper/grid": self.message(pose)}
+
+    def message(self, pose) -> dict:
+        g = self.grid
+        return {
+            "origin": [float(g.origin[0]), float(g.origin[1])],
+            "resolution": float(g.res),
+            "frame": "odom",
+            "width": g.n,
+            "height": g.n,
+            "robot": [float(v) for v in pose],
+            "cells": g.cost_image(),
+        }

@@ -1,0 +1,270 @@
+"""The mapper's grid, step by step, with numbers checked by hand (docs/mapper.md)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from services.common import bus, codec
+from services.common.runtime import ServiceShell
+from services.mapper import logic as M
+from services.statemachine.logic import Logic as StateMachine
+from tests.busutil import loopback_pair, wait_subscribers, wait_until
+
+P = M.Logic().p
+W, H = 512, 424
+FX = 256 / math.tan(math.radians(70.6) / 2)  # 362.5 px
+FY = 212 / math.tan(math.radians(60.0) / 2)  # 367.2 px
+N = 200  # 10 m / 5 cm
+
+
+def odom(x=0.0, y=0.0, yaw=0.0):
+    return {"x": x, "y": y, "yaw": yaw, "v": 0.0, "w": 0.0}
+
+
+def inputs(depth=None, ranges=None, head=0.0, pose=(0.0, 0.0, 0.0), bodies=()):
+    return {
+        "kinect/depth": None if depth is None else {"image": depth},
+        "ultrasonic/ranges": ranges,
+        "state/turntable": {"angle": head, "rate": 0.0},
+        "state/odometry": odom(*pose),
+        "kinect/bodies": {"bodies": list(bodies)},
+    }
+
+
+def wall_image(z_wall: float) -> np.ndarray:
+    """A level camera 0.9 m up before a wall at forward depth z_wall: the floor where nearer."""
+    s = (H / 2 - (np.arange(H) + 0.5)) / FY
+    with np.errstate(divide="ignore"):
+        floor = np.where(s < 0, 0.9 / -s, np.inf)
+    z = np.minimum(floor, z_wall)[:, None] * np.ones((1, W))
+    z[z < 0.5] = 0.0
+    return np.rint(z * 1000).astype(np.uint16)
+
+
+def no_echo():
+    return {"ranges_m": np.full(8, np.nan), "bearings": np.radians(np.arange(8) * 45.0)}
+
+
+# ---------------------------------------------------------------- the grid's place
+
+
+def test_the_robot_sits_in_the_middle_cell_of_a_new_grid():
+    assert M.grid_cells(10.0, 0.05) == N
+    assert M.centred_origin(0.0, 0.0, N, 0.05) == (-5.0, -5.0)
+    i, j = M.cell_of(0.0, 0.0, (-5.0, -5.0), 0.05)
+    assert (int(i), int(j)) == (100, 100)
+
+
+def test_shift_layer_moves_cells_and_brings_in_unknown():
+    layer = np.arange(16, dtype=np.float32).reshape(4, 4)
+    out = M.shift_layer(layer, 1, 2)  # origin moved 1 cell in x, 2 in y
+    assert out[0, 0] == layer[2, 1] and out[1, 2] == layer[3, 3]
+    assert (out[2:, :] == 0).all() and (out[:, 3] == 0).all()
+
+
+def test_recentre_keeps_what_it_knew_where_it_was():
+    mapper = M.Logic()
+    mapper.step(inputs(), 0.0)
+    g = mapper.grid
+    i, j = M.cell_of(0.5, 0.5, g.origin, 0.05)  # cell (110, 110)
+    assert (int(i), int(j)) == (110, 110)
+    g.depth[110, 110] = 3.0
+    mapper.step(inputs(pose=(0.9, 0.0, 0.0)), 0.0)  # within recentre_m: no shift
+    assert g.origin == (-5.0, -5.0)
+    mapper.step(inputs(pose=(1.25, 0.0, 0.0)), 0.0)  # 1.25 m > 1 m: 25 cells
+    assert g.origin == pytest.approx((-3.75, -5.0))
+    i, j = M.cell_of(0.5, 0.5, g.origin, 0.05)
+    assert (int(i), int(j)) == (85, 110)
+    assert g.depth[110, 85] == 3.0
+    assert (g.depth[:, N - 25 :] == 0).all()  # came in: unknown
+
+
+# ---------------------------------------------------------------- depth
+
+
+def test_a_point_at_a_known_pixel_marks_the_known_cell():
+    # pixel (254, 210) is sampled (stride 4 from 2); at 2 m: a = 1.5 / FX, height 0.9 + 2 * 1.5 / FY
+    img = np.zeros((H, W), np.uint16)
+    img[210, 254] = 2000
+    a = (256 - 254.5) / FX
+    x, y = 2.0, 2.0 * a  # 2.0000, 0.0083 m: cell (140, 100)
+    assert 0.9 + 2.0 * (212 - 210.5) / FY == pytest.approx(0.908, abs=1e-3)  # in the band
+    mapper = M.Logic()
+    grid = mapper.step(inputs(depth=img), 0.0)["mapper/grid"]
+    i, j = M.cell_of(x, y, (-5.0, -5.0), 0.05)
+    assert (int(i), int(j)) == (140, 100)
+    assert mapper.grid.depth[100, 140] == pytest.approx(P["l_hit_depth"])
+    assert np.count_nonzero(mapper.grid.depth) == 1  # one lone pixel: its column clears nothing
+    assert grid["cells"][100, 140] == M.cost_of(P["l_hit_depth"], P)
+    # the head turned 90 deg left: the same pixel lies at (-0.0083, 2.0): cell (99, 140)
+    turned = M.Logic()
+    turned.step(inputs(depth=img, head=math.pi / 2), 0.0)
+    assert turned.grid.depth[140, 99] == pytest.approx(P["l_hit_depth"])
+
+
+def test_a_floor_point_and_a_point_over_the_body_mark_nothing():
+    img = np.zeros((H, W), np.uint16)
+    img[400, 254] = int(0.9 / ((400.5 - 212) / FY) * 1000)  # the floor at 1.75 m
+    img[20, 254] = 1000  # 0.9 + (212 - 20.5) / FY = 1.42 m high at 1 m
+    mapper = M.Logic()
+    mapper.step(inputs(depth=img), 0.0)
+    assert np.count_nonzero(mapper.grid.depth) == 0
+
+
+def test_full_band_distance_by_hand():
+    # the view's lower edge reaches 0.08 m at (0.9 - 0.08) / tan 30 deg = 1.420 m
+    assert M.full_band_m(0.9, 0.08, 1.2, math.radians(60.0), 0.5) == pytest.approx(1.4203, 1e-4)
+
+
+def test_a_column_clears_its_plane_before_the_wall_and_marks_the_wall():
+    mapper = M.Logic()
+    mapper.step(inputs(depth=wall_image(3.0)), 0.0)
+    g = mapper.grid
+    row = g.depth[100]  # y in [0, 0.05): the camera's axis
+    i_wall = int(math.floor((3.0 + 5.0) / 0.05))  # 160
+    assert row[i_wall] == pytest.approx(P["l_hit_depth"])
+    # free from the full-band distance (1.42 m: cell 128) to one cell before the wall
+    assert np.allclose(row[129 : i_wall - 1], -P["l_free_depth"])
+    assert (row[100:128] == 0).all()  # too near to see the whole band: not cleared
+    assert (row[i_wall + 1 :] == 0).all()  # behind the wall: unknown
+    assert np.allclose(g.ring[100, 129 : i_wall - 1], -P["l_free_depth"])
+
+
+def test_a_column_with_a_near_dropout_clears_nothing():
+    img = wall_image(3.0)
+    img[300:, 200:300] = 0  # the floor rows read nothing: something nearer than 0.5 m
+    mapper = M.Logic()
+    mapper.step(inputs(depth=img), 0.0)
+    assert (mapper.grid.depth[100, 129:159] == 0).all()
+
+
+def test_a_table_top_seen_before_stays_when_the_ring_passes_under_it():
+    mapper = M.Logic()
+    g = mapper.grid
+    mapper.step(inputs(), 0.0)
+    g.depth[100, 110] = P["l_max"]  # a table top 0.5 m ahead, from the depth camera
+    for k in range(10):  # the ring's beam passes under it: no echo, free to 4 m
+        grid = mapper.step(inputs(ranges=no_echo()), 0.1 * (k + 1))["mapper/grid"]
+    assert g.ring[100, 110] == pytest.approx(P["l_min"])
+    assert grid["cells"][100, 110] == M.LETHAL
+
+
+# ---------------------------------------------------------------- the ring
+
+
+def test_an_echo_marks_its_range_and_clears_before_it():
+    ranges = no_echo()
+    ranges["ranges_m"][0] = 1.0  # front: the sensor on the body edge, so x = 1.25 m
+    mapper = M.Logic()
+    mapper.step(inputs(ranges=ranges), 0.0)
+    ring = mapper.grid.ring
+    assert ring[100, 125] == pytest.approx(P["l_hit_ring"])  # x 1.25: cell 125
+    assert np.allclose(ring[100, 106:124], -P["l_free_ring"])  # x 0.3 .. 1.2
+    # the back sensor (4) had no echo: free to 4 m behind its place (x = -0.25 - 4)
+    assert np.allclose(ring[100, 100 - 80 : 100 - 6], -P["l_free_ring"])
+    assert ring[100, 100 - 86] == 0
+
+
+# ---------------------------------------------------------------- people
+
+
+def test_a_tracked_body_is_not_marked_and_its_cells_are_cleared():
+    body = {"id": 1, "pixel": [256.0, 212.0], "position": [0.0, 0.0, 3.0], "chest_state": "tracked"}
+    mapper = M.Logic()
+    g = mapper.grid
+    mapper.step(inputs(), 0.0)
+    g.ring[100, 158] = 2.0  # her legs, seen by the ring a moment ago (x 2.9)
+    mapper.step(inputs(depth=wall_image(3.0), bodies=[body]), 0.0)
+    assert g.depth[100, 160] <= 0  # the wall at 3 m behind her chest, within 0.4 m: not marked
+    assert g.ring[100, 158] == 0.0
+    assert g.depth[100 + 10, 160] == pytest.approx(P["l_hit_depth"])  # 0.5 m aside: marked
+
+
+# ---------------------------------------------------------------- time and cost
+
+
+def test_evidence_fades_toward_unknown_with_decay_s():
+    mapper = M.Logic()
+    mapper.step(inputs(), 0.0)
+    mapper.grid.depth[50, 50] = 3.5
+    mapper.step(inputs(), 0.5)  # ticks longer than 1 s count as 1 s
+    mapper.step(inputs(), 1.0)
+    assert mapper.grid.depth[50, 50] == pytest.approx(3.5 * math.exp(-1.0 / 40.0), rel=1e-5)
+    assert M.decay_factor(40.0, 40.0) == pytest.approx(math.exp(-1.0))
+
+
+def test_costs_follow_nav2():
+    assert M.cost_of(0.0, P) == M.UNKNOWN
+    assert M.cost_of(1.2, P) == M.LETHAL and M.cost_of(3.5, P) == M.LETHAL
+    assert M.cost_of(-0.3, P) == M.FREE and M.cost_of(-2.0, P) == M.FREE
+    # 0.85: p 0.7006 between p_free 0.4256 and p_lethal 0.7685 -> 253 * 0.8020 = 203
+    assert M.cost_of(0.85, P) == 203
+    lut = M.cost_table(P)
+    l = np.array([-2.0, -0.3, 0.0, 0.85, 1.2, 3.5], np.float32)
+    assert M.costs(l, lut, P["l_min"]).tolist() == [0, 0, 255, 203, 254, 254]
+
+
+def test_layers_combine_occupied_first():
+    d = np.array([2.0, -1.0, -0.5, 0.0], np.float32)
+    r = np.array([-2.0, 0.5, -1.5, 0.0], np.float32)
+    assert M.combined(d, r).tolist() == [2.0, 0.5, -1.5, 0.0]
+
+
+def test_no_odometry_no_grid_and_the_message_fits_its_schema():
+    mapper = M.Logic()
+    assert mapper.step({**inputs(), "state/odometry": None}, 0.0) == {}
+    grid = mapper.step(inputs(depth=wall_image(3.0), ranges=no_echo()), 0.0)["mapper/grid"]
+    payload = codec.encode("mapper.grid", grid, stamp_ns=0, tick=0, seq=0, sender="t")
+    back = codec.decode(payload, "mapper.grid")
+    assert back["cells"].shape == (N, N) and back["cells"].dtype == np.uint8
+    assert back["origin"] == [-5.0, -5.0] and back["frame"] == "odom"
+
+
+# ---------------------------------------------------------------- a bad grid
+
+
+def bad_grids():
+    good = {
+        "origin": [0.0, 0.0],
+        "resolution": 0.05,
+        "frame": "odom",
+        "width": 4,
+        "height": 3,
+        "robot": [0.0, 0.0, 0.0],
+        "cells": np.zeros((3, 4), np.uint8),
+    }
+    return good, [
+        ({**good, "cells": np.zeros((4, 3), np.uint8)}, "cells"),
+        ({**good, "origin": [0.0, math.inf]}, "origin[1]"),
+        ({**good, "robot": [math.nan, 0.0, 0.0]}, "robot[0]"),
+        ({**good, "resolution": 0.0}, "resolution"),
+    ]
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_a_malformed_grid_is_refused_naming_its_field(case):
+    _, bad = bad_grids()
+    body, field = bad[case]
+    payload = codec.encode("mapper.grid", body, stamp_ns=0, tick=0, seq=0, sender="t")
+    with pytest.raises(codec.MessageError) as err:
+        codec.decode(payload, "mapper.grid")
+    assert err.value.field == field
+
+
+def test_the_statemachine_drops_and_counts_a_malformed_grid():
+    svc, test = loopback_pair()
+    try:
+        shell = ServiceShell(svc, "statemachine", StateMachine())
+        topic = bus.key("carmi", "mapper/grid")
+        assert wait_subscribers(test, topic)
+        _, bad = bad_grids()
+        for body, _ in bad[:2]:
+            payload = codec.encode("mapper.grid", body, stamp_ns=0, tick=0, seq=0, sender="t")
+            test.put(topic, payload)
+        assert wait_until(lambda: shell.dropped.get("mapper/grid") == 2)
+        assert shell.received.get("mapper/grid", 0) == 0
+        shell.close()
+    finally:
+        test.close()
+        svc.close()
