@@ -6,7 +6,7 @@ import numpy as np
 
 from services.common.params import load_params
 
-from . import loops, sensing
+from . import footprint, loops, sensing
 from .loops import BASE_TABLE, HEAD_TABLE, Ctx, Memory
 from .tables import Machine
 
@@ -163,10 +163,20 @@ class Logic:
         if reason:
             ctx.v, ctx.w = 0.0, 0.0
             return reason
-        reason = motion_stop_reason(ctx.v, ctx.ranges, self.p["stop_m"])
+        reason = motion_stop_reason(ctx.v, ctx.ranges, self.p["stop_m"]) or self.map_stop(
+            ctx, inputs.get("mapper/grid")
+        )
         if reason:
             ctx.v = 0.0
         return reason
+
+    def map_stop(self, ctx: Ctx, grid: dict | None) -> str | None:
+        """The body's disc swept by the command meets an occupied cell of the map."""
+        pose = ctx.pose or (tuple(grid["robot"]) if grid is not None else None)
+        p = self.p
+        return footprint.map_stop_reason(
+            grid, pose, ctx.v, ctx.w, p["map_radius_m"], p["map_horizon_s"]
+        )
 
     def remember(self, ctx: Ctx) -> None:
         m = self.mem

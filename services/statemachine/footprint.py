@@ -1,0 +1,78 @@
+"""Map safety: the body's disc swept by the next moments of the command, against the grid.
+
+Nav2's collision_monitor "approach" polygon, for a disc: the disc of the body's radius is
+carried along the arc that (v, w) drives in `horizon_s` seconds; a lethal cell of the mapper's
+grid that this sweep enters and that the disc does not already cover stops the base. The cells
+under the disc now are left out: the robot is already there, and counting them would freeze it
+(it could never drive away from a mark under it). A turn in place sweeps nothing new, so it is
+always allowed, as the ring's stop allows it. Unknown cells (255) do not stop: the ring's band
+near the body is never seen whole by the depth camera, and the ring stop covers it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+LETHAL = 254
+
+
+def arc_poses(pose, v: float, w: float, horizon_s: float, step_m: float) -> np.ndarray:
+    """Centres (N, 2) of the body along the arc of (v, w) over horizon_s, every step_m or
+    less of travel, the start excluded; empty when it does not move."""
+    travel = abs(v) * horizon_s
+    if travel <= 0.0:
+        return np.zeros((0, 2))
+    n = max(1, int(math.ceil(travel / step_m)))
+    t = np.arange(1, n + 1) * (horizon_s / n)
+    x, y, yaw = pose
+    if abs(w) < 1e-9:
+        return np.stack([x + v * t * math.cos(yaw), y + v * t * math.sin(yaw)], axis=1)
+    r = v / w
+    heading = yaw + w * t
+    return np.stack(
+        [x + r * (np.sin(heading) - math.sin(yaw)), y - r * (np.cos(heading) - math.cos(yaw))],
+        axis=1,
+    )
+
+
+def cell_centres(cells_ij: np.ndarray, origin, res: float) -> np.ndarray:
+    """Odom centres (M, 2) of cells given as (i, j) pairs (M, 2)."""
+    return np.asarray(origin, dtype=float) + (cells_ij + 0.5) * res
+
+
+def lethal_cells(grid: dict) -> np.ndarray:
+    """(i, j) of every lethal cell of a mapper/grid message (M, 2)."""
+    j, i = np.nonzero(np.asarray(grid["cells"]) == LETHAL)
+    return np.stack([i, j], axis=1)
+
+
+def swept_hits(grid: dict, pose, v: float, w: float, radius_m: float, horizon_s: float):
+    """Centres (K, 2) of the lethal cells the swept disc enters and the disc now does not cover."""
+    res = float(grid["resolution"])
+    centres = arc_poses(pose, v, w, horizon_s, res / 2.0)
+    if centres.size == 0:
+        return np.zeros((0, 2))
+    lethal = cell_centres(lethal_cells(grid), grid["origin"], res)
+    if lethal.size == 0:
+        return lethal
+    # only the cells near the sweep are measured against every centre
+    reach = radius_m + abs(v) * horizon_s
+    lethal = lethal[np.hypot(lethal[:, 0] - pose[0], lethal[:, 1] - pose[1]) <= reach + res]
+    now = np.hypot(lethal[:, 0] - pose[0], lethal[:, 1] - pose[1]) <= radius_m
+    d = np.hypot(lethal[:, None, 0] - centres[None, :, 0], lethal[:, None, 1] - centres[None, :, 1])
+    return lethal[(d.min(axis=1, initial=np.inf) <= radius_m) & ~now]
+
+
+def map_stop_reason(grid, pose, v: float, w: float, radius_m: float, horizon_s: float):
+    """A reason when the disc's sweep over horizon_s meets a lethal cell, else None (also
+    without a grid or a pose: the ring's stop still holds then)."""
+    if grid is None or pose is None or v == 0.0:
+        return None
+    hits = swept_hits(grid, pose, v, w, radius_m, horizon_s)
+    if hits.size == 0:
+        return None
+    nearest = float(np.hypot(hits[:, 0] - pose[0], hits[:, 1] - pose[1]).min()) - radius_m
+    where = "ahead" if v > 0 else "behind"
+    return f"map: occupied cell {nearest:.2f} m {where} within {horizon_s:.1f} s of motion"

@@ -1,0 +1,78 @@
+"""The map safety: the body's disc swept by the command against the mapper's grid."""
+
+import math
+
+import numpy as np
+import pytest
+
+from services.statemachine import footprint as F
+from tests.test_statemachine_logic import T, inputs, prime
+
+
+def grid_with(*lethal_xy, res=0.05, origin=(-5.0, -5.0), n=200):
+    cells = np.zeros((n, n), np.uint8)
+    for x, y in lethal_xy:
+        cells[int((y - origin[1]) // res), int((x - origin[0]) // res)] = F.LETHAL
+    return {
+        "origin": list(origin),
+        "resolution": res,
+        "frame": "odom",
+        "width": n,
+        "height": n,
+        "robot": [0.0, 0.0, 0.0],
+        "cells": cells,
+    }
+
+
+def test_arc_poses_straight_and_turning_by_hand():
+    straight = F.arc_poses((0.0, 0.0, 0.0), 0.3, 0.0, 0.5, 0.025)
+    assert len(straight) == 6 and straight[-1] == pytest.approx([0.15, 0.0])
+    # a quarter circle of radius 1: v 1 m/s, w 1 rad/s for pi/2 s ends at (1, 1)
+    arc = F.arc_poses((0.0, 0.0, 0.0), 1.0, 1.0, math.pi / 2, 0.1)
+    assert arc[-1] == pytest.approx([1.0, 1.0])
+    assert np.hypot(arc[:, 0], arc[:, 1] - 1.0) == pytest.approx(1.0)
+    assert F.arc_poses((0.0, 0.0, 0.0), 0.0, 1.5, 0.5, 0.025).shape == (0, 2)
+
+
+def test_a_cell_the_sweep_enters_stops_one_beside_it_does_not():
+    # 0.3 m/s for 0.5 s: the disc (0.25 m) reaches x 0.40; a cell centred at x 0.375 is met
+    ahead = grid_with((0.36, 0.0))
+    assert F.map_stop_reason(ahead, (0.0, 0.0, 0.0), 0.3, 0.0, 0.25, 0.5) is not None
+    beyond = grid_with((0.46, 0.0))  # centre 0.475: out of reach
+    assert F.map_stop_reason(beyond, (0.0, 0.0, 0.0), 0.3, 0.0, 0.25, 0.5) is None
+    aside = grid_with((0.2, 0.31))  # centre (0.225, 0.325): 0.325 from the line, > 0.25
+    assert F.map_stop_reason(aside, (0.0, 0.0, 0.0), 0.3, 0.0, 0.25, 0.5) is None
+    behind = grid_with((-0.36, 0.0))
+    assert F.map_stop_reason(behind, (0.0, 0.0, 0.0), 0.3, 0.0, 0.25, 0.5) is None
+    assert "behind" in F.map_stop_reason(behind, (0.0, 0.0, 0.0), -0.3, 0.0, 0.25, 0.5)
+
+
+def test_cells_under_the_body_now_and_turns_in_place_never_stop():
+    under = grid_with((0.1, 0.0))
+    assert F.map_stop_reason(under, (0.0, 0.0, 0.0), 0.3, 0.0, 0.25, 0.5) is None
+    ahead = grid_with((0.36, 0.0))
+    assert F.map_stop_reason(ahead, (0.0, 0.0, 0.0), 0.0, 1.5, 0.25, 0.5) is None
+    assert F.map_stop_reason(None, (0.0, 0.0, 0.0), 0.3, 0.0, 0.25, 0.5) is None
+
+
+def test_the_sweep_follows_the_turn():
+    # v 0.3, w 1.5 for 0.5 s: the arc bends left, heading 0.75 rad at its end
+    end = F.arc_poses((0.0, 0.0, 0.0), 0.3, 1.5, 0.5, 0.025)[-1]
+    tip = end + 0.2 * np.array([math.cos(0.75), math.sin(0.75)])
+    assert F.map_stop_reason(grid_with(tuple(tip)), (0, 0, 0), 0.3, 1.5, 0.25, 0.5) is not None
+    # a cell right of straight ahead (centre (0.325, -0.175)): met driving straight (0.247 m
+    # from (0.15, 0)), missed turning left
+    right = grid_with((0.31, -0.19))
+    assert F.map_stop_reason(right, (0, 0, 0), 0.3, 0.0, 0.25, 0.5) is not None
+    assert F.map_stop_reason(right, (0, 0, 0), 0.3, 1.5, 0.25, 0.5) is None
+
+
+def test_the_statemachine_stops_the_base_for_a_mapped_table_and_keeps_turning():
+    logic = prime("approach")
+    grid = grid_with(*[(0.36, y) for y in np.arange(-0.5, 0.5, 0.05)])  # a table edge ahead
+    out = logic.step({**inputs(bearing=0.3, head=0.0), "mapper/grid": grid}, T)
+    assert out["cmd/drive"]["v"] == 0.0
+    assert out["statemachine/state"]["safety"].startswith("map: occupied cell")
+    free = prime("approach")
+    out = free.step({**inputs(bearing=0.0, head=0.0), "mapper/grid": grid_with()}, T)
+    assert out["cmd/drive"]["v"] > 0.0 and out["statemachine/state"]["safety"] is None
