@@ -14,6 +14,7 @@ STAGES = {
     "ultrasonic.perimeter",
     "locker.subject",
     "decider.verdict",
+    "mapper.update",
 }
 
 

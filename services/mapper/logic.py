@@ -114,7 +114,7 @@ class DepthTables:
     slope_up: np.ndarray  # (R, 1) y/z slope of each sampled row (+ up)
     bearing: np.ndarray  # (C,) head-frame bearing of each sampled column (+ left)
     range_per_z: np.ndarray  # (C,) horizontal range per metre of forward depth: sqrt(1 + a^2)
-    must_return: np.ndarray  # (R,) rows whose ray meets the floor or stays in the band to clear_max
+    must_return: np.ndarray  # (R,) rows whose ray meets the floor within clear_max
     free_d: np.ndarray  # (K,) horizontal distances sampled along a column's plane for clearing
 
 
@@ -131,10 +131,9 @@ def depth_tables(p: dict, min_range_m: float = 0.5) -> DepthTables:
     rows, cols = np.arange(s // 2, h, s), np.arange(s // 2, w, s)
     slope_up = (h / 2.0 - (rows + 0.5)) / focal_px(h, vfov)
     a = (w / 2.0 - (cols + 0.5)) / focal_px(w, hfov)
-    # a row returns for sure when it meets the floor, or is still inside the band, within
-    # clear_max (the forward depth there is at most clear_max)
-    height_at_max = p["mount_height_m"] + slope_up * p["clear_max_m"]
-    must = (height_at_max <= p["body_height_m"]) & (slope_up < 0.05)
+    # a row returns for sure when it meets the floor within clear_max (a row above may
+    # legitimately read nothing: a wall beyond the camera's 8 m)
+    must = slope_up <= -p["mount_height_m"] / p["clear_max_m"]
     near = full_band_m(
         p["mount_height_m"], p["floor_margin_m"], p["body_height_m"], vfov, min_range_m
     )

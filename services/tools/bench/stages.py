@@ -1,7 +1,9 @@
 """`carmi bench stages`: time each navigation stage's Logic.step on synthetic inputs.
 
 Prints {"stages": {"kinect.depth_array": {"median_ms", "p99_ms", "n"}, "airmt.marker": ...,
-"ultrasonic.perimeter": ..., "locker.subject": ..., "decider.verdict": ...}}.
+"ultrasonic.perimeter": ..., "locker.subject": ..., "decider.verdict": ...,
+"mapper.update": ...}}. mapper.update is one 512 x 424 depth frame, the ring, the head angle,
+odometry and three bodies into the grid, the cost image included, the robot creeping ahead.
 
 The synthetic inputs are made here with plain numpy and OpenCV (no referee needed): a
 depth frame of a room with a back wall, the floor and a few boxes, with noise growing with
@@ -22,6 +24,7 @@ from services.airmt.logic import Logic as Airmt
 from services.decider.logic import Logic as Decider
 from services.kinect.logic import Logic as Kinect
 from services.locker.logic import Logic as Locker
+from services.mapper.logic import Logic as Mapper
 from services.ultrasonic.logic import Logic as Ultrasonic
 
 DEPTH_SIZE = (512, 424)
@@ -179,6 +182,21 @@ def bodies_message(rng: np.random.Generator) -> dict:
     return {"bodies": bodies}
 
 
+def mapper_inputs(depth, ranges, raw, rng: np.random.Generator) -> list[dict]:
+    """The mapper's inputs of each frame: the robot 5 cm further along x each frame (so the
+    grid recentres now and then), the head as the ring's."""
+    return [
+        {
+            **d,
+            "ultrasonic/ranges": r,
+            "state/turntable": x["state/turntable"],
+            "state/odometry": {"x": 0.05 * k, "y": 0.0, "yaw": 0.0, "v": 0.5, "w": 0.0},
+            "kinect/bodies": bodies_message(rng),
+        }
+        for k, (d, r, x) in enumerate(zip(depth, ranges, raw, strict=True))
+    ]
+
+
 def bench_stages(n: int = 2000, seed: int = 0) -> dict:
     """Median and p99 of each stage's Logic.step over n calls."""
     rng = np.random.default_rng(seed)
@@ -195,12 +213,14 @@ def bench_stages(n: int = 2000, seed: int = 0) -> dict:
         {"kinect/depth_array": a, "ultrasonic/ranges": r, "locker/subject": s}
         for a, r, s in zip(arrays, ranges, subjects, strict=True)
     ]
+    map_inputs = mapper_inputs(inputs["depth"], ranges, inputs["raw"], rng)
     stages = {
         "kinect.depth_array": time_steps(Kinect(), inputs["depth"], n),
         "airmt.marker": time_steps(Airmt(), inputs["ir"], n),
         "ultrasonic.perimeter": time_steps(Ultrasonic(), inputs["raw"], n),
         "locker.subject": time_steps(Locker(), lock_inputs, n),
         "decider.verdict": time_steps(Decider(), decide_inputs, n),
+        "mapper.update": time_steps(Mapper(), map_inputs, n),
     }
     return {"stages": stages}
 

@@ -1,0 +1,46 @@
+"""The blind band: a legless table top 0.70-0.75 m high in her way (issue 20).
+
+The ring's beams (0.2 m) pass under it and the depth array's trim leaves it out once it is
+near, so the memoryless robot drives into it. The mapper remembers what the depth image saw,
+and the statemachine's swept-footprint check stops the base short of it.
+"""
+
+from pathlib import Path
+
+import pytest
+
+from services.referee.engine import Engine
+from services.referee.local import services_up
+from services.referee.scenario import load_scenario
+
+SCENARIO = Path(__file__).resolve().parents[1] / "services/referee/scenarios/extra/table-top.toml"
+
+
+@pytest.fixture(scope="module")
+def runs():
+    scenario = load_scenario(SCENARIO)
+    with services_up(False) as (session, _):
+        engine = Engine(session)
+        engine.wait_ready(scenario)
+        off = {"statemachine": {"map_horizon_s": 0.0}}
+        out = {
+            "with map": engine.run_trial(scenario, scenario.seed),
+            "without map": engine.run_trial(scenario, scenario.seed, 1, overrides=off),
+        }
+        engine.close()
+    return out
+
+
+def test_without_the_map_safety_the_robot_drives_into_the_table_top(runs):
+    run = runs["without map"]
+    assert run.outcome == "collision"
+    assert "obstacle-0" in run.records[-1]["collision"]
+
+
+def test_with_the_map_safety_it_stops_short_of_it(runs):
+    run = runs["with map"]
+    assert run.outcome == "timeout"
+    assert not any(r["collision"] for r in run.records)
+    # it drove toward her (more than half a metre), then the map held it
+    assert run.records[-1]["robot"][0] - run.records[0]["robot"][0] > 0.5
+    assert min(r["clearance_m"] for r in run.records) > 0.0
