@@ -5,7 +5,7 @@ import tomllib
 from dataclasses import dataclass
 from functools import cache
 
-SERVICE_ORDER = ("airmt", "kinect", "ultrasonic", "locker", "decider", "statemachine")
+SERVICE_ORDER = ("airmt", "kinect", "ultrasonic", "mapper", "locker", "decider", "statemachine")
 # robot nodes no lock-step run waits for (nothing the referee judges depends on them): the
 # robot and `carmi up` run them, a referee run does not start them
 ROBOT_EXTRAS = ("preview",)

@@ -104,6 +104,21 @@ def samples() -> dict[str, dict]:
             "data": bytes.fromhex("ffd8ffd9"),  # a JPEG's first and last marker: bytes as bin
             "depth_max_mm": 4500.0,
         },
+        "mapper.grid": grid_sample(),
+    }
+
+
+def grid_sample() -> dict:
+    """A 3 x 4 grid: free, a cost, lethal and unknown cells."""
+    cells = np.array([[0, 0, 254, 255], [0, 128, 254, 255], [255, 255, 255, 255]], np.uint8)
+    return {
+        "origin": [-3.5, -1.5],
+        "resolution": 0.05,
+        "frame": "odom",
+        "width": 4,
+        "height": 3,
+        "robot": [1.5, 3.5, 0.0],
+        "cells": cells,
     }
 
 
@@ -124,6 +139,13 @@ def refused() -> list[dict]:
         ),
         ("array dtype", "kinect.depth", {"image": np.zeros((2, 2), np.float32)}, "image.dtype"),
         ("enum", "preview.image", {**samples()["preview.image"], "format": "gif"}, "format"),
+        ("grid shape", "mapper.grid", {**grid_sample(), "width": 5}, "cells"),
+        (
+            "non-finite origin",
+            "mapper.grid",
+            {**grid_sample(), "origin": [np.nan, 0.0]},
+            "origin[0]",
+        ),
     ]
     out = []
     for name, schema, body, field in cases:
