@@ -7,7 +7,9 @@ import numpy as np
 from services.common.params import load_params
 
 from . import loops, sensing
-from .loops import BASE_TABLE, HEAD_TABLE, Ctx, Memory
+from .context import Ctx
+from .loops import BASE_TABLE, HEAD_TABLE
+from .memory import Memory
 from .tables import Machine
 
 ALWAYS_NEEDED = ("locker/subject", "ultrasonic/ranges", "state/turntable")

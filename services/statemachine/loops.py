@@ -10,90 +10,11 @@ commands.
 """
 
 import math
-from dataclasses import dataclass, field
-
-import numpy as np
 
 from . import control, sensing
+from .context import LEFT, RIGHT, SIDE_NAME, SIDE_OF, Ctx, diagonal_range, front_range, side_echoes
+from .memory import Memory
 from .tables import Transition
-
-LEFT, RIGHT = 1, -1
-SIDE_NAME = {LEFT: "left", RIGHT: "right"}
-SIDE_OF = {"left": LEFT, "right": RIGHT}
-
-
-@dataclass
-class Memory:
-    """What the loops remember between ticks; a new trial starts from a fresh one."""
-
-    last_seen_t: float | None = None
-    subject_xy: tuple[float, float] | None = None  # odometry frame, from the last sighting
-    theta: float | None = None  # last subject direction in the body frame
-    scan_dir: int = LEFT
-    last_pose: tuple[float, float, float] | None = None
-    last_w: float = 0.0
-    head_target: float = 0.0
-    # pathfinding and maneuver
-    side: int | None = None  # committed side for the current encounter
-    decisions: int = 0
-    force_first: str | None = None
-    pathfinding_pose: tuple[float, float] | None = None
-    phase: str = ""
-    maneuver_t0: float = 0.0
-    travel: float = 0.0
-    step_start: tuple[float, float] | None = None
-    heading_ref: float = 0.0
-    sweep: float = 0.0
-    extended: bool = False
-    wall_lost_turn: float = 0.0  # rad turned since the escape's wall was last in range
-    # local-minimum escape
-    aborts: int = 0
-    waypoint: tuple[float, float] | None = None
-    last_aborted_side: int | None = None
-    returning: bool = False
-    return_t0: float = 0.0
-    # peeking past someone standing between: sidesteps across her line
-    peek_points: list = field(default_factory=list)  # odometry-frame points still to visit
-    peeking: bool = False
-    round_t: float | None = None  # last tick the base was going round an obstruction
-    # retreating sideways: she came too near and something stands behind the robot
-    retreat_side: int | None = None
-    retreat_angle: float = 0.0  # her bearing off the body's axis while retreating
-    # searching: after a scan that found no one, back to where she was last held
-    last_place: tuple[float, float] | None = None  # odometry frame, kept when a scan begins
-    scan_t0: float | None = None
-    searches: int = 0  # since she was last seen
-    search_t: float | None = None  # when the current search began
-
-
-@dataclass
-class Ctx:
-    """One tick: the inputs as numbers, the parameters, the memory, and the commands."""
-
-    t: float
-    p: dict
-    mem: Memory
-    base: str = "halted"  # loop 2's state as this tick begins
-    subject: dict | None = None
-    verdict: dict | None = None
-    ranges: np.ndarray = field(default_factory=lambda: np.full(8, np.nan))
-    bearings: np.ndarray = field(default_factory=lambda: np.arange(8) * (np.pi / 4))
-    head: float = 0.0
-    pose: tuple[float, float, float] | None = None
-    seen: bool = False
-    theta: float | None = None  # subject direction, body frame (seen or dead-reckoned)
-    range_m: float | None = None
-    moved: float = 0.0  # odometry distance since the last tick
-    turned: float = 0.0  # odometry yaw change since the last tick
-    v: float = 0.0
-    w: float = 0.0
-    head_target: float = 0.0
-    head_rate: float = 0.0
-    scan_v: float = 0.0
-    scan_w: float = 0.0
-    decision: dict | None = None
-    note: str = ""
-
 
 # ---------------------------------------------------------------- loop 1 guards and actions
 
@@ -220,15 +141,6 @@ HEAD_TABLE = (
 
 
 # ---------------------------------------------------------------- loop 2 guards
-
-
-def front_range(ctx: Ctx) -> float:
-    return sensing.echo(ctx.ranges, sensing.FRONT)
-
-
-def diagonal_range(ctx: Ctx) -> float:
-    """Nearer of the two front-diagonal (+-45 deg) echoes."""
-    return min(side_echoes(ctx.ranges, sensing.diagonal_index))
 
 
 def seen_by_marker(ctx: Ctx) -> bool:
@@ -501,12 +413,6 @@ def roomier_side(ranges_m) -> int:
     they see the same wall that blocks backing off."""
     left, right = side_echoes(ranges_m, sensing.side_index)
     return LEFT if left >= right else RIGHT
-
-
-def side_echoes(ranges_m, index_of) -> tuple[float, float]:
-    """(left, right) echoes of the sensor pair `index_of(side, n)` names (side, diagonal)."""
-    n = len(ranges_m)
-    return sensing.echo(ranges_m, index_of(LEFT, n)), sensing.echo(ranges_m, index_of(RIGHT, n))
 
 
 def retreat(ctx: Ctx) -> None:

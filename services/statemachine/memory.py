@@ -1,0 +1,50 @@
+"""What the loops remember between ticks: the shared part (her sightings, the body's last
+pose and commands, the committed side) and each behaviour's own memory."""
+
+from dataclasses import dataclass, field
+
+from .context import LEFT
+
+
+@dataclass
+class Memory:
+    """What the loops remember between ticks; a new trial starts from a fresh one."""
+
+    last_seen_t: float | None = None
+    subject_xy: tuple[float, float] | None = None  # odometry frame, from the last sighting
+    theta: float | None = None  # last subject direction in the body frame
+    scan_dir: int = LEFT
+    last_pose: tuple[float, float, float] | None = None
+    last_w: float = 0.0
+    head_target: float = 0.0
+    # pathfinding and maneuver
+    side: int | None = None  # committed side for the current encounter
+    decisions: int = 0
+    force_first: str | None = None
+    pathfinding_pose: tuple[float, float] | None = None
+    phase: str = ""
+    maneuver_t0: float = 0.0
+    travel: float = 0.0
+    step_start: tuple[float, float] | None = None
+    heading_ref: float = 0.0
+    sweep: float = 0.0
+    extended: bool = False
+    wall_lost_turn: float = 0.0  # rad turned since the escape's wall was last in range
+    # local-minimum escape
+    aborts: int = 0
+    waypoint: tuple[float, float] | None = None
+    last_aborted_side: int | None = None
+    returning: bool = False
+    return_t0: float = 0.0
+    # peeking past someone standing between: sidesteps across her line
+    peek_points: list = field(default_factory=list)  # odometry-frame points still to visit
+    peeking: bool = False
+    round_t: float | None = None  # last tick the base was going round an obstruction
+    # retreating sideways: she came too near and something stands behind the robot
+    retreat_side: int | None = None
+    retreat_angle: float = 0.0  # her bearing off the body's axis while retreating
+    # searching: after a scan that found no one, back to where she was last held
+    last_place: tuple[float, float] | None = None  # odometry frame, kept when a scan begins
+    scan_t0: float | None = None
+    searches: int = 0  # since she was last seen
+    search_t: float | None = None  # when the current search began
