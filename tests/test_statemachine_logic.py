@@ -9,7 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from services.statemachine import loops
+from services.statemachine import context, loops
+from services.statemachine.behaviours import approach
 from services.statemachine.logic import Logic, motion_stop_reason, needed_inputs
 from services.statemachine.loops import BASE_TABLE, HEAD_TABLE
 from services.statemachine.tables import InvalidEvent
@@ -618,8 +619,8 @@ def test_hidden_in_the_zone_still_closes_in_slowly():
 )
 def test_hidden_subject_on_the_zone_edge_gives_no_rocking(seen, range_m, expected):
     logic = Logic()
-    ctx = loops.Ctx(t=T, p=logic.p, mem=logic.mem, seen=seen, range_m=range_m, theta=0.0)
-    v = loops.approach_target_speed(ctx)
+    ctx = context.Ctx(t=T, p=logic.p, mem=logic.mem, seen=seen, range_m=range_m, theta=0.0)
+    v = approach.approach_target_speed(ctx)
     assert {"ahead": v > 0, "still": v == 0, "back": v < 0}[expected], v
 
 

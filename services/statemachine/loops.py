@@ -12,6 +12,8 @@ commands.
 import math
 
 from . import control, sensing
+from .behaviours import approach
+from .behaviours.approach import diverged, drive_approach, drive_toward, realign, seen_by_marker
 from .context import LEFT, RIGHT, SIDE_NAME, SIDE_OF, Ctx, diagonal_range, front_range, side_echoes
 from .memory import Memory
 from .tables import Transition
@@ -143,53 +145,6 @@ HEAD_TABLE = (
 # ---------------------------------------------------------------- loop 2 guards
 
 
-def seen_by_marker(ctx: Ctx) -> bool:
-    """Subject seen this tick by her marker: line of sight (a marker-less `hold` lock may be
-    a re-used tracking id)."""
-    by_marker = ctx.subject is not None and ctx.subject.get("how", "marker") == "marker"
-    return ctx.seen and by_marker and ctx.range_m is not None
-
-
-def in_zone(ctx: Ctx) -> bool:
-    """Subject seen by her marker and well inside the follow zone."""
-    lo, hi = control.inner_zone(ctx.p)
-    return seen_by_marker(ctx) and lo <= ctx.range_m <= hi
-
-
-def creep_gain(ctx: Ctx) -> float:
-    """How much nearer she gets (m) if the robot creeps on to `creep_gap_m` short of the
-    front echo: its way ahead times the cosine of her bearing off the body's axis."""
-    ahead = max(0.0, front_range(ctx) - ctx.p["creep_gap_m"])
-    return ahead * math.cos(ctx.theta or 0.0) if math.isfinite(ahead) else math.inf
-
-
-def within_creep_reach(ctx: Ctx) -> bool:
-    """Seen, and creeping up to the obstruction ahead brings her inside the follow zone
-    (by `blocked_zone_margin_m`): going round it would only lengthen the route. In the
-    generated rooms most first decisions were taken 2.9-3.7 m from her, where the oracle
-    found a standpoint at most 0.8 m away, and the routes round the obstacle were 1-13 m."""
-    if not seen_by_marker(ctx):
-        return False
-    reach = ctx.p["follow_max_m"] - ctx.p["blocked_zone_margin_m"]
-    return ctx.range_m - creep_gain(ctx) <= reach
-
-
-def in_zone_blocked(ctx: Ctx) -> bool:
-    """Seen inside the follow zone (the margin inside either edge) with an obstruction within
-    `obstacle_m` ahead: the inner zone cannot be reached straight on, and this is enough."""
-    p = ctx.p
-    if not seen_by_marker(ctx) or front_range(ctx) >= p["obstacle_m"]:
-        return False
-    margin = p["blocked_zone_margin_m"]
-    return p["follow_min_m"] + margin <= ctx.range_m <= p["follow_max_m"] - margin
-
-
-def out_of_zone(ctx: Ctx) -> bool:
-    """Subject outside the follow zone (or no range at all)."""
-    r = ctx.range_m
-    return r is None or not ctx.p["follow_min_m"] <= r <= ctx.p["follow_max_m"]
-
-
 def back_blocked(ctx: Ctx) -> bool:
     """Something behind nearer than `retreat_clear_m`: backing off would stop at once."""
     back = sensing.back_indices(len(ctx.ranges))
@@ -210,29 +165,6 @@ def retreat_due(ctx: Ctx) -> bool:
     near_edge = p["follow_min_m"] + p["blocked_zone_margin_m"]
     stopped = front_range(ctx) < p["obstacle_m"] and ctx.range_m >= near_edge
     return ctx.range_m < control.inner_zone(p)[0] and not stopped
-
-
-def diverged(ctx: Ctx) -> bool:
-    """Body and head (on the subject) more than `reset_angle_rad` apart."""
-    return ctx.theta is not None and abs(ctx.theta) > ctx.p["reset_angle_rad"]
-
-
-def aligned(ctx: Ctx) -> bool:
-    return ctx.theta is not None and abs(ctx.theta) <= ctx.p["align_tol_rad"]
-
-
-def blocked_ahead(ctx: Ctx) -> bool:
-    """About to drive forward and an obstruction (not the subject) is closer than obstacle_m
-    ahead (unless she is within creeping reach) or than obstacle_diag_m on a diagonal."""
-    p, r = ctx.p, ctx.range_m
-    if r is None or ctx.theta is None or abs(ctx.theta) >= p["drive_align_rad"]:
-        return False
-    if approach_target_speed(ctx) <= 0.0:
-        return False
-    if diagonal_range(ctx) < p["obstacle_diag_m"]:
-        return True
-    near = front_range(ctx) < min(p["obstacle_m"], r - p["subject_clear_m"])
-    return near and not within_creep_reach(ctx)
 
 
 def peek_due(ctx: Ctx) -> bool:
@@ -348,65 +280,6 @@ def return_blocked(ctx: Ctx) -> bool:
 # ---------------------------------------------------------------- loop 2 actions
 
 
-def halt(ctx: Ctx) -> None:
-    """Loop 1 scans: the base follows no one; it only carries the scan on (the body turn
-    at the head's limit, or the creep toward a marker seen without a body)."""
-    m = ctx.mem
-    m.side, m.phase, m.extended, m.returning = None, "", False, False
-    m.peeking, m.peek_points, m.retreat_side = False, [], None
-    ctx.v, ctx.w = ctx.scan_v, ctx.scan_w
-
-
-def hold_still(ctx: Ctx) -> None:
-    """Idle: align the body with the head, then stand still."""
-    settled = ctx.theta is None or abs(ctx.theta) < ctx.p["align_tol_rad"] / 2
-    ctx.v, ctx.w = 0.0, 0.0 if settled else _realign_w(ctx)
-
-
-def arrive(ctx: Ctx) -> None:
-    """Reached the follow zone: the encounter and any trap memory are over."""
-    m = ctx.mem
-    m.side, m.phase, m.extended, m.aborts, m.waypoint = None, "", False, 0, None
-    m.peeking, m.peek_points, m.retreat_side = False, [], None
-    hold_still(ctx)
-
-
-def _realign_w(ctx: Ctx) -> float:
-    return control.turn_rate(ctx.theta, ctx.p) if ctx.theta is not None else 0.0
-
-
-def approach_target_speed(ctx: Ctx) -> float:
-    """The speed profile on her range. While she is hidden (dead reckoning): at least `v_min`
-    ahead when not too near (standing still without line of sight gains nothing), and no
-    backing off while the estimate is still inside the follow zone. Without that dead band
-    the robot crept ahead and backed off by turns on the zone's near edge, every other tick."""
-    p, r = ctx.p, ctx.range_m
-    if r is None:
-        return 0.0
-    v = control.approach_speed(r, p)
-    if ctx.seen:
-        return v
-    if r > p["follow_min_m"] + p["zone_margin_m"]:
-        return max(v, p["v_min"])
-    if r >= p["follow_min_m"]:
-        return max(v, 0.0)
-    return v
-
-
-def drive_approach(ctx: Ctx) -> None:
-    """Align the body to the subject; forward when too far, back when too near."""
-    p = ctx.p
-    ctx.mem.retreat_side = None
-    ctx.w = _realign_w(ctx)
-    if ctx.range_m is None or ctx.theta is None:
-        ctx.v = 0.0
-        return
-    v = approach_target_speed(ctx) * control.alignment_factor(ctx.theta, p)
-    if v > 0.0:
-        v = min(v, control.obstacle_speed_cap(front_range(ctx), p))
-    ctx.v = v
-
-
 def roomier_side(ranges_m) -> int:
     """LEFT or RIGHT, whichever side sensor (+-90 deg, across the way a sideways retreat
     will drive) has the farther echo; a tie goes left. The back diagonals are left out:
@@ -465,11 +338,6 @@ def peek(ctx: Ctx) -> None:
         ctx.v, ctx.w = 0.0, 0.0
         return
     drive_toward(ctx, dist, bearing)
-
-
-def realign(ctx: Ctx) -> None:
-    """Reset: turn the body in place toward the head (still on the subject)."""
-    ctx.v, ctx.w = 0.0, _realign_w(ctx)
 
 
 def record_decision(ctx: Ctx, taken: int, why: str) -> None:
@@ -572,12 +440,6 @@ def drive_to_waypoint(ctx: Ctx) -> None:
         ctx.v, ctx.w = 0.0, 0.0
         return
     drive_toward(ctx, *sensing.polar_from(ctx.pose, ctx.mem.waypoint))
-
-
-def drive_toward(ctx: Ctx, dist: float, bearing: float) -> None:
-    """Turn, then drive, to a point (distance, body bearing), slowed near a front echo."""
-    ctx.v, ctx.w = control.goto_command(dist, bearing, ctx.p)
-    ctx.v = min(ctx.v, control.obstacle_speed_cap(front_range(ctx), ctx.p))
 
 
 # ---------------------------------------------------------------- the maneuver (WSA, wall)
@@ -687,18 +549,18 @@ PHASES = {
 
 BASE_STATES = ("halted", "idle", "approach", "pathfinding", "maneuver", "reset")
 
-BASE_TABLE = tuple(Transition(s, "lost", "halted", None, halt) for s in BASE_STATES) + (
-    Transition("halted", "sense", "idle", in_zone, arrive),
-    Transition("halted", "sense", "approach", None, drive_approach),
-    Transition("idle", "sense", "approach", out_of_zone, drive_approach),
-    Transition("idle", "sense", "idle", None, hold_still),
-    Transition("approach", "sense", "reset", diverged, realign),
-    Transition("approach", "sense", "idle", in_zone, arrive),
+BASE_TABLE = tuple(Transition(s, "lost", "halted", None, approach.halt) for s in BASE_STATES) + (
+    Transition("halted", "sense", "idle", approach.in_zone, approach.arrive),
+    Transition("halted", "sense", "approach", None, approach.drive_approach),
+    Transition("idle", "sense", "approach", approach.out_of_zone, approach.drive_approach),
+    Transition("idle", "sense", "idle", None, approach.hold_still),
+    Transition("approach", "sense", "reset", approach.diverged, approach.realign),
+    Transition("approach", "sense", "idle", approach.in_zone, approach.arrive),
     Transition("approach", "sense", "approach", retreat_due, retreat),
-    Transition("approach", "sense", "idle", in_zone_blocked, arrive),
+    Transition("approach", "sense", "idle", approach.in_zone_blocked, approach.arrive),
     Transition("approach", "sense", "approach", peek_due, peek),
-    Transition("approach", "sense", "pathfinding", blocked_ahead, decide),
-    Transition("approach", "sense", "approach", None, drive_approach),
+    Transition("approach", "sense", "pathfinding", approach.blocked_ahead, decide),
+    Transition("approach", "sense", "approach", None, approach.drive_approach),
     Transition("pathfinding", "sense", "maneuver", side_chosen, start_maneuver),
     Transition("pathfinding", "sense", "pathfinding", None, decide),
     Transition("maneuver", "sense", "reset", escape_due, start_return),
@@ -709,6 +571,6 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, halt) for s in BASE_STA
     Transition("maneuver", "sense", "maneuver", None, wander),
     Transition("reset", "sense", "pathfinding", back_at_waypoint, decide_escape),
     Transition("reset", "sense", "reset", returning, drive_to_waypoint),
-    Transition("reset", "sense", "approach", aligned, drive_approach),
-    Transition("reset", "sense", "reset", None, realign),
+    Transition("reset", "sense", "approach", approach.aligned, approach.drive_approach),
+    Transition("reset", "sense", "reset", None, approach.realign),
 )
