@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from services.statemachine import context, loops
-from services.statemachine.behaviours import approach
+from services.statemachine.behaviours import approach, retreat
 from services.statemachine.logic import Logic, motion_stop_reason, needed_inputs
 from services.statemachine.loops import BASE_TABLE, HEAD_TABLE
 from services.statemachine.tables import InvalidEvent
@@ -531,7 +531,7 @@ WALL_BEHIND = [
 def test_too_near_with_a_wall_behind_turns_away_from_the_nearer_side_and_drives():
     logic = prime("approach")
     out = logic.step(inputs(range_m=1.5, ranges=WALL_BEHIND), T)
-    assert (logic.fired[1].row.guard_name, logic.mem.retreat_side) == ("retreat_due", loops.LEFT)
+    assert (logic.fired[1].row.guard_name, logic.mem.retreat.side) == ("retreat_due", loops.LEFT)
     # she is dead ahead and must end 110 deg to the right: turn left at the rate limit,
     # no forward speed until within drive_align_rad of that heading
     assert out["cmd/drive"] == {"v": 0.0, "w": pytest.approx(logic.p["w_max"])}
@@ -541,20 +541,20 @@ def test_too_near_with_a_wall_behind_turns_away_from_the_nearer_side_and_drives(
     assert out["cmd/drive"]["v"] == pytest.approx(logic.p["retreat_v"])
     assert out["cmd/drive"]["w"] == pytest.approx(0.0, abs=1e-6)
     out = logic.step(inputs(range_m=2.3, ranges=CLEAR, head=math.radians(-110)), T + 0.3)
-    assert (out["statemachine/state"]["base"], logic.mem.retreat_side) == ("idle", None)
+    assert (out["statemachine/state"]["base"], logic.mem.retreat.side) == ("idle", None)
 
 
 def test_roomier_side_reads_the_side_sensors():
-    assert loops.roomier_side(np.array(WALL_BEHIND)) == loops.LEFT
-    assert loops.roomier_side(np.array([NAN, NAN, 0.3, 0.1, NAN, 0.1, 1.0, NAN])) == loops.RIGHT
-    assert loops.roomier_side(np.array(CLEAR)) == loops.LEFT  # a tie goes left
+    assert retreat.roomier_side(np.array(WALL_BEHIND)) == loops.LEFT
+    assert retreat.roomier_side(np.array([NAN, NAN, 0.3, 0.1, NAN, 0.1, 1.0, NAN])) == loops.RIGHT
+    assert retreat.roomier_side(np.array(CLEAR)) == loops.LEFT  # a tie goes left
 
 
 def test_a_wall_behind_on_the_retreat_side_makes_it_drive_along_the_wall():
     p = Logic().p
-    assert loops.retreat_heading(np.array(WALL_BEHIND), loops.LEFT, p) == p["retreat_angle_rad"]
+    assert retreat.retreat_heading(np.array(WALL_BEHIND), loops.LEFT, p) == p["retreat_angle_rad"]
     along = [NAN, NAN, NAN, 0.4, 0.2, 0.25, 0.5, NAN]  # back-left diagonal 0.4 < obstacle_m
-    assert loops.retreat_heading(np.array(along), loops.LEFT, p) == pytest.approx(math.pi / 2)
+    assert retreat.retreat_heading(np.array(along), loops.LEFT, p) == pytest.approx(math.pi / 2)
 
 
 def test_motion_stop_reason_reads_only_the_direction_of_motion():

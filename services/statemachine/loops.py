@@ -12,8 +12,8 @@ commands.
 import math
 
 from . import control, sensing
-from .behaviours import approach
-from .behaviours.approach import diverged, drive_approach, drive_toward, realign, seen_by_marker
+from .behaviours import approach, retreat
+from .behaviours.approach import diverged, drive_approach, drive_toward, realign
 from .context import LEFT, RIGHT, SIDE_NAME, SIDE_OF, Ctx, diagonal_range, front_range, side_echoes
 from .memory import Memory
 from .tables import Transition
@@ -145,28 +145,6 @@ HEAD_TABLE = (
 # ---------------------------------------------------------------- loop 2 guards
 
 
-def back_blocked(ctx: Ctx) -> bool:
-    """Something behind nearer than `retreat_clear_m`: backing off would stop at once."""
-    back = sensing.back_indices(len(ctx.ranges))
-    return sensing.nearest_in(ctx.ranges, back) < ctx.p["retreat_clear_m"]
-
-
-def retreat_due(ctx: Ctx) -> bool:
-    """She is seen nearer than the follow zone and the way back is blocked (or a retreat
-    is on: until she is inside the inner zone, or inside the zone with the way ahead
-    blocked, where in_zone_blocked takes over): backing off cannot open the range. In a
-    generated room she walked up to the robot, whose back was to a wall; it stood there,
-    stopped by the back echo, until the time limit."""
-    p = ctx.p
-    if p["retreat_v"] <= 0 or not seen_by_marker(ctx):
-        return False
-    if ctx.mem.retreat_side is None:
-        return ctx.range_m < p["follow_min_m"] and back_blocked(ctx)
-    near_edge = p["follow_min_m"] + p["blocked_zone_margin_m"]
-    stopped = front_range(ctx) < p["obstacle_m"] and ctx.range_m >= near_edge
-    return ctx.range_m < control.inner_zone(p)[0] and not stopped
-
-
 def peek_due(ctx: Ctx) -> bool:
     """Hidden for `peek_after_s` while dead reckoning puts her in the follow zone or at most
     `peek_reach_m` beyond it (or a peek is on): someone or something stands on the line
@@ -278,38 +256,6 @@ def return_blocked(ctx: Ctx) -> bool:
 
 
 # ---------------------------------------------------------------- loop 2 actions
-
-
-def roomier_side(ranges_m) -> int:
-    """LEFT or RIGHT, whichever side sensor (+-90 deg, across the way a sideways retreat
-    will drive) has the farther echo; a tie goes left. The back diagonals are left out:
-    they see the same wall that blocks backing off."""
-    left, right = side_echoes(ranges_m, sensing.side_index)
-    return LEFT if left >= right else RIGHT
-
-
-def retreat(ctx: Ctx) -> None:
-    """Turn until she is `retreat_angle_rad` off the body's axis, behind on the other side
-    from the roomier one, and drive forward: the range grows while the head stays on her
-    (loop 1). Less than the 120 deg of a reset, so the body never counts as diverged. When
-    the back diagonal on that side is nearer than `obstacle_m`, the wall behind runs that
-    way too: drive along it, her 90 deg off the axis, not into it."""
-    m, p = ctx.mem, ctx.p
-    if m.retreat_side is None:
-        m.retreat_side = roomier_side(ctx.ranges)
-        m.retreat_angle = retreat_heading(ctx.ranges, m.retreat_side, p)
-        ctx.note = f"retreat {SIDE_NAME[m.retreat_side]}"
-    error = sensing.wrap(ctx.theta + m.retreat_side * m.retreat_angle)
-    ctx.w = control.turn_rate(error, p)
-    v = p["retreat_v"] * control.alignment_factor(error, p)
-    ctx.v = min(v, control.obstacle_speed_cap(front_range(ctx), p))
-
-
-def retreat_heading(ranges_m, side: int, p: dict) -> float:
-    """Her bearing off the body's axis for a retreat on `side`: `retreat_angle_rad`, or 90 deg
-    when the back diagonal on that side reads nearer than `obstacle_m`."""
-    back_diagonal = sensing.echo(ranges_m, sensing.back_diagonal_index(side, len(ranges_m)))
-    return math.pi / 2 if back_diagonal < p["obstacle_m"] else p["retreat_angle_rad"]
 
 
 def peek_points(pose, subject_xy, first_side: int, step_m: float) -> list:
@@ -556,7 +502,7 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, approach.halt) for s in
     Transition("idle", "sense", "idle", None, approach.hold_still),
     Transition("approach", "sense", "reset", approach.diverged, approach.realign),
     Transition("approach", "sense", "idle", approach.in_zone, approach.arrive),
-    Transition("approach", "sense", "approach", retreat_due, retreat),
+    Transition("approach", "sense", "approach", retreat.retreat_due, retreat.retreat),
     Transition("approach", "sense", "idle", approach.in_zone_blocked, approach.arrive),
     Transition("approach", "sense", "approach", peek_due, peek),
     Transition("approach", "sense", "pathfinding", approach.blocked_ahead, decide),

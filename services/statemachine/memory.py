@@ -3,6 +3,7 @@ pose and commands, the committed side) and each behaviour's own memory."""
 
 from dataclasses import dataclass, field
 
+from .behaviours.retreat import RetreatMemory
 from .context import LEFT
 
 
@@ -41,8 +42,7 @@ class Memory:
     peeking: bool = False
     round_t: float | None = None  # last tick the base was going round an obstruction
     # retreating sideways: she came too near and something stands behind the robot
-    retreat_side: int | None = None
-    retreat_angle: float = 0.0  # her bearing off the body's axis while retreating
+    retreat: RetreatMemory = field(default_factory=RetreatMemory)
     # searching: after a scan that found no one, back to where she was last held
     last_place: tuple[float, float] | None = None  # odometry frame, kept when a scan begins
     scan_t0: float | None = None

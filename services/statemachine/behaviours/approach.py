@@ -83,7 +83,8 @@ def halt(ctx: Ctx) -> None:
     at the head's limit, or the creep toward a marker seen without a body)."""
     m = ctx.mem
     m.side, m.phase, m.extended, m.returning = None, "", False, False
-    m.peeking, m.peek_points, m.retreat_side = False, [], None
+    m.peeking, m.peek_points = False, []
+    m.retreat.stop()
     ctx.v, ctx.w = ctx.scan_v, ctx.scan_w
 
 
@@ -97,7 +98,8 @@ def arrive(ctx: Ctx) -> None:
     """Reached the follow zone: the encounter and any trap memory are over."""
     m = ctx.mem
     m.side, m.phase, m.extended, m.aborts, m.waypoint = None, "", False, 0, None
-    m.peeking, m.peek_points, m.retreat_side = False, [], None
+    m.peeking, m.peek_points = False, []
+    m.retreat.stop()
     hold_still(ctx)
 
 
@@ -126,7 +128,7 @@ def approach_target_speed(ctx: Ctx) -> float:
 def drive_approach(ctx: Ctx) -> None:
     """Align the body to the subject; forward when too far, back when too near."""
     p = ctx.p
-    ctx.mem.retreat_side = None
+    ctx.mem.retreat.stop()
     ctx.w = _realign_w(ctx)
     if ctx.range_m is None or ctx.theta is None:
         ctx.v = 0.0
