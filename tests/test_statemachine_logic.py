@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from services.statemachine import context, loops
-from services.statemachine.behaviours import approach, retreat
+from services.statemachine.behaviours import approach, peek, retreat
 from services.statemachine.logic import Logic, motion_stop_reason, needed_inputs
 from services.statemachine.loops import BASE_TABLE, HEAD_TABLE
 from services.statemachine.tables import InvalidEvent
@@ -626,9 +626,9 @@ def test_hidden_subject_on_the_zone_edge_gives_no_rocking(seen, range_m, expecte
 
 def test_peek_points_step_across_her_line_one_side_the_other_then_farther():
     # robot at the origin, she is 2 m along +x: her line's left is +y
-    points = loops.peek_points((0.0, 0.0, 0.0), (2.0, 0.0), loops.LEFT, 0.5)
+    points = peek.peek_points((0.0, 0.0, 0.0), (2.0, 0.0), loops.LEFT, 0.5)
     assert np.allclose(points, [(0.0, 0.5), (0.0, -0.5), (0.0, 1.0)])
-    right_first = loops.peek_points((1.0, 1.0, 0.0), (1.0, 3.0), loops.RIGHT, 0.5)
+    right_first = peek.peek_points((1.0, 1.0, 0.0), (1.0, 3.0), loops.RIGHT, 0.5)
     assert np.allclose(right_first, [(1.5, 1.0), (0.5, 1.0), (2.0, 1.0)])  # left of +y is -x
 
 
@@ -636,7 +636,7 @@ def test_a_peek_turns_toward_its_first_point():
     logic = prime("approach", last_seen_t=T - 2.0, subject_xy=(2.5, 0.0))
     out = logic.step(inputs(locked=False), T)
     assert logic.fired[1].row.guard_name == "peek_due"
-    assert logic.mem.peeking and len(logic.mem.peek_points) == 3
+    assert logic.mem.peek.active and len(logic.mem.peek.points) == 3
     assert out["cmd/drive"]["w"] > 0.0  # the first point lies 90 deg to the left
 
 

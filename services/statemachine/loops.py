@@ -12,7 +12,7 @@ commands.
 import math
 
 from . import control, sensing
-from .behaviours import approach, retreat
+from .behaviours import approach, peek, retreat
 from .behaviours.approach import diverged, drive_approach, drive_toward, realign
 from .context import LEFT, RIGHT, SIDE_NAME, SIDE_OF, Ctx, diagonal_range, front_range, side_echoes
 from .memory import Memory
@@ -33,7 +33,7 @@ def lost_too_long(ctx: Ctx) -> bool:
     m = ctx.mem
     if m.last_seen_t is None:
         return True
-    if going_round(ctx) or m.peeking:
+    if going_round(ctx) or m.peek.active:
         return ctx.t - last_lead(m) > ctx.p["occluded_lost_s"]
     return ctx.t - hidden_since(m) > ctx.p["lost_s"]
 
@@ -145,23 +145,6 @@ HEAD_TABLE = (
 # ---------------------------------------------------------------- loop 2 guards
 
 
-def peek_due(ctx: Ctx) -> bool:
-    """Hidden for `peek_after_s` while dead reckoning puts her in the follow zone or at most
-    `peek_reach_m` beyond it (or a peek is on): someone or something stands on the line
-    between, and only moving across that line can show her again. Without it the robot
-    stood there until loop 1 gave up and scanned in place, where she stays hidden (the
-    alternates of uniform-scatter-right)."""
-    p, m, r = ctx.p, ctx.mem, ctx.range_m
-    if ctx.seen or p["peek_step_m"] <= 0 or ctx.pose is None or m.subject_xy is None:
-        return False
-    if m.peeking:
-        return bool(m.peek_points)
-    if m.last_seen_t is None or r is None:
-        return False
-    near = p["follow_min_m"] <= r <= p["follow_max_m"] + p["peek_reach_m"]
-    return near and ctx.t - m.last_seen_t >= p["peek_after_s"]
-
-
 def side_chosen(ctx: Ctx) -> bool:
     return ctx.mem.side is not None
 
@@ -256,34 +239,6 @@ def return_blocked(ctx: Ctx) -> bool:
 
 
 # ---------------------------------------------------------------- loop 2 actions
-
-
-def peek_points(pose, subject_xy, first_side: int, step_m: float) -> list:
-    """Sidestep targets on the perpendicular to her line through the start: one step to the
-    first side, one step to the other side of the start, two steps to the first side."""
-    dx, dy = subject_xy[0] - pose[0], subject_xy[1] - pose[1]
-    norm = math.hypot(dx, dy) or 1.0
-    left = (-dy / norm, dx / norm)  # left of the line from the robot to her
-    offsets = [first_side * step_m, -first_side * step_m, first_side * 2 * step_m]
-    return [(pose[0] + k * left[0], pose[1] + k * left[1]) for k in offsets]
-
-
-def peek(ctx: Ctx) -> None:
-    """Sidestep to the next peek point (the head stays on her estimate, loop 1); a point
-    reached, or blocked ahead, gives way to the next."""
-    m, p = ctx.mem, ctx.p
-    if not m.peeking:
-        first = m.side if m.side is not None else LEFT  # on round the way it went
-        m.peek_points = peek_points(ctx.pose, m.subject_xy, first, p["peek_step_m"])
-        m.peeking = True
-        ctx.note = f"peek {SIDE_NAME[first]} first"
-    dist, bearing = sensing.polar_from(ctx.pose, m.peek_points[0])
-    blocked = abs(bearing) < p["drive_align_rad"] and front_range(ctx) < p["obstacle_m"]
-    if dist <= p["waypoint_tol_m"] or blocked:
-        m.peek_points.pop(0)
-        ctx.v, ctx.w = 0.0, 0.0
-        return
-    drive_toward(ctx, dist, bearing)
 
 
 def record_decision(ctx: Ctx, taken: int, why: str) -> None:
@@ -504,7 +459,7 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, approach.halt) for s in
     Transition("approach", "sense", "idle", approach.in_zone, approach.arrive),
     Transition("approach", "sense", "approach", retreat.retreat_due, retreat.retreat),
     Transition("approach", "sense", "idle", approach.in_zone_blocked, approach.arrive),
-    Transition("approach", "sense", "approach", peek_due, peek),
+    Transition("approach", "sense", "approach", peek.peek_due, peek.peek),
     Transition("approach", "sense", "pathfinding", approach.blocked_ahead, decide),
     Transition("approach", "sense", "approach", None, approach.drive_approach),
     Transition("pathfinding", "sense", "maneuver", side_chosen, start_maneuver),

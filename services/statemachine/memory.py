@@ -3,6 +3,7 @@ pose and commands, the committed side) and each behaviour's own memory."""
 
 from dataclasses import dataclass, field
 
+from .behaviours.peek import PeekMemory
 from .behaviours.retreat import RetreatMemory
 from .context import LEFT
 
@@ -37,9 +38,7 @@ class Memory:
     last_aborted_side: int | None = None
     returning: bool = False
     return_t0: float = 0.0
-    # peeking past someone standing between: sidesteps across her line
-    peek_points: list = field(default_factory=list)  # odometry-frame points still to visit
-    peeking: bool = False
+    peek: PeekMemory = field(default_factory=PeekMemory)
     round_t: float | None = None  # last tick the base was going round an obstruction
     # retreating sideways: she came too near and something stands behind the robot
     retreat: RetreatMemory = field(default_factory=RetreatMemory)

@@ -83,7 +83,7 @@ def halt(ctx: Ctx) -> None:
     at the head's limit, or the creep toward a marker seen without a body)."""
     m = ctx.mem
     m.side, m.phase, m.extended, m.returning = None, "", False, False
-    m.peeking, m.peek_points = False, []
+    m.peek.stop()
     m.retreat.stop()
     ctx.v, ctx.w = ctx.scan_v, ctx.scan_w
 
@@ -98,7 +98,7 @@ def arrive(ctx: Ctx) -> None:
     """Reached the follow zone: the encounter and any trap memory are over."""
     m = ctx.mem
     m.side, m.phase, m.extended, m.aborts, m.waypoint = None, "", False, 0, None
-    m.peeking, m.peek_points = False, []
+    m.peek.stop()
     m.retreat.stop()
     hold_still(ctx)
 
