@@ -4,6 +4,7 @@ Each case primes the machine in a state, feeds one tick of hand-made inputs and 
 the row that fired (by its guard and target) and the commands it gave.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -48,12 +49,20 @@ def inputs(
 
 
 def prime(base="halted", head="locked", **memory):
+    """A machine in (head, base) with memory set: a shared field by its name, a behaviour's
+    own fields by a dict under the behaviour's name (search={"count": 2})."""
     logic = Logic()
     logic.head.state, logic.base.state = head, base
     logic.mem.last_seen_t = T - 0.1
     logic.mem.last_pose = (0.0, 0.0, 0.0)
     for key, value in memory.items():
-        setattr(logic.mem, key, value)
+        owner = getattr(logic.mem, key)
+        if dataclasses.is_dataclass(owner):
+            for field, v in value.items():
+                assert hasattr(owner, field), (key, field)  # a typo must not pass silently
+                setattr(owner, field, v)
+        else:
+            setattr(logic.mem, key, value)
     return logic
 
 
@@ -279,14 +288,14 @@ HEAD_CASES = [
     (
         "scan-searches-her-last-place",  # a 12 s scan found no one; she was last held at 4 m
         "scan",
-        {"last_place": (4.0, 0.0), "scan_t0": T - 12.0},
+        {"search": {"last_place": (4.0, 0.0), "scan_t0": T - 12.0}},
         {"locked": False},
         "locked",
     ),
     (
         "scan-searched-enough",
         "scan",
-        {"last_place": (4.0, 0.0), "scan_t0": T - 12.0, "searches": 2},
+        {"search": {"last_place": (4.0, 0.0), "scan_t0": T - 12.0, "count": 2}},
         {"locked": False},
         "scan",
     ),
@@ -654,7 +663,7 @@ def test_hidden_time_counts_from_the_end_of_the_last_encounter():
 def test_a_lost_subject_is_searched_for_where_she_was_last_held():
     logic = prime("approach", last_seen_t=T - 6.5, subject_xy=(4.0, 1.0))
     logic.step(inputs(locked=False), T)  # lost: the scan begins and keeps her last place
-    assert (logic.head.state, logic.mem.last_place, logic.mem.subject_xy) == (
+    assert (logic.head.state, logic.mem.search.last_place, logic.mem.subject_xy) == (
         "scan",
         (4.0, 1.0),
         None,
@@ -663,7 +672,7 @@ def test_a_lost_subject_is_searched_for_where_she_was_last_held():
     assert logic.head.state == "scan"  # not yet a whole search_after_s of scanning
     out = logic.step(inputs(locked=False), T + 12.0)
     assert (logic.head.state, out["statemachine/state"]["base"]) == ("locked", "approach")
-    assert (logic.mem.subject_xy, logic.mem.searches) == ((4.0, 1.0), 1)
+    assert (logic.mem.subject_xy, logic.mem.search.count) == ((4.0, 1.0), 1)
     assert out["cmd/drive"]["w"] > 0.0  # she was last held ahead-left: the body turns there
     # the search holds her place for lost_s from its start, not from her last sighting
     logic.step(inputs(locked=False), T + 17.9)
@@ -673,9 +682,14 @@ def test_a_lost_subject_is_searched_for_where_she_was_last_held():
 
 
 def test_seeing_her_again_resets_the_search_count():
-    logic = prime("halted", head="scan", last_place=(4.0, 0.0), scan_t0=T - 20.0, searches=2)
+    searched = {"last_place": (4.0, 0.0), "scan_t0": T - 20.0, "count": 2}
+    logic = prime("halted", head="scan", search=searched)
     logic.step(inputs(), T)
-    assert (logic.head.state, logic.mem.searches, logic.mem.search_t) == ("locked", 0, None)
+    assert (logic.head.state, logic.mem.search.count, logic.mem.search.started_t) == (
+        "locked",
+        0,
+        None,
+    )
 
 
 @pytest.mark.parametrize("side", [loops.LEFT, loops.RIGHT])

@@ -7,6 +7,7 @@ import numpy as np
 from services.common.params import load_params
 
 from . import loops, sensing
+from .behaviours.head import encounter_on
 from .context import Ctx
 from .loops import BASE_TABLE, HEAD_TABLE
 from .memory import Memory
@@ -173,7 +174,7 @@ class Logic:
     def remember(self, ctx: Ctx) -> None:
         m = self.mem
         m.last_w, m.head_target = ctx.w, ctx.head_target
-        if loops.encounter_on(self.base.state, m):
+        if encounter_on(self.base.state, m):
             m.round_t = ctx.t
         if ctx.pose is not None:
             m.last_pose = ctx.pose

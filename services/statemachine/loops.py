@@ -12,133 +12,23 @@ commands.
 import math
 
 from . import control, sensing
-from .behaviours import approach, peek, retreat
+from .behaviours import approach, head, peek, retreat, search
 from .behaviours.approach import diverged, drive_approach, drive_toward, realign
 from .context import LEFT, RIGHT, SIDE_NAME, SIDE_OF, Ctx, diagonal_range, front_range, side_echoes
-from .memory import Memory
 from .tables import Transition
 
-# ---------------------------------------------------------------- loop 1 guards and actions
-
-
-GOING_ROUND = ("pathfinding", "maneuver", "reset")
-
-
-def lost_too_long(ctx: Ctx) -> bool:
-    """The subject has been unseen for longer than `occluded_lost_s` while the base goes
-    round an obstruction or peeks past one: that is when she is expected to be hidden behind
-    it (or beyond the head's reach on a way out of a trap), and dead reckoning still knows
-    where. Otherwise longer than `lost_s`, counted from the end of the last encounter when
-    that is later than her last sighting."""
-    m = ctx.mem
-    if m.last_seen_t is None:
-        return True
-    if going_round(ctx) or m.peek.active:
-        return ctx.t - last_lead(m) > ctx.p["occluded_lost_s"]
-    return ctx.t - hidden_since(m) > ctx.p["lost_s"]
-
-
-def going_round(ctx: Ctx) -> bool:
-    """The base is going round an obstruction as this tick begins."""
-    return encounter_on(ctx.base, ctx.mem)
-
-
-def encounter_on(base: str, m: Memory) -> bool:
-    """In a going-round state, or a side still committed: an encounter not yet over."""
-    return base in GOING_ROUND or m.side is not None
-
-
-def last_lead(m: Memory) -> float:
-    """Her last sighting, or the start of a search for her last place if later."""
-    return max(m.last_seen_t, m.search_t if m.search_t is not None else -math.inf)
-
-
-def hidden_since(m: Memory) -> float:
-    """Since when dead reckoning has had to hold her: her last sighting (or search), or the
-    end of the last encounter if later (she is often still hidden just after going round)."""
-    return max(last_lead(m), m.round_t if m.round_t is not None else -math.inf)
-
-
-def track(ctx: Ctx) -> None:
-    """Head rate proportional to the subject's bearing; the body's turn fed forward."""
-    ctx.mem.searches, ctx.mem.search_t = 0, None
-    bearing = float(ctx.subject["bearing"])
-    ctx.head_target, ctx.head_rate = control.head_command(ctx.head, bearing, ctx.mem.last_w, ctx.p)
-
-
-def hold_estimate(ctx: Ctx) -> None:
-    """Subject briefly unseen: point the head where dead reckoning says she is."""
-    if ctx.theta is None:
-        ctx.head_target, ctx.head_rate = ctx.mem.head_target, ctx.p["head_rate_min"]
-        return
-    bearing = sensing.wrap(ctx.theta - ctx.head)
-    ctx.head_target, ctx.head_rate = control.head_command(ctx.head, bearing, ctx.mem.last_w, ctx.p)
-
-
-def sweep(ctx: Ctx) -> None:
-    ctx.head_target, ctx.head_rate, ctx.scan_w = control.scan_command(
-        ctx.head, ctx.mem.scan_dir, ctx.p
-    )
-
-
-def creep(ctx: Ctx) -> None:
-    """Marker in view but no body locked yet (beyond the depth camera's body range): stop the
-    sweep, turn the body under the head (the head counter-turns, so the view holds still)
-    and creep ahead until the depth camera finds her body, or the front is too near."""
-    p = ctx.p
-    w = control.turn_rate(ctx.head, p)
-    ctx.head_target, ctx.head_rate = 0.0, max(abs(w), p["head_rate_min"])
-    if front_range(ctx) < p["obstacle_m"] or diagonal_range(ctx) < p["obstacle_diag_m"]:
-        sweep(ctx)  # no way ahead: scan on rather than stand before the obstruction for ever
-        return
-    cap = control.obstacle_speed_cap(front_range(ctx), p)
-    ctx.scan_v = min(p["creep_v"] * control.alignment_factor(ctx.head, p), cap)
-    ctx.scan_w = w
-
-
-def start_scan(ctx: Ctx) -> None:
-    """Sweep first toward the side the subject was last seen on; her last place is kept
-    for a search."""
-    m = ctx.mem
-    if m.theta is not None:
-        m.scan_dir = LEFT if m.theta >= 0 else RIGHT
-    m.last_place = m.subject_xy or m.last_place
-    m.subject_xy, m.scan_t0 = None, ctx.t
-    sweep(ctx)
-
-
-def search_due(ctx: Ctx) -> bool:
-    """A scan of `search_after_s` found no one, her last place is known, and fewer than
-    `search_max` searches were made since she was last seen. Standing and scanning shows
-    nothing new while furniture or another child stands between: in the alternates of
-    nonuniform-scatter-right the robot scanned in place from 67 s to the time limit."""
-    m, p = ctx.mem, ctx.p
-    if m.last_place is None or m.scan_t0 is None or ctx.pose is None:
-        return False
-    return m.searches < p["search_max"] and ctx.t - m.scan_t0 >= p["search_after_s"]
-
-
-def start_search(ctx: Ctx) -> None:
-    """Hold her last place again: the base approaches it as if she stood there (going
-    round what is in the way), and peeks once she should be in the zone."""
-    m = ctx.mem
-    m.subject_xy, m.searches, m.search_t = m.last_place, m.searches + 1, ctx.t
-    ctx.range_m, ctx.theta = sensing.polar_from(ctx.pose, m.subject_xy)
-    m.theta = ctx.theta
-    ctx.note = f"search {m.searches}: her last place"
-    hold_estimate(ctx)
-
+# ---------------------------------------------------------------- loop 1
 
 HEAD_TABLE = (
-    Transition("scan", "seen", "locked", None, track),
-    Transition("scan", "glimpsed", "scan", None, creep),
-    Transition("scan", "unseen", "locked", search_due, start_search),
-    Transition("scan", "unseen", "scan", None, sweep),
-    Transition("locked", "seen", "locked", None, track),
-    Transition("locked", "glimpsed", "scan", lost_too_long, start_scan),
-    Transition("locked", "glimpsed", "locked", None, hold_estimate),
-    Transition("locked", "unseen", "scan", lost_too_long, start_scan),
-    Transition("locked", "unseen", "locked", None, hold_estimate),
+    Transition("scan", "seen", "locked", None, head.track),
+    Transition("scan", "glimpsed", "scan", None, head.creep),
+    Transition("scan", "unseen", "locked", search.search_due, search.start_search),
+    Transition("scan", "unseen", "scan", None, head.sweep),
+    Transition("locked", "seen", "locked", None, head.track),
+    Transition("locked", "glimpsed", "scan", head.lost_too_long, head.start_scan),
+    Transition("locked", "glimpsed", "locked", None, head.hold_estimate),
+    Transition("locked", "unseen", "scan", head.lost_too_long, head.start_scan),
+    Transition("locked", "unseen", "locked", None, head.hold_estimate),
 )
 
 

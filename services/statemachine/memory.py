@@ -3,9 +3,10 @@ pose and commands, the committed side) and each behaviour's own memory."""
 
 from dataclasses import dataclass, field
 
+from .behaviours.head import ScanMemory
 from .behaviours.peek import PeekMemory
 from .behaviours.retreat import RetreatMemory
-from .context import LEFT
+from .behaviours.search import SearchMemory
 
 
 @dataclass
@@ -15,7 +16,7 @@ class Memory:
     last_seen_t: float | None = None
     subject_xy: tuple[float, float] | None = None  # odometry frame, from the last sighting
     theta: float | None = None  # last subject direction in the body frame
-    scan_dir: int = LEFT
+    scan: ScanMemory = field(default_factory=ScanMemory)
     last_pose: tuple[float, float, float] | None = None
     last_w: float = 0.0
     head_target: float = 0.0
@@ -42,8 +43,4 @@ class Memory:
     round_t: float | None = None  # last tick the base was going round an obstruction
     # retreating sideways: she came too near and something stands behind the robot
     retreat: RetreatMemory = field(default_factory=RetreatMemory)
-    # searching: after a scan that found no one, back to where she was last held
-    last_place: tuple[float, float] | None = None  # odometry frame, kept when a scan begins
-    scan_t0: float | None = None
-    searches: int = 0  # since she was last seen
-    search_t: float | None = None  # when the current search began
+    search: SearchMemory = field(default_factory=SearchMemory)
