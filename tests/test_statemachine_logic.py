@@ -129,7 +129,7 @@ BASE_CASES = [
     (
         "maneuver-second-abort",
         "maneuver",
-        {"side": 1, "phase": "step", "maneuver_t0": T, "waypoint": (1.0, 0.0)},
+        {"side": 1, "maneuver": {"phase": "step", "t0": T}, "waypoint": (1.0, 0.0)},
         {"head": math.radians(-130)},
         "escape_due",
         "reset",
@@ -137,7 +137,11 @@ BASE_CASES = [
     (
         "maneuver-first-abort",
         "maneuver",
-        {"side": 1, "phase": "step", "maneuver_t0": T, "pathfinding_pose": (-1.0, 0.5)},
+        {
+            "side": 1,
+            "maneuver": {"phase": "step", "t0": T},
+            "pathfinding": {"start_xy": (-1.0, 0.5)},
+        },
         {"head": math.radians(-130)},
         "abort_needed",
         "reset",
@@ -145,7 +149,7 @@ BASE_CASES = [
     (
         "maneuver-budget",
         "maneuver",
-        {"side": 1, "phase": "step", "maneuver_t0": T - 61.0},
+        {"side": 1, "maneuver": {"phase": "step", "t0": T - 61.0}},
         {},
         "abort_needed",
         "reset",
@@ -153,7 +157,7 @@ BASE_CASES = [
     (
         "maneuver-extended-spent",
         "maneuver",
-        {"side": 1, "phase": "wall", "maneuver_t0": T - 181.0, "extended": True},
+        {"side": 1, "maneuver": {"phase": "wall", "t0": T - 181.0, "extended": True}},
         {"head": math.radians(-130)},
         "extended_spent",
         "reset",
@@ -161,7 +165,10 @@ BASE_CASES = [
     (
         "maneuver-wall-gone",
         "maneuver",
-        {"side": 1, "phase": "wall", "maneuver_t0": T, "extended": True, "wall_lost_turn": 6.3},
+        {
+            "side": 1,
+            "maneuver": {"phase": "wall", "t0": T, "extended": True, "wall_lost_turn": 6.3},
+        },
         {"head": math.radians(-130)},
         "wall_gone",
         "reset",
@@ -169,7 +176,7 @@ BASE_CASES = [
     (
         "maneuver-clear",
         "maneuver",
-        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"side": 1, "maneuver": {"phase": "evaluate", "t0": T}},
         {"head": math.radians(-40)},
         "way_clear",
         "approach",
@@ -177,7 +184,7 @@ BASE_CASES = [
     (
         "maneuver-goes-on",
         "maneuver",
-        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"side": 1, "maneuver": {"phase": "evaluate", "t0": T}},
         {"head": math.radians(-40), "ranges": [NAN, NAN, NAN, NAN, NAN, NAN, NAN, 0.8]},
         "",
         "maneuver",
@@ -186,7 +193,7 @@ BASE_CASES = [
         "maneuver-corner-beside",  # the window toward her (-54 deg) reads clear, but the
         # block's side 0.24 m off the right sensor lies 0.29 m beside the line to her
         "maneuver",
-        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"side": 1, "maneuver": {"phase": "evaluate", "t0": T}},
         {"head": math.radians(-54), "ranges": [NAN, NAN, NAN, NAN, NAN, NAN, 0.24, NAN]},
         "",
         "maneuver",
@@ -195,7 +202,7 @@ BASE_CASES = [
         "maneuver-clear-from-the-zone",  # the same echo, but she is in the zone: the
         # approach only turns toward her, so nothing beside the line is in its way
         "maneuver",
-        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"side": 1, "maneuver": {"phase": "evaluate", "t0": T}},
         {
             "head": math.radians(-54),
             "range_m": 2.6,
@@ -327,7 +334,8 @@ def test_head_row(head, memory, overrides, expected):
 def test_going_round_an_obstruction_waits_longer_for_her(base, side, expected):
     # unseen 30 s: beyond lost_s (6 s), within occluded_lost_s (40 s); a committed side
     # means the encounter is not over even in approach
-    logic = prime(base, last_seen_t=T - 30.0, side=side, phase="turn", maneuver_t0=T)
+    turning = {"phase": "turn", "t0": T}
+    logic = prime(base, last_seen_t=T - 30.0, side=side, maneuver=turning)
     out = logic.step(inputs(locked=False), T)
     assert out["statemachine/state"]["head"] == expected
 
@@ -424,7 +432,7 @@ def test_reset_refuses_a_bad_forced_verdict_and_unknown_parameters():
     with pytest.raises(KeyError, match="no_such"):
         logic.reset(overrides={"no_such": 1})
     logic.reset(overrides={"force_first_verdict": None, "v_max": 0.2})
-    assert logic.p["v_max"] == 0.2 and logic.mem.force_first is None
+    assert logic.p["v_max"] == 0.2 and logic.mem.pathfinding.force_first is None
 
 
 def test_escape_takes_the_other_side_of_the_last_abort():
@@ -434,7 +442,7 @@ def test_escape_takes_the_other_side_of_the_last_abort():
     out = logic.step(inputs(), T)
     state = out["statemachine/state"]
     assert state["base"] == "pathfinding" and state["side"] == "right"
-    assert state["decision"]["why"] == "escape" and logic.mem.extended
+    assert state["decision"]["why"] == "escape" and logic.mem.maneuver.extended
     assert logic.mem.waypoint is None and logic.mem.aborts == 0
 
 
@@ -495,22 +503,22 @@ def test_front_stop_whatever_the_state():
     out = logic.step(inputs(ranges=ranges, bearing=0.0, head=0.0), T)
     assert out["cmd/drive"]["v"] == 0.0
     # in a maneuver step: v > 0 asked, front within stop_m
-    logic = prime("maneuver", side=1, phase="wall", maneuver_t0=T, extended=True)
+    logic = prime("maneuver", side=1, maneuver={"phase": "wall", "t0": T, "extended": True})
     out = logic.step(inputs(ranges=[0.1, NAN, 0.35, NAN, NAN, NAN, 0.35, NAN]), T)
     assert out["cmd/drive"]["v"] == 0.0
 
 
 def test_the_escape_wall_follow_counts_its_turn_only_while_the_wall_is_lost():
     # wall kept on the right (side left); the robot turned 0.1 rad since the last tick
-    logic = prime("maneuver", side=1, phase="wall", maneuver_t0=T, extended=True)
+    logic = prime("maneuver", side=1, maneuver={"phase": "wall", "t0": T, "extended": True})
     logic.mem.last_pose = (0.0, 0.0, -0.1)
-    logic.mem.wall_lost_turn = 1.0
+    logic.mem.maneuver.wall_lost_turn = 1.0
     logic.step(inputs(head=math.radians(-40)), T)  # no echo anywhere: lost
-    assert logic.mem.wall_lost_turn == pytest.approx(1.1)
+    assert logic.mem.maneuver.wall_lost_turn == pytest.approx(1.1)
     logic.mem.last_pose = (0.0, 0.0, -0.1)
     wall = [NAN, NAN, NAN, NAN, NAN, NAN, 0.4, NAN]  # right side 0.4 m: the wall is there
     logic.step(inputs(head=math.radians(-40), ranges=wall), T + 0.1)
-    assert logic.mem.wall_lost_turn == 0.0
+    assert logic.mem.maneuver.wall_lost_turn == 0.0
 
 
 def test_back_stop_when_reversing():
@@ -695,8 +703,8 @@ def test_seeing_her_again_resets_the_search_count():
 @pytest.mark.parametrize("side", [loops.LEFT, loops.RIGHT])
 def test_a_step_heads_back_inside_the_swept_corridor(side):
     # the front has read clear over 40 deg of turn but for the last 0.01 rad
-    logic = prime("maneuver", side=side, phase="turn", sweep=0.69, maneuver_t0=T)
+    logic = prime("maneuver", side=side, maneuver={"phase": "turn", "sweep": 0.69, "t0": T})
     logic.mem.last_pose = (0.0, 0.0, -side * 0.02)  # turned 0.02 rad toward `side` this tick
     logic.step(inputs(head=math.radians(-side * 60)), T)
-    assert logic.mem.phase == "step"
-    assert logic.mem.heading_ref == pytest.approx(-side * logic.p["step_back_rad"])
+    assert logic.mem.maneuver.phase == "step"
+    assert logic.mem.maneuver.heading_ref == pytest.approx(-side * logic.p["step_back_rad"])

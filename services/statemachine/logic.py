@@ -8,6 +8,7 @@ from services.common.params import load_params
 
 from . import loops, sensing
 from .behaviours.head import encounter_on
+from .behaviours.pathfinding import PathfindingMemory
 from .context import Ctx
 from .loops import BASE_TABLE, HEAD_TABLE
 from .memory import Memory
@@ -83,7 +84,8 @@ class Logic:
         if unknown:  # a typo must not pass silently
             raise KeyError(f"overrides: unknown parameter(s) for statemachine: {unknown}")
         self.p = {**self.base_params, **overrides}
-        self.mem = Memory(force_first=force or (self.p["force_first_verdict"] or None))
+        first = force or (self.p["force_first_verdict"] or None)
+        self.mem = Memory(pathfinding=PathfindingMemory(force_first=first))
         self.head = Machine("head", HEAD_TABLE, "scan")
         self.base = Machine("base", BASE_TABLE, "halted")
         self.fired = None

@@ -4,6 +4,8 @@ pose and commands, the committed side) and each behaviour's own memory."""
 from dataclasses import dataclass, field
 
 from .behaviours.head import ScanMemory
+from .behaviours.maneuver import ManeuverMemory
+from .behaviours.pathfinding import PathfindingMemory
 from .behaviours.peek import PeekMemory
 from .behaviours.retreat import RetreatMemory
 from .behaviours.search import SearchMemory
@@ -20,19 +22,9 @@ class Memory:
     last_pose: tuple[float, float, float] | None = None
     last_w: float = 0.0
     head_target: float = 0.0
-    # pathfinding and maneuver
     side: int | None = None  # committed side for the current encounter
-    decisions: int = 0
-    force_first: str | None = None
-    pathfinding_pose: tuple[float, float] | None = None
-    phase: str = ""
-    maneuver_t0: float = 0.0
-    travel: float = 0.0
-    step_start: tuple[float, float] | None = None
-    heading_ref: float = 0.0
-    sweep: float = 0.0
-    extended: bool = False
-    wall_lost_turn: float = 0.0  # rad turned since the escape's wall was last in range
+    pathfinding: PathfindingMemory = field(default_factory=PathfindingMemory)
+    maneuver: ManeuverMemory = field(default_factory=ManeuverMemory)
     # local-minimum escape
     aborts: int = 0
     waypoint: tuple[float, float] | None = None
