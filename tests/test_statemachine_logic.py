@@ -12,6 +12,7 @@ import pytest
 
 from services.statemachine import context, loops
 from services.statemachine.behaviours import approach, peek, retreat
+from services.statemachine.context import LEFT, RIGHT
 from services.statemachine.logic import Logic, motion_stop_reason, needed_inputs
 from services.statemachine.loops import BASE_TABLE, HEAD_TABLE
 from services.statemachine.tables import InvalidEvent
@@ -129,7 +130,7 @@ BASE_CASES = [
     (
         "maneuver-second-abort",
         "maneuver",
-        {"side": 1, "maneuver": {"phase": "step", "t0": T}, "waypoint": (1.0, 0.0)},
+        {"side": 1, "maneuver": {"phase": "step", "t0": T}, "escape": {"waypoint": (1.0, 0.0)}},
         {"head": math.radians(-130)},
         "escape_due",
         "reset",
@@ -214,7 +215,14 @@ BASE_CASES = [
     (
         "reset-at-waypoint",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (0.1, 0.1), "last_aborted_side": 1},
+        {
+            "escape": {
+                "returning": True,
+                "return_t0": T,
+                "waypoint": (0.1, 0.1),
+                "last_aborted_side": 1,
+            }
+        },
         {},
         "back_at_waypoint",
         "pathfinding",
@@ -222,7 +230,7 @@ BASE_CASES = [
     (
         "reset-returning",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0)},
+        {"escape": {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0)}},
         {},
         "returning",
         "reset",
@@ -230,7 +238,14 @@ BASE_CASES = [
     (
         "reset-return-shut-ahead",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0), "last_aborted_side": 1},
+        {
+            "escape": {
+                "returning": True,
+                "return_t0": T,
+                "waypoint": (2.0, 0.0),
+                "last_aborted_side": 1,
+            }
+        },
         {"ranges": [0.2, NAN, NAN, NAN, NAN, NAN, NAN, NAN]},
         "back_at_waypoint",
         "pathfinding",
@@ -238,7 +253,14 @@ BASE_CASES = [
     (
         "reset-return-shut-diagonal",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0), "last_aborted_side": 1},
+        {
+            "escape": {
+                "returning": True,
+                "return_t0": T,
+                "waypoint": (2.0, 0.0),
+                "last_aborted_side": 1,
+            }
+        },
         {"ranges": [NAN, NAN, NAN, NAN, NAN, NAN, NAN, 0.12]},
         "back_at_waypoint",
         "pathfinding",
@@ -246,7 +268,7 @@ BASE_CASES = [
     (
         "reset-return-turning-from-an-echo",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (-2.0, 0.0)},
+        {"escape": {"returning": True, "return_t0": T, "waypoint": (-2.0, 0.0)}},
         {"ranges": [0.2, NAN, NAN, NAN, NAN, NAN, NAN, NAN]},
         "returning",
         "reset",
@@ -436,14 +458,13 @@ def test_reset_refuses_a_bad_forced_verdict_and_unknown_parameters():
 
 
 def test_escape_takes_the_other_side_of_the_last_abort():
-    logic = prime(
-        "reset", returning=True, return_t0=T, waypoint=(0.0, 0.0), last_aborted_side=loops.LEFT
-    )
+    trap = {"returning": True, "return_t0": T, "waypoint": (0.0, 0.0), "last_aborted_side": LEFT}
+    logic = prime("reset", escape=trap)
     out = logic.step(inputs(), T)
     state = out["statemachine/state"]
     assert state["base"] == "pathfinding" and state["side"] == "right"
     assert state["decision"]["why"] == "escape" and logic.mem.maneuver.extended
-    assert logic.mem.waypoint is None and logic.mem.aborts == 0
+    assert logic.mem.escape.waypoint is None and logic.mem.escape.aborts == 0
 
 
 @pytest.mark.parametrize(
@@ -455,9 +476,8 @@ def test_escape_takes_the_other_side_of_the_last_abort():
     ],
 )
 def test_a_shut_return_escapes_round_what_shut_it(ranges, side):
-    logic = prime(
-        "reset", returning=True, return_t0=T, waypoint=(2.0, 0.0), last_aborted_side=loops.LEFT
-    )
+    trap = {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0), "last_aborted_side": LEFT}
+    logic = prime("reset", escape=trap)
     out = logic.step(inputs(ranges=ranges), T)
     state = out["statemachine/state"]
     assert state["base"] == "pathfinding" and state["side"] == side
@@ -471,7 +491,7 @@ def test_first_abort_remembers_where_pathfinding_began():
     logic.step(inputs(pose=(1.0, 2.0, 0.0)), T + 0.1)  # -> maneuver
     out = logic.step(inputs(head=math.radians(-125), pose=(1.2, 2.3, 1.0)), T + 0.2)
     assert out["statemachine/state"]["base"] == "reset"
-    assert logic.mem.waypoint == (1.0, 2.0) and logic.mem.aborts == 1
+    assert logic.mem.escape.waypoint == (1.0, 2.0) and logic.mem.escape.aborts == 1
 
 
 # ---------------------------------------------------------------- safety
@@ -548,7 +568,7 @@ WALL_BEHIND = [
 def test_too_near_with_a_wall_behind_turns_away_from_the_nearer_side_and_drives():
     logic = prime("approach")
     out = logic.step(inputs(range_m=1.5, ranges=WALL_BEHIND), T)
-    assert (logic.fired[1].row.guard_name, logic.mem.retreat.side) == ("retreat_due", loops.LEFT)
+    assert (logic.fired[1].row.guard_name, logic.mem.retreat.side) == ("retreat_due", LEFT)
     # she is dead ahead and must end 110 deg to the right: turn left at the rate limit,
     # no forward speed until within drive_align_rad of that heading
     assert out["cmd/drive"] == {"v": 0.0, "w": pytest.approx(logic.p["w_max"])}
@@ -562,16 +582,16 @@ def test_too_near_with_a_wall_behind_turns_away_from_the_nearer_side_and_drives(
 
 
 def test_roomier_side_reads_the_side_sensors():
-    assert retreat.roomier_side(np.array(WALL_BEHIND)) == loops.LEFT
-    assert retreat.roomier_side(np.array([NAN, NAN, 0.3, 0.1, NAN, 0.1, 1.0, NAN])) == loops.RIGHT
-    assert retreat.roomier_side(np.array(CLEAR)) == loops.LEFT  # a tie goes left
+    assert retreat.roomier_side(np.array(WALL_BEHIND)) == LEFT
+    assert retreat.roomier_side(np.array([NAN, NAN, 0.3, 0.1, NAN, 0.1, 1.0, NAN])) == RIGHT
+    assert retreat.roomier_side(np.array(CLEAR)) == LEFT  # a tie goes left
 
 
 def test_a_wall_behind_on_the_retreat_side_makes_it_drive_along_the_wall():
     p = Logic().p
-    assert retreat.retreat_heading(np.array(WALL_BEHIND), loops.LEFT, p) == p["retreat_angle_rad"]
+    assert retreat.retreat_heading(np.array(WALL_BEHIND), LEFT, p) == p["retreat_angle_rad"]
     along = [NAN, NAN, NAN, 0.4, 0.2, 0.25, 0.5, NAN]  # back-left diagonal 0.4 < obstacle_m
-    assert retreat.retreat_heading(np.array(along), loops.LEFT, p) == pytest.approx(math.pi / 2)
+    assert retreat.retreat_heading(np.array(along), LEFT, p) == pytest.approx(math.pi / 2)
 
 
 def test_motion_stop_reason_reads_only_the_direction_of_motion():
@@ -643,9 +663,9 @@ def test_hidden_subject_on_the_zone_edge_gives_no_rocking(seen, range_m, expecte
 
 def test_peek_points_step_across_her_line_one_side_the_other_then_farther():
     # robot at the origin, she is 2 m along +x: her line's left is +y
-    points = peek.peek_points((0.0, 0.0, 0.0), (2.0, 0.0), loops.LEFT, 0.5)
+    points = peek.peek_points((0.0, 0.0, 0.0), (2.0, 0.0), LEFT, 0.5)
     assert np.allclose(points, [(0.0, 0.5), (0.0, -0.5), (0.0, 1.0)])
-    right_first = peek.peek_points((1.0, 1.0, 0.0), (1.0, 3.0), loops.RIGHT, 0.5)
+    right_first = peek.peek_points((1.0, 1.0, 0.0), (1.0, 3.0), RIGHT, 0.5)
     assert np.allclose(right_first, [(1.5, 1.0), (0.5, 1.0), (2.0, 1.0)])  # left of +y is -x
 
 
@@ -700,7 +720,7 @@ def test_seeing_her_again_resets_the_search_count():
     )
 
 
-@pytest.mark.parametrize("side", [loops.LEFT, loops.RIGHT])
+@pytest.mark.parametrize("side", [LEFT, RIGHT])
 def test_a_step_heads_back_inside_the_swept_corridor(side):
     # the front has read clear over 40 deg of turn but for the last 0.01 rad
     logic = prime("maneuver", side=side, maneuver={"phase": "turn", "sweep": 0.69, "t0": T})

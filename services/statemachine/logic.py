@@ -6,10 +6,10 @@ import numpy as np
 
 from services.common.params import load_params
 
-from . import loops, sensing
+from . import sensing
 from .behaviours.head import encounter_on
 from .behaviours.pathfinding import PathfindingMemory
-from .context import Ctx
+from .context import SIDE_NAME, Ctx
 from .loops import BASE_TABLE, HEAD_TABLE
 from .memory import Memory
 from .tables import Machine
@@ -189,7 +189,7 @@ class Logic:
         return {"loop": loop, "from": fired.before, "to": fired.after, "reason": reason}
 
     def outputs(self, ctx: Ctx, transitions: list, safety: str | None) -> dict:
-        side = loops.SIDE_NAME.get(self.mem.side) if self.mem.side is not None else None
+        side = SIDE_NAME.get(self.mem.side) if self.mem.side is not None else None
         state = {
             "head": self.head.state,
             "base": self.base.state,

@@ -3,6 +3,7 @@ pose and commands, the committed side) and each behaviour's own memory."""
 
 from dataclasses import dataclass, field
 
+from .behaviours.escape import EscapeMemory
 from .behaviours.head import ScanMemory
 from .behaviours.maneuver import ManeuverMemory
 from .behaviours.pathfinding import PathfindingMemory
@@ -13,26 +14,32 @@ from .behaviours.search import SearchMemory
 
 @dataclass
 class Memory:
-    """What the loops remember between ticks; a new trial starts from a fresh one."""
+    """What the loops remember between ticks; a new trial starts from a fresh one.
+
+    The shared part is what more than one behaviour (or logic.py) reads: her sightings and
+    her dead-reckoned place, the body's last pose and commands, and the side committed for
+    the current encounter. Each behaviour's own memory is the field under its name."""
 
     last_seen_t: float | None = None
     subject_xy: tuple[float, float] | None = None  # odometry frame, from the last sighting
     theta: float | None = None  # last subject direction in the body frame
-    scan: ScanMemory = field(default_factory=ScanMemory)
+    round_t: float | None = None  # last tick the base was going round an obstruction
     last_pose: tuple[float, float, float] | None = None
-    last_w: float = 0.0
-    head_target: float = 0.0
+    last_w: float = 0.0  # rad/s, last tick's body turn (fed forward to the head)
+    head_target: float = 0.0  # rad, last tick's head command
     side: int | None = None  # committed side for the current encounter
+    scan: ScanMemory = field(default_factory=ScanMemory)
+    search: SearchMemory = field(default_factory=SearchMemory)
+    retreat: RetreatMemory = field(default_factory=RetreatMemory)
+    peek: PeekMemory = field(default_factory=PeekMemory)
     pathfinding: PathfindingMemory = field(default_factory=PathfindingMemory)
     maneuver: ManeuverMemory = field(default_factory=ManeuverMemory)
-    # local-minimum escape
-    aborts: int = 0
-    waypoint: tuple[float, float] | None = None
-    last_aborted_side: int | None = None
-    returning: bool = False
-    return_t0: float = 0.0
-    peek: PeekMemory = field(default_factory=PeekMemory)
-    round_t: float | None = None  # last tick the base was going round an obstruction
-    # retreating sideways: she came too near and something stands behind the robot
-    retreat: RetreatMemory = field(default_factory=RetreatMemory)
-    search: SearchMemory = field(default_factory=SearchMemory)
+    escape: EscapeMemory = field(default_factory=EscapeMemory)
+
+    def end_encounter(self) -> None:
+        """Halted or arrived: no side is committed, and what went round it, peeked or
+        retreated stops (the escape's trap memory is left to the caller)."""
+        self.side = None
+        self.maneuver.stop()
+        self.peek.stop()
+        self.retreat.stop()

@@ -81,11 +81,8 @@ def blocked_ahead(ctx: Ctx) -> bool:
 def halt(ctx: Ctx) -> None:
     """Loop 1 scans: the base follows no one; it only carries the scan on (the body turn
     at the head's limit, or the creep toward a marker seen without a body)."""
-    m = ctx.mem
-    m.side, m.returning = None, False
-    m.maneuver.stop()
-    m.peek.stop()
-    m.retreat.stop()
+    ctx.mem.end_encounter()
+    ctx.mem.escape.returning = False  # the trap is remembered: the escape may come yet
     ctx.v, ctx.w = ctx.scan_v, ctx.scan_w
 
 
@@ -97,11 +94,8 @@ def hold_still(ctx: Ctx) -> None:
 
 def arrive(ctx: Ctx) -> None:
     """Reached the follow zone: the encounter and any trap memory are over."""
-    m = ctx.mem
-    m.side, m.aborts, m.waypoint = None, 0, None
-    m.maneuver.stop()
-    m.peek.stop()
-    m.retreat.stop()
+    ctx.mem.end_encounter()
+    ctx.mem.escape.forget_trap()
     hold_still(ctx)
 
 
