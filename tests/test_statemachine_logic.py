@@ -728,3 +728,34 @@ def test_a_step_heads_back_inside_the_swept_corridor(side):
     logic.step(inputs(head=math.radians(-side * 60)), T)
     assert logic.mem.maneuver.phase == "step"
     assert logic.mem.maneuver.heading_ref == pytest.approx(-side * logic.p["step_back_rad"])
+
+
+def test_every_behaviour_memory_is_held_by_memory_once():
+    import importlib
+    import pkgutil
+
+    from services.statemachine import behaviours
+    from services.statemachine.memory import Memory
+
+    held = [f.type for f in dataclasses.fields(Memory)]
+    for info in pkgutil.iter_modules(behaviours.__path__):
+        module = importlib.import_module(f"services.statemachine.behaviours.{info.name}")
+        for name, value in vars(module).items():
+            if name.endswith("Memory") and value.__module__ == module.__name__:
+                assert held.count(value) == 1, (info.name, name)
+
+
+def test_the_end_of_an_encounter_clears_what_went_round_but_not_the_trap():
+    logic = prime(
+        "maneuver",
+        side=LEFT,
+        maneuver={"phase": "wall", "extended": True},
+        peek={"active": True, "points": [(1.0, 0.0)]},
+        retreat={"side": RIGHT},
+        escape={"aborts": 1, "waypoint": (1.0, 2.0)},
+    )
+    logic.mem.end_encounter()
+    m = logic.mem
+    assert (m.side, m.maneuver.phase, m.maneuver.extended) == (None, "", False)
+    assert (m.peek.active, m.peek.points, m.retreat.side) == (False, [], None)
+    assert (m.escape.aborts, m.escape.waypoint) == (1, (1.0, 2.0))
