@@ -4,12 +4,15 @@ Each case primes the machine in a state, feeds one tick of hand-made inputs and 
 the row that fired (by its guard and target) and the commands it gave.
 """
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from services.statemachine import loops
+from services.statemachine import context, loops
+from services.statemachine.behaviours import approach, peek, retreat
+from services.statemachine.context import LEFT, RIGHT
 from services.statemachine.logic import Logic, motion_stop_reason, needed_inputs
 from services.statemachine.loops import BASE_TABLE, HEAD_TABLE
 from services.statemachine.tables import InvalidEvent
@@ -47,12 +50,20 @@ def inputs(
 
 
 def prime(base="halted", head="locked", **memory):
+    """A machine in (head, base) with memory set: a shared field by its name, a behaviour's
+    own fields by a dict under the behaviour's name (search={"count": 2})."""
     logic = Logic()
     logic.head.state, logic.base.state = head, base
     logic.mem.last_seen_t = T - 0.1
     logic.mem.last_pose = (0.0, 0.0, 0.0)
     for key, value in memory.items():
-        setattr(logic.mem, key, value)
+        owner = getattr(logic.mem, key)
+        if dataclasses.is_dataclass(owner):
+            for field, v in value.items():
+                assert hasattr(owner, field), (key, field)  # a typo must not pass silently
+                setattr(owner, field, v)
+        else:
+            setattr(logic.mem, key, value)
     return logic
 
 
@@ -119,7 +130,7 @@ BASE_CASES = [
     (
         "maneuver-second-abort",
         "maneuver",
-        {"side": 1, "phase": "step", "maneuver_t0": T, "waypoint": (1.0, 0.0)},
+        {"side": 1, "maneuver": {"phase": "step", "t0": T}, "escape": {"waypoint": (1.0, 0.0)}},
         {"head": math.radians(-130)},
         "escape_due",
         "reset",
@@ -127,7 +138,11 @@ BASE_CASES = [
     (
         "maneuver-first-abort",
         "maneuver",
-        {"side": 1, "phase": "step", "maneuver_t0": T, "pathfinding_pose": (-1.0, 0.5)},
+        {
+            "side": 1,
+            "maneuver": {"phase": "step", "t0": T},
+            "pathfinding": {"start_xy": (-1.0, 0.5)},
+        },
         {"head": math.radians(-130)},
         "abort_needed",
         "reset",
@@ -135,7 +150,7 @@ BASE_CASES = [
     (
         "maneuver-budget",
         "maneuver",
-        {"side": 1, "phase": "step", "maneuver_t0": T - 61.0},
+        {"side": 1, "maneuver": {"phase": "step", "t0": T - 61.0}},
         {},
         "abort_needed",
         "reset",
@@ -143,7 +158,7 @@ BASE_CASES = [
     (
         "maneuver-extended-spent",
         "maneuver",
-        {"side": 1, "phase": "wall", "maneuver_t0": T - 181.0, "extended": True},
+        {"side": 1, "maneuver": {"phase": "wall", "t0": T - 181.0, "extended": True}},
         {"head": math.radians(-130)},
         "extended_spent",
         "reset",
@@ -151,7 +166,10 @@ BASE_CASES = [
     (
         "maneuver-wall-gone",
         "maneuver",
-        {"side": 1, "phase": "wall", "maneuver_t0": T, "extended": True, "wall_lost_turn": 6.3},
+        {
+            "side": 1,
+            "maneuver": {"phase": "wall", "t0": T, "extended": True, "wall_lost_turn": 6.3},
+        },
         {"head": math.radians(-130)},
         "wall_gone",
         "reset",
@@ -159,7 +177,7 @@ BASE_CASES = [
     (
         "maneuver-clear",
         "maneuver",
-        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"side": 1, "maneuver": {"phase": "evaluate", "t0": T}},
         {"head": math.radians(-40)},
         "way_clear",
         "approach",
@@ -167,7 +185,7 @@ BASE_CASES = [
     (
         "maneuver-goes-on",
         "maneuver",
-        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"side": 1, "maneuver": {"phase": "evaluate", "t0": T}},
         {"head": math.radians(-40), "ranges": [NAN, NAN, NAN, NAN, NAN, NAN, NAN, 0.8]},
         "",
         "maneuver",
@@ -176,7 +194,7 @@ BASE_CASES = [
         "maneuver-corner-beside",  # the window toward her (-54 deg) reads clear, but the
         # block's side 0.24 m off the right sensor lies 0.29 m beside the line to her
         "maneuver",
-        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"side": 1, "maneuver": {"phase": "evaluate", "t0": T}},
         {"head": math.radians(-54), "ranges": [NAN, NAN, NAN, NAN, NAN, NAN, 0.24, NAN]},
         "",
         "maneuver",
@@ -185,7 +203,7 @@ BASE_CASES = [
         "maneuver-clear-from-the-zone",  # the same echo, but she is in the zone: the
         # approach only turns toward her, so nothing beside the line is in its way
         "maneuver",
-        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"side": 1, "maneuver": {"phase": "evaluate", "t0": T}},
         {
             "head": math.radians(-54),
             "range_m": 2.6,
@@ -197,7 +215,14 @@ BASE_CASES = [
     (
         "reset-at-waypoint",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (0.1, 0.1), "last_aborted_side": 1},
+        {
+            "escape": {
+                "returning": True,
+                "return_t0": T,
+                "waypoint": (0.1, 0.1),
+                "last_aborted_side": 1,
+            }
+        },
         {},
         "back_at_waypoint",
         "pathfinding",
@@ -205,7 +230,7 @@ BASE_CASES = [
     (
         "reset-returning",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0)},
+        {"escape": {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0)}},
         {},
         "returning",
         "reset",
@@ -213,7 +238,14 @@ BASE_CASES = [
     (
         "reset-return-shut-ahead",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0), "last_aborted_side": 1},
+        {
+            "escape": {
+                "returning": True,
+                "return_t0": T,
+                "waypoint": (2.0, 0.0),
+                "last_aborted_side": 1,
+            }
+        },
         {"ranges": [0.2, NAN, NAN, NAN, NAN, NAN, NAN, NAN]},
         "back_at_waypoint",
         "pathfinding",
@@ -221,7 +253,14 @@ BASE_CASES = [
     (
         "reset-return-shut-diagonal",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0), "last_aborted_side": 1},
+        {
+            "escape": {
+                "returning": True,
+                "return_t0": T,
+                "waypoint": (2.0, 0.0),
+                "last_aborted_side": 1,
+            }
+        },
         {"ranges": [NAN, NAN, NAN, NAN, NAN, NAN, NAN, 0.12]},
         "back_at_waypoint",
         "pathfinding",
@@ -229,7 +268,7 @@ BASE_CASES = [
     (
         "reset-return-turning-from-an-echo",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (-2.0, 0.0)},
+        {"escape": {"returning": True, "return_t0": T, "waypoint": (-2.0, 0.0)}},
         {"ranges": [0.2, NAN, NAN, NAN, NAN, NAN, NAN, NAN]},
         "returning",
         "reset",
@@ -278,14 +317,14 @@ HEAD_CASES = [
     (
         "scan-searches-her-last-place",  # a 12 s scan found no one; she was last held at 4 m
         "scan",
-        {"last_place": (4.0, 0.0), "scan_t0": T - 12.0},
+        {"search": {"last_place": (4.0, 0.0), "scan_t0": T - 12.0}},
         {"locked": False},
         "locked",
     ),
     (
         "scan-searched-enough",
         "scan",
-        {"last_place": (4.0, 0.0), "scan_t0": T - 12.0, "searches": 2},
+        {"search": {"last_place": (4.0, 0.0), "scan_t0": T - 12.0, "count": 2}},
         {"locked": False},
         "scan",
     ),
@@ -317,7 +356,8 @@ def test_head_row(head, memory, overrides, expected):
 def test_going_round_an_obstruction_waits_longer_for_her(base, side, expected):
     # unseen 30 s: beyond lost_s (6 s), within occluded_lost_s (40 s); a committed side
     # means the encounter is not over even in approach
-    logic = prime(base, last_seen_t=T - 30.0, side=side, phase="turn", maneuver_t0=T)
+    turning = {"phase": "turn", "t0": T}
+    logic = prime(base, last_seen_t=T - 30.0, side=side, maneuver=turning)
     out = logic.step(inputs(locked=False), T)
     assert out["statemachine/state"]["head"] == expected
 
@@ -414,18 +454,17 @@ def test_reset_refuses_a_bad_forced_verdict_and_unknown_parameters():
     with pytest.raises(KeyError, match="no_such"):
         logic.reset(overrides={"no_such": 1})
     logic.reset(overrides={"force_first_verdict": None, "v_max": 0.2})
-    assert logic.p["v_max"] == 0.2 and logic.mem.force_first is None
+    assert logic.p["v_max"] == 0.2 and logic.mem.pathfinding.force_first is None
 
 
 def test_escape_takes_the_other_side_of_the_last_abort():
-    logic = prime(
-        "reset", returning=True, return_t0=T, waypoint=(0.0, 0.0), last_aborted_side=loops.LEFT
-    )
+    trap = {"returning": True, "return_t0": T, "waypoint": (0.0, 0.0), "last_aborted_side": LEFT}
+    logic = prime("reset", escape=trap)
     out = logic.step(inputs(), T)
     state = out["statemachine/state"]
     assert state["base"] == "pathfinding" and state["side"] == "right"
-    assert state["decision"]["why"] == "escape" and logic.mem.extended
-    assert logic.mem.waypoint is None and logic.mem.aborts == 0
+    assert state["decision"]["why"] == "escape" and logic.mem.maneuver.extended
+    assert logic.mem.escape.waypoint is None and logic.mem.escape.aborts == 0
 
 
 @pytest.mark.parametrize(
@@ -437,9 +476,8 @@ def test_escape_takes_the_other_side_of_the_last_abort():
     ],
 )
 def test_a_shut_return_escapes_round_what_shut_it(ranges, side):
-    logic = prime(
-        "reset", returning=True, return_t0=T, waypoint=(2.0, 0.0), last_aborted_side=loops.LEFT
-    )
+    trap = {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0), "last_aborted_side": LEFT}
+    logic = prime("reset", escape=trap)
     out = logic.step(inputs(ranges=ranges), T)
     state = out["statemachine/state"]
     assert state["base"] == "pathfinding" and state["side"] == side
@@ -453,7 +491,7 @@ def test_first_abort_remembers_where_pathfinding_began():
     logic.step(inputs(pose=(1.0, 2.0, 0.0)), T + 0.1)  # -> maneuver
     out = logic.step(inputs(head=math.radians(-125), pose=(1.2, 2.3, 1.0)), T + 0.2)
     assert out["statemachine/state"]["base"] == "reset"
-    assert logic.mem.waypoint == (1.0, 2.0) and logic.mem.aborts == 1
+    assert logic.mem.escape.waypoint == (1.0, 2.0) and logic.mem.escape.aborts == 1
 
 
 # ---------------------------------------------------------------- safety
@@ -485,22 +523,22 @@ def test_front_stop_whatever_the_state():
     out = logic.step(inputs(ranges=ranges, bearing=0.0, head=0.0), T)
     assert out["cmd/drive"]["v"] == 0.0
     # in a maneuver step: v > 0 asked, front within stop_m
-    logic = prime("maneuver", side=1, phase="wall", maneuver_t0=T, extended=True)
+    logic = prime("maneuver", side=1, maneuver={"phase": "wall", "t0": T, "extended": True})
     out = logic.step(inputs(ranges=[0.1, NAN, 0.35, NAN, NAN, NAN, 0.35, NAN]), T)
     assert out["cmd/drive"]["v"] == 0.0
 
 
 def test_the_escape_wall_follow_counts_its_turn_only_while_the_wall_is_lost():
     # wall kept on the right (side left); the robot turned 0.1 rad since the last tick
-    logic = prime("maneuver", side=1, phase="wall", maneuver_t0=T, extended=True)
+    logic = prime("maneuver", side=1, maneuver={"phase": "wall", "t0": T, "extended": True})
     logic.mem.last_pose = (0.0, 0.0, -0.1)
-    logic.mem.wall_lost_turn = 1.0
+    logic.mem.maneuver.wall_lost_turn = 1.0
     logic.step(inputs(head=math.radians(-40)), T)  # no echo anywhere: lost
-    assert logic.mem.wall_lost_turn == pytest.approx(1.1)
+    assert logic.mem.maneuver.wall_lost_turn == pytest.approx(1.1)
     logic.mem.last_pose = (0.0, 0.0, -0.1)
     wall = [NAN, NAN, NAN, NAN, NAN, NAN, 0.4, NAN]  # right side 0.4 m: the wall is there
     logic.step(inputs(head=math.radians(-40), ranges=wall), T + 0.1)
-    assert logic.mem.wall_lost_turn == 0.0
+    assert logic.mem.maneuver.wall_lost_turn == 0.0
 
 
 def test_back_stop_when_reversing():
@@ -530,7 +568,7 @@ WALL_BEHIND = [
 def test_too_near_with_a_wall_behind_turns_away_from_the_nearer_side_and_drives():
     logic = prime("approach")
     out = logic.step(inputs(range_m=1.5, ranges=WALL_BEHIND), T)
-    assert (logic.fired[1].row.guard_name, logic.mem.retreat_side) == ("retreat_due", loops.LEFT)
+    assert (logic.fired[1].row.guard_name, logic.mem.retreat.side) == ("retreat_due", LEFT)
     # she is dead ahead and must end 110 deg to the right: turn left at the rate limit,
     # no forward speed until within drive_align_rad of that heading
     assert out["cmd/drive"] == {"v": 0.0, "w": pytest.approx(logic.p["w_max"])}
@@ -540,20 +578,20 @@ def test_too_near_with_a_wall_behind_turns_away_from_the_nearer_side_and_drives(
     assert out["cmd/drive"]["v"] == pytest.approx(logic.p["retreat_v"])
     assert out["cmd/drive"]["w"] == pytest.approx(0.0, abs=1e-6)
     out = logic.step(inputs(range_m=2.3, ranges=CLEAR, head=math.radians(-110)), T + 0.3)
-    assert (out["statemachine/state"]["base"], logic.mem.retreat_side) == ("idle", None)
+    assert (out["statemachine/state"]["base"], logic.mem.retreat.side) == ("idle", None)
 
 
 def test_roomier_side_reads_the_side_sensors():
-    assert loops.roomier_side(np.array(WALL_BEHIND)) == loops.LEFT
-    assert loops.roomier_side(np.array([NAN, NAN, 0.3, 0.1, NAN, 0.1, 1.0, NAN])) == loops.RIGHT
-    assert loops.roomier_side(np.array(CLEAR)) == loops.LEFT  # a tie goes left
+    assert retreat.roomier_side(np.array(WALL_BEHIND)) == LEFT
+    assert retreat.roomier_side(np.array([NAN, NAN, 0.3, 0.1, NAN, 0.1, 1.0, NAN])) == RIGHT
+    assert retreat.roomier_side(np.array(CLEAR)) == LEFT  # a tie goes left
 
 
 def test_a_wall_behind_on_the_retreat_side_makes_it_drive_along_the_wall():
     p = Logic().p
-    assert loops.retreat_heading(np.array(WALL_BEHIND), loops.LEFT, p) == p["retreat_angle_rad"]
+    assert retreat.retreat_heading(np.array(WALL_BEHIND), LEFT, p) == p["retreat_angle_rad"]
     along = [NAN, NAN, NAN, 0.4, 0.2, 0.25, 0.5, NAN]  # back-left diagonal 0.4 < obstacle_m
-    assert loops.retreat_heading(np.array(along), loops.LEFT, p) == pytest.approx(math.pi / 2)
+    assert retreat.retreat_heading(np.array(along), LEFT, p) == pytest.approx(math.pi / 2)
 
 
 def test_motion_stop_reason_reads_only_the_direction_of_motion():
@@ -618,16 +656,16 @@ def test_hidden_in_the_zone_still_closes_in_slowly():
 )
 def test_hidden_subject_on_the_zone_edge_gives_no_rocking(seen, range_m, expected):
     logic = Logic()
-    ctx = loops.Ctx(t=T, p=logic.p, mem=logic.mem, seen=seen, range_m=range_m, theta=0.0)
-    v = loops.approach_target_speed(ctx)
+    ctx = context.Ctx(t=T, p=logic.p, mem=logic.mem, seen=seen, range_m=range_m, theta=0.0)
+    v = approach.approach_target_speed(ctx)
     assert {"ahead": v > 0, "still": v == 0, "back": v < 0}[expected], v
 
 
 def test_peek_points_step_across_her_line_one_side_the_other_then_farther():
     # robot at the origin, she is 2 m along +x: her line's left is +y
-    points = loops.peek_points((0.0, 0.0, 0.0), (2.0, 0.0), loops.LEFT, 0.5)
+    points = peek.peek_points((0.0, 0.0, 0.0), (2.0, 0.0), LEFT, 0.5)
     assert np.allclose(points, [(0.0, 0.5), (0.0, -0.5), (0.0, 1.0)])
-    right_first = loops.peek_points((1.0, 1.0, 0.0), (1.0, 3.0), loops.RIGHT, 0.5)
+    right_first = peek.peek_points((1.0, 1.0, 0.0), (1.0, 3.0), RIGHT, 0.5)
     assert np.allclose(right_first, [(1.5, 1.0), (0.5, 1.0), (2.0, 1.0)])  # left of +y is -x
 
 
@@ -635,7 +673,7 @@ def test_a_peek_turns_toward_its_first_point():
     logic = prime("approach", last_seen_t=T - 2.0, subject_xy=(2.5, 0.0))
     out = logic.step(inputs(locked=False), T)
     assert logic.fired[1].row.guard_name == "peek_due"
-    assert logic.mem.peeking and len(logic.mem.peek_points) == 3
+    assert logic.mem.peek.active and len(logic.mem.peek.points) == 3
     assert out["cmd/drive"]["w"] > 0.0  # the first point lies 90 deg to the left
 
 
@@ -653,7 +691,7 @@ def test_hidden_time_counts_from_the_end_of_the_last_encounter():
 def test_a_lost_subject_is_searched_for_where_she_was_last_held():
     logic = prime("approach", last_seen_t=T - 6.5, subject_xy=(4.0, 1.0))
     logic.step(inputs(locked=False), T)  # lost: the scan begins and keeps her last place
-    assert (logic.head.state, logic.mem.last_place, logic.mem.subject_xy) == (
+    assert (logic.head.state, logic.mem.search.last_place, logic.mem.subject_xy) == (
         "scan",
         (4.0, 1.0),
         None,
@@ -662,7 +700,7 @@ def test_a_lost_subject_is_searched_for_where_she_was_last_held():
     assert logic.head.state == "scan"  # not yet a whole search_after_s of scanning
     out = logic.step(inputs(locked=False), T + 12.0)
     assert (logic.head.state, out["statemachine/state"]["base"]) == ("locked", "approach")
-    assert (logic.mem.subject_xy, logic.mem.searches) == ((4.0, 1.0), 1)
+    assert (logic.mem.subject_xy, logic.mem.search.count) == ((4.0, 1.0), 1)
     assert out["cmd/drive"]["w"] > 0.0  # she was last held ahead-left: the body turns there
     # the search holds her place for lost_s from its start, not from her last sighting
     logic.step(inputs(locked=False), T + 17.9)
@@ -672,16 +710,52 @@ def test_a_lost_subject_is_searched_for_where_she_was_last_held():
 
 
 def test_seeing_her_again_resets_the_search_count():
-    logic = prime("halted", head="scan", last_place=(4.0, 0.0), scan_t0=T - 20.0, searches=2)
+    searched = {"last_place": (4.0, 0.0), "scan_t0": T - 20.0, "count": 2}
+    logic = prime("halted", head="scan", search=searched)
     logic.step(inputs(), T)
-    assert (logic.head.state, logic.mem.searches, logic.mem.search_t) == ("locked", 0, None)
+    assert (logic.head.state, logic.mem.search.count, logic.mem.search.started_t) == (
+        "locked",
+        0,
+        None,
+    )
 
 
-@pytest.mark.parametrize("side", [loops.LEFT, loops.RIGHT])
+@pytest.mark.parametrize("side", [LEFT, RIGHT])
 def test_a_step_heads_back_inside_the_swept_corridor(side):
     # the front has read clear over 40 deg of turn but for the last 0.01 rad
-    logic = prime("maneuver", side=side, phase="turn", sweep=0.69, maneuver_t0=T)
+    logic = prime("maneuver", side=side, maneuver={"phase": "turn", "sweep": 0.69, "t0": T})
     logic.mem.last_pose = (0.0, 0.0, -side * 0.02)  # turned 0.02 rad toward `side` this tick
     logic.step(inputs(head=math.radians(-side * 60)), T)
-    assert logic.mem.phase == "step"
-    assert logic.mem.heading_ref == pytest.approx(-side * logic.p["step_back_rad"])
+    assert logic.mem.maneuver.phase == "step"
+    assert logic.mem.maneuver.heading_ref == pytest.approx(-side * logic.p["step_back_rad"])
+
+
+def test_every_behaviour_memory_is_held_by_memory_once():
+    import importlib
+    import pkgutil
+
+    from services.statemachine import behaviours
+    from services.statemachine.memory import Memory
+
+    held = [f.type for f in dataclasses.fields(Memory)]
+    for info in pkgutil.iter_modules(behaviours.__path__):
+        module = importlib.import_module(f"services.statemachine.behaviours.{info.name}")
+        for name, value in vars(module).items():
+            if name.endswith("Memory") and value.__module__ == module.__name__:
+                assert held.count(value) == 1, (info.name, name)
+
+
+def test_the_end_of_an_encounter_clears_what_went_round_but_not_the_trap():
+    logic = prime(
+        "maneuver",
+        side=LEFT,
+        maneuver={"phase": "wall", "extended": True},
+        peek={"active": True, "points": [(1.0, 0.0)]},
+        retreat={"side": RIGHT},
+        escape={"aborts": 1, "waypoint": (1.0, 2.0)},
+    )
+    logic.mem.end_encounter()
+    m = logic.mem
+    assert (m.side, m.maneuver.phase, m.maneuver.extended) == (None, "", False)
+    assert (m.peek.active, m.peek.points, m.retreat.side) == (False, [], None)
+    assert (m.escape.aborts, m.escape.waypoint) == (1, (1.0, 2.0))

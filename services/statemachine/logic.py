@@ -6,8 +6,12 @@ import numpy as np
 
 from services.common.params import load_params
 
-from . import footprint, loops, sensing
-from .loops import BASE_TABLE, HEAD_TABLE, Ctx, Memory
+from . import footprint, sensing
+from .behaviours.head import encounter_on
+from .behaviours.pathfinding import PathfindingMemory
+from .context import SIDE_NAME, Ctx
+from .loops import BASE_TABLE, HEAD_TABLE
+from .memory import Memory
 from .tables import Machine
 
 ALWAYS_NEEDED = ("locker/subject", "ultrasonic/ranges", "state/turntable")
@@ -80,7 +84,8 @@ class Logic:
         if unknown:  # a typo must not pass silently
             raise KeyError(f"overrides: unknown parameter(s) for statemachine: {unknown}")
         self.p = {**self.base_params, **overrides}
-        self.mem = Memory(force_first=force or (self.p["force_first_verdict"] or None))
+        first = force or (self.p["force_first_verdict"] or None)
+        self.mem = Memory(pathfinding=PathfindingMemory(force_first=first))
         self.head = Machine("head", HEAD_TABLE, "scan")
         self.base = Machine("base", BASE_TABLE, "halted")
         self.fired = None
@@ -181,7 +186,7 @@ class Logic:
     def remember(self, ctx: Ctx) -> None:
         m = self.mem
         m.last_w, m.head_target = ctx.w, ctx.head_target
-        if loops.encounter_on(self.base.state, m):
+        if encounter_on(self.base.state, m):
             m.round_t = ctx.t
         if ctx.pose is not None:
             m.last_pose = ctx.pose
@@ -194,7 +199,7 @@ class Logic:
         return {"loop": loop, "from": fired.before, "to": fired.after, "reason": reason}
 
     def outputs(self, ctx: Ctx, transitions: list, safety: str | None) -> dict:
-        side = loops.SIDE_NAME.get(self.mem.side) if self.mem.side is not None else None
+        side = SIDE_NAME.get(self.mem.side) if self.mem.side is not None else None
         state = {
             "head": self.head.state,
             "base": self.base.state,
