@@ -17,6 +17,9 @@ from services.statemachine.tables import InvalidEvent
 NAN = math.nan
 CLEAR = [NAN] * 8  # no echo anywhere
 T = 10.0  # s, the tick time of every case
+# The cases check the loops' own commands in one tick; the acceleration stage after them
+# (limits.py, tested in test_statemachine_limits.py) would ramp each from rest.
+UNRAMPED = {"limit_accel_mps2": 1e6, "limit_turn_accel_radps2": 1e6}
 
 
 def inputs(
@@ -47,7 +50,7 @@ def inputs(
 
 
 def prime(base="halted", head="locked", **memory):
-    logic = Logic()
+    logic = Logic(UNRAMPED)
     logic.head.state, logic.base.state = head, base
     logic.mem.last_seen_t = T - 0.1
     logic.mem.last_pose = (0.0, 0.0, 0.0)
@@ -339,7 +342,7 @@ def test_head_tracks_proportionally_with_the_rate_limit():
 def test_glimpsed_marker_creeps_ahead_with_the_view_held():
     # marker seen, no body: the body turns toward the head (0.2 rad -> 1.5 * 0.2 = 0.3 rad/s),
     # the head comes back at that same rate; creep 0.15 m/s * cos(0.2)
-    logic = Logic()
+    logic = Logic(UNRAMPED)
     out = logic.step(inputs(locked=False, marker=True, head=0.2), 0.0)
     assert out["cmd/drive"]["w"] == pytest.approx(0.3)
     assert out["cmd/drive"]["v"] == pytest.approx(0.15 * math.cos(0.2))
@@ -352,7 +355,7 @@ def test_glimpsed_marker_creeps_ahead_with_the_view_held():
 
 
 def test_scan_sweeps_the_head_then_turns_the_body_at_the_limit():
-    logic = Logic()
+    logic = Logic(UNRAMPED)
     out = logic.step(inputs(locked=False, head=0.0), 0.0)
     assert out["cmd/turntable"]["angle"] == pytest.approx(math.radians(170), abs=1e-4)
     assert out["cmd/drive"] == {"v": 0.0, "w": 0.0}
@@ -394,7 +397,7 @@ def test_pathfinding_records_the_decision_and_commits():
 
 @pytest.mark.parametrize("forced,said", [("left", "right"), ("right", "left")])
 def test_forced_first_verdict_takes_the_other_side_once(forced, said):
-    logic = Logic()
+    logic = Logic(UNRAMPED)
     logic.reset(seed=3, overrides={"force_first_verdict": forced})
     logic.head.state, logic.base.state, logic.mem.last_seen_t = "locked", "approach", T
     out = logic.step(inputs(ranges=front(0.5), verdict=said), T)
@@ -408,7 +411,7 @@ def test_forced_first_verdict_takes_the_other_side_once(forced, said):
 
 
 def test_reset_refuses_a_bad_forced_verdict_and_unknown_parameters():
-    logic = Logic()
+    logic = Logic(UNRAMPED)
     with pytest.raises(ValueError, match="force_first_verdict"):
         logic.reset(overrides={"force_first_verdict": "up"})
     with pytest.raises(KeyError, match="no_such"):
@@ -550,7 +553,7 @@ def test_roomier_side_reads_the_side_sensors():
 
 
 def test_a_wall_behind_on_the_retreat_side_makes_it_drive_along_the_wall():
-    p = Logic().p
+    p = Logic(UNRAMPED).p
     assert loops.retreat_heading(np.array(WALL_BEHIND), loops.LEFT, p) == p["retreat_angle_rad"]
     along = [NAN, NAN, NAN, 0.4, 0.2, 0.25, 0.5, NAN]  # back-left diagonal 0.4 < obstacle_m
     assert loops.retreat_heading(np.array(along), loops.LEFT, p) == pytest.approx(math.pi / 2)
@@ -564,7 +567,7 @@ def test_motion_stop_reason_reads_only_the_direction_of_motion():
 
 
 def test_invalid_event_raises():
-    logic = Logic()
+    logic = Logic(UNRAMPED)
     with pytest.raises(InvalidEvent, match="'sense' is not valid in state 'scan'"):
         logic.head.fire("sense", None)
 
@@ -617,7 +620,7 @@ def test_hidden_in_the_zone_still_closes_in_slowly():
     ],
 )
 def test_hidden_subject_on_the_zone_edge_gives_no_rocking(seen, range_m, expected):
-    logic = Logic()
+    logic = Logic(UNRAMPED)
     ctx = loops.Ctx(t=T, p=logic.p, mem=logic.mem, seen=seen, range_m=range_m, theta=0.0)
     v = loops.approach_target_speed(ctx)
     assert {"ahead": v > 0, "still": v == 0, "back": v < 0}[expected], v

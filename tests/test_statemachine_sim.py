@@ -250,11 +250,14 @@ def test_subject_hidden_during_the_maneuver_is_kept_by_dead_reckoning():
 def test_subject_hidden_too_long_means_scan_and_halt():
     world = World(boxes=room_walls(9, 6), subject=[7.5, 3.0], hide=(2.0, 20.0))
     logic = Logic()
-    seq = []
+    seq, v = [], 0.0
+    slowing = logic.p["limit_accel_mps2"] * DT  # a halt brakes at the base's own limit
     for k in range(120):
         out = logic.step(world.inputs(), k * DT)
         seq.append((out["statemachine/state"]["head"], out["statemachine/state"]["base"]))
-        assert seq[-1][1] != "halted" or out["cmd/drive"]["v"] == 0.0
+        if seq[-1][1] == "halted":
+            assert out["cmd/drive"]["v"] == pytest.approx(max(0.0, v - slowing), abs=1e-12)
+        v = out["cmd/drive"]["v"]
         world.step(out)
     # hidden at t = 2.0 s (tick 20): still locked through 2.0 + lost_s = 8.0 s, then scan
     assert seq[79] == ("locked", "approach") and seq[81] == ("scan", "halted")

@@ -1,16 +1,20 @@
 """State machine service logic: both loops each tick, then the safety stops (no I/O)."""
 
+import copy
+import logging
 import math
 
 import numpy as np
 
 from services.common.params import load_params
 
-from . import loops, sensing
+from . import limits, loops, sensing
 from .loops import BASE_TABLE, HEAD_TABLE, Ctx, Memory
 from .tables import Machine
 
 ALWAYS_NEEDED = ("locker/subject", "ultrasonic/ranges", "state/turntable")
+log = logging.getLogger("carmi")
+LOG_EVERY = 100  # a non-finite command is logged the first time, then once per this many
 
 
 def needed_inputs(base: str, seen: bool) -> tuple[str, ...]:
@@ -68,6 +72,7 @@ class Logic:
 
     def __init__(self, params: dict | None = None):
         self.base_params = load_params("statemachine", params)
+        self.counters = {"nonfinite_command": 0}  # the service's life, not one trial's
         self.reset()
 
     def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
@@ -84,6 +89,8 @@ class Logic:
         self.head = Machine("head", HEAD_TABLE, "scan")
         self.base = Machine("base", BASE_TABLE, "halted")
         self.fired = None
+        self.sent = limits.Sent()  # the base is at rest when a trial begins
+        self.stale = False
 
     def step(self, inputs: dict, t: float) -> dict:
         ctx = self.context(inputs, t)
@@ -160,6 +167,7 @@ class Logic:
         Turning in place stays allowed on the second: the body is a disc, a turn cannot hit.
         """
         reason = stale_reason(inputs, needed_inputs(self.base.state, ctx.seen))
+        self.stale = reason is not None
         if reason:
             ctx.v, ctx.w = 0.0, 0.0
             return reason
@@ -183,7 +191,36 @@ class Logic:
             reason += f" (range {ctx.range_m:.2f} m, subject at {math.degrees(ctx.theta):.0f} deg)"
         return {"loop": loop, "from": fired.before, "to": fired.after, "reason": reason}
 
+    # ------------------------------------------------------------ the last stage
+
+    def limited_commands(self, ctx: Ctx, safety: str | None):
+        """Drive and head commands through limits.py; a non-finite value stops (counted)."""
+        p = self.p
+        v, w, bad_drive = limits.drive_command(ctx.v, ctx.w, self.sent, ctx.t, self.stale, p)
+        angle, rate, bad_head = limits.head_command(ctx.head_target, ctx.head_rate, ctx.head, p)
+        bad = [f"cmd/drive.{n}" for n in bad_drive] + [f"cmd/turntable.{n}" for n in bad_head]
+        if bad:
+            safety = self.non_finite_stop(bad, ctx)
+        self.sent = limits.Sent(v, w, ctx.t)
+        return {"v": v, "w": w}, {"angle": angle, "rate": rate}, safety
+
+    def non_finite_stop(self, fields: list[str], ctx: Ctx) -> str:
+        self.counters["nonfinite_command"] += 1
+        n = self.counters["nonfinite_command"]
+        reason = f"non-finite {', '.join(fields)}: stop"
+        if n == 1 or n % LOG_EVERY == 0:
+            log.warning("statemachine: %s (base %s, %d so far)", reason, self.base.state, n)
+        return reason
+
+    def snapshot(self):
+        """What a step may change, to put back when it raised (see ServiceShell)."""
+        return copy.deepcopy((self.mem, self.head.state, self.base.state, self.sent))
+
+    def restore(self, saved) -> None:
+        self.mem, self.head.state, self.base.state, self.sent = saved
+
     def outputs(self, ctx: Ctx, transitions: list, safety: str | None) -> dict:
+        drive, turntable, safety = self.limited_commands(ctx, safety)
         side = loops.SIDE_NAME.get(self.mem.side) if self.mem.side is not None else None
         state = {
             "head": self.head.state,
@@ -195,6 +232,6 @@ class Logic:
         }
         return {
             "statemachine/state": state,
-            "cmd/drive": {"v": float(ctx.v), "w": float(ctx.w)},
-            "cmd/turntable": {"angle": float(ctx.head_target), "rate": float(ctx.head_rate)},
+            "cmd/drive": drive,
+            "cmd/turntable": turntable,
         }
