@@ -6,7 +6,7 @@ import msgpack
 import pytest
 
 from services.common import bus, codec
-from services.common.runtime import ServiceShell
+from services.common.runtime import ServiceShell, Throttle
 from services.common.topology import parse_topology
 from tests.busutil import Collector, loopback_pair, wait_subscribers, wait_until
 
@@ -69,12 +69,12 @@ def test_lockstep_join_waits_for_every_input_of_a_tick(sessions):
     out = Collector(test_session, "carmi/carmi/x/out", "cmd.turntable")
     assert wait_subscribers(test_session, "carmi/carmi/a/in")
     assert wait_subscribers(test_session, "carmi/carmi/b/in")
-    put(test_session, "a/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=0)
-    put(test_session, "a/in", "cmd.drive", {"v": 2.0, "w": 0.0}, tick=1)
+    put(test_session, "a/in", "cmd.drive", {"v": 0.25, "w": 0.0}, tick=0)
+    put(test_session, "a/in", "cmd.drive", {"v": 0.5, "w": 0.0}, tick=1)
     put(test_session, "b/in", "state.turntable", {"angle": 0.5, "rate": 0.0}, tick=1)
     put(test_session, "b/in", "state.turntable", {"angle": 0.25, "rate": 0.0}, tick=0)
     got = sorted((m["header"]["tick"], m["angle"], m["rate"]) for m in (out.get(), out.get()))
-    assert got == [(0, 1.25, 0.0), (1, 2.5, 0.1)]
+    assert got == [(0, 0.5, 0.0), (1, 1.0, 0.1)]
     shell.close()
 
 
@@ -86,15 +86,15 @@ def test_malformed_payload_is_dropped_counted_and_service_keeps_working(sessions
     assert wait_subscribers(test_session, "carmi/carmi/b/in")
     test_session.put("carmi/carmi/a/in", b"\xc1garbage")
     put(test_session, "a/in", "cmd.drive", {"v": "fast", "w": 0.0}, tick=0)
-    put(test_session, "b/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=0)  # wrong schema
+    put(test_session, "b/in", "cmd.drive", {"v": 0.5, "w": 0.0}, tick=0)  # wrong schema
     assert wait_until(lambda: sum(shell.dropped.values()) == 3)
     assert shell.dropped == {"a/in": 2, "b/in": 1}
     lines = [r.getMessage() for r in caplog.records if "dropped" in r.getMessage()]
     assert len(lines) == 3
     assert any("carmi/carmi/a/in" in line and "field v: expected number" in line for line in lines)
-    put(test_session, "a/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=2)
+    put(test_session, "a/in", "cmd.drive", {"v": 0.5, "w": 0.0}, tick=2)
     put(test_session, "b/in", "state.turntable", {"angle": 1.0, "rate": 0.0}, tick=2)
-    assert out.get()["angle"] == 2.0
+    assert out.get()["angle"] == 1.5
     status = msgpack.unpackb(
         test_session.get("carmi/carmi/adder/status").recv().ok.payload.to_bytes()
     )
@@ -109,7 +109,7 @@ def test_reset_query_reaches_logic_and_clears_pending(sessions):
     shell = ServiceShell(svc_session, "adder", logic, topology=TOPOLOGY)
     assert wait_subscribers(test_session, "carmi/carmi/a/in")
     assert wait_subscribers(test_session, "carmi/carmi/b/in")
-    put(test_session, "a/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=5)
+    put(test_session, "a/in", "cmd.drive", {"v": 0.5, "w": 0.0}, tick=5)
     assert wait_until(lambda: 5 in shell._pending)  # the put and the query travel apart
     request = {"seed": 12, "trial": 2, "overrides": {"adder": {"mode": "x"}}}
     reply = test_session.get("carmi/carmi/adder/reset", payload=msgpack.packb(request)).recv()
@@ -139,9 +139,100 @@ def test_realtime_mode_hands_stale_inputs_as_none(sessions):
     assert wait_subscribers(test_session, "carmi/carmi/b/in")
     put(test_session, "b/in", "state.turntable", {"angle": 0.5, "rate": 0.0}, tick=-1)
     assert wait_until(lambda: shell.received["b/in"] == 1)
-    put(test_session, "a/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=-1)
-    assert out.get()["angle"] == 1.5
+    put(test_session, "a/in", "cmd.drive", {"v": 0.5, "w": 0.0}, tick=-1)
+    assert out.get()["angle"] == 1.0
     time.sleep(0.6)  # older than stale_s = 0.5
-    put(test_session, "a/in", "cmd.drive", {"v": 1.0, "w": 0.0}, tick=-1)
+    put(test_session, "a/in", "cmd.drive", {"v": 0.5, "w": 0.0}, tick=-1)
     assert out.get()["angle"] == -1.0
+    shell.close()
+
+
+class Fragile(Adder):
+    """Adder with a running total that raises half way through a step when a.v < 0."""
+
+    def __init__(self):
+        super().__init__()
+        self.total = 0.0
+
+    def snapshot(self):
+        return self.total
+
+    def restore(self, saved):
+        self.total = saved
+
+    def step(self, inputs, t):
+        self.total += inputs["a/in"]["v"]  # changed before it raises: must be undone
+        if inputs["a/in"]["v"] < 0:
+            raise ZeroDivisionError("hostile")
+        return {"x/out": {"angle": self.total, "rate": 0.0}}
+
+
+def test_a_logic_that_raised_is_counted_undone_and_keeps_working(sessions, caplog):
+    svc_session, test_session = sessions
+    shell = ServiceShell(svc_session, "adder", Fragile(), topology=TOPOLOGY)
+    out = Collector(test_session, "carmi/carmi/x/out", "cmd.turntable")
+    assert wait_subscribers(test_session, "carmi/carmi/b/in")
+    for tick, v in enumerate([0.5, -0.5, -0.5, -0.5, 0.25]):
+        put(test_session, "a/in", "cmd.drive", {"v": v, "w": 0.0}, tick=tick)
+        put(test_session, "b/in", "state.turntable", {"angle": 0.0, "rate": 0.0}, tick=tick)
+    # 0.5, then 0.5 + 0.25: nothing of the -0.5 steps is left
+    assert [out.get()["angle"], out.get()["angle"]] == [0.5, 0.75]
+    status = msgpack.unpackb(
+        test_session.get("carmi/carmi/adder/status").recv().ok.payload.to_bytes()
+    )
+    assert status["faults"] == {"ZeroDivisionError": 3} and status["steps"] == 2
+    lines = [r for r in caplog.records if "logic raised" in r.getMessage()]
+    assert len(lines) == 1  # the first; the next two within FAULT_LOG_S are only counted
+    shell.close()
+
+
+def test_throttle_logs_the_first_then_once_per_period():
+    now = [0.0]
+    throttle = Throttle(10.0, clock=lambda: now[0])
+    said = []
+    for t in [0.0, 1.0, 2.0, 10.5, 11.0, 30.0]:
+        now[0] = t
+        said.append(throttle.count("x"))
+    assert said == [1, None, None, 3, None, 2] and throttle.counts["x"] == 6
+
+
+CLOCKED = parse_topology(
+    """
+[keys]
+"a/in" = "cmd.drive"
+"b/in" = "state.turntable"
+"x/out" = "cmd.turntable"
+[service.adder]
+inputs = ["a/in", "b/in"]
+outputs = ["x/out"]
+stale_s = 0.3
+clock_hz = 20.0
+"""
+)
+
+
+def test_realtime_clock_steps_a_silent_service_with_stale_inputs_as_none(sessions):
+    svc_session, test_session = sessions
+    shell = ServiceShell(svc_session, "adder", Adder(), topology=CLOCKED, realtime=True)
+    out = Collector(test_session, "carmi/carmi/x/out", "cmd.turntable")
+    assert wait_subscribers(test_session, "carmi/carmi/a/in")
+    put(test_session, "b/in", "state.turntable", {"angle": 0.5, "rate": 0.0}, tick=-1)
+    put(test_session, "a/in", "cmd.drive", {"v": 0.5, "w": 0.0}, tick=-1)
+    while (first := out.get())["angle"] == -1.0:
+        pass  # the clock's steps before a/in came: nothing fresh yet
+    assert first["angle"] == 1.0
+    # a/in goes silent: the clock steps on; within stale_s the newest inputs, then None
+    deadline = time.monotonic() + 0.3 + 0.2
+    while (msg := out.get())["angle"] != -1.0:
+        assert time.monotonic() < deadline
+        assert msg["angle"] == 1.0 and msg["rate"] > first["rate"]  # time runs on
+    assert shell.clock_steps >= 3
+    shell.close()
+
+
+def test_lockstep_never_steps_on_the_clock(sessions):
+    svc_session, test_session = sessions
+    shell = ServiceShell(svc_session, "adder", Adder(), topology=CLOCKED)
+    time.sleep(0.3)
+    assert shell.steps == 0 and shell.clock_steps == 0 and shell._clock is None
     shell.close()

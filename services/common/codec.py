@@ -4,6 +4,11 @@ The schema files (a JSON Schema subset) are the source of truth. They are compil
 into small checking closures, because a generic validator walking every message would cost
 more than the services' own work. Arrays travel as `{"shape", "dtype", "data": bin}` and
 come out of `decode` as numpy arrays.
+
+Numbers are finite: a "number" field, and every element of a float array, that is NaN or
+infinite is refused naming the field (and the element), unless its schema says
+`"x-allow-nan": true` (NaN means something there, e.g. "no echo"; infinities stay refused).
+`minimum` and `maximum` bound numbers as in JSON Schema.
 """
 
 import json
@@ -66,6 +71,8 @@ def _compile(s: dict, path: str = ""):
     checks = []
     if "type" in s:
         checks.append(_check_type(s["type"], path))
+        if "number" in ([s["type"]] if isinstance(s["type"], str) else s["type"]):
+            checks.append(_check_finite(path, s.get("x-allow-nan", False)))
     if "enum" in s:
         checks.append(_check_enum(s["enum"], path))
     if "minimum" in s or "maximum" in s:
@@ -96,6 +103,18 @@ def _check_type(types, path: str):
     def check(value):
         if not isinstance(value, classes) or (not bool_ok and isinstance(value, bool)):
             raise MessageError(path, f"expected {'/'.join(types)}, got {type(value).__name__}")
+        return value
+
+    return check
+
+
+def _check_finite(path: str, nan_ok: bool):
+    isfinite, isnan = math.isfinite, math.isnan
+
+    def check(value):
+        # ints are finite; a float that is not refuses here, before any bound compares it
+        if isinstance(value, float) and not isfinite(value) and not (nan_ok and isnan(value)):
+            raise MessageError(path, f"{value} is not finite")
         return value
 
     return check
@@ -197,6 +216,7 @@ def _little_endian(dtype: str) -> np.dtype:
 def _compile_ndarray(s, path: str):
     dtypes = set(_load("ndarray.schema.json")["properties"]["dtype"]["enum"])
     want_dtype, want_shape, want_ndim = s.get("x-dtype"), s.get("x-shape"), s.get("x-ndim")
+    nan_ok = s.get("x-allow-nan", False)
 
     def check(value):
         if isinstance(value, np.ndarray):
@@ -218,9 +238,21 @@ def _compile_ndarray(s, path: str):
         expected = math.prod(shape) * dt.itemsize
         if len(data) != expected:
             raise MessageError(f"{path}.data", f"{len(data)} bytes where {expected} expected")
-        return np.frombuffer(data, dtype=dt).reshape(shape)
+        array = np.frombuffer(data, dtype=dt).reshape(shape)
+        if dt.kind in "fc":
+            _refuse_non_finite(array, path, nan_ok)
+        return array
 
     return check
+
+
+def _refuse_non_finite(array: np.ndarray, path: str, nan_ok: bool) -> None:
+    """MessageError naming the first element that is infinite (or NaN unless nan_ok)."""
+    bad = np.isinf(array) if nan_ok else ~np.isfinite(array)
+    if bad.any():
+        where = np.unravel_index(int(np.argmax(bad)), array.shape)
+        index = "".join(f"[{i}]" for i in where)
+        raise MessageError(f"{path}{index}", f"{array[where]} is not finite")
 
 
 @cache

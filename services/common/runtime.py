@@ -12,6 +12,14 @@ calls `Logic.step`, and publishes the outputs with a header. Two joins:
 Messages are handled on zenoh-python's callback threads under one lock; resets (a
 queryable waits for them) and the board's polls go through a queue to a worker thread.
 
+In real time a service with `clock_hz` in the topology (the state machine) also steps on
+its own clock when its first input went silent: stale inputs are handed over as None, so
+the logic gives explicit stop commands instead of nothing. Lock-step never uses a clock.
+
+A logic that raises keeps working: the step's changes are undone when the logic has
+`snapshot()`/`restore()`, the exception is counted by type (`faults` in the status) and
+logged the first time and then at most once per `FAULT_LOG_S` per type.
+
 Each instance declares a liveliness token `carmi/<robot>/<service>/alive`, a queryable
 `.../reset` (new trial: seed and overrides), and `.../status` (counters).
 """
@@ -31,6 +39,28 @@ from services.common.topology import ServiceSpec, Topology, load_topology
 
 log = logging.getLogger("carmi")
 _STOP = object()
+FAULT_LOG_S = 10.0  # s, after the first, one log line per exception type per this long
+DROP_LOG_S = 10.0  # s, the same for dropped (malformed) messages per key and field
+
+
+class Throttle:
+    """Counts events per kind; says when one should be logged: the first, then at most
+    once per `every_s` (with how many came since the last line)."""
+
+    def __init__(self, every_s: float, clock=time.monotonic):
+        self.every_s, self.clock = every_s, clock
+        self.counts: dict[str, int] = defaultdict(int)
+        self._logged: dict[str, tuple[float, int]] = {}
+
+    def count(self, kind: str) -> int | None:
+        """Count one; the number not yet logged when this one should be logged, else None."""
+        self.counts[kind] += 1
+        now, n = self.clock(), self.counts[kind]
+        last = self._logged.get(kind)
+        if last is not None and now - last[0] < self.every_s:
+            return None
+        self._logged[kind] = (now, n)
+        return n - (last[1] if last else 0)
 
 
 class Outbox:
@@ -77,12 +107,19 @@ class ServiceShell:
         self.session, self.name, self.logic, self.robot = session, name, logic, robot
         self.realtime, self.max_ticks = realtime, max_ticks
         self.sender = instance or name
-        self.dropped: dict[str, int] = defaultdict(int)
+        self._drops = Throttle(DROP_LOG_S)
+        self.dropped: dict[str, int] = defaultdict(int)  # key -> malformed messages dropped
         self.received: dict[str, int] = defaultdict(int)
+        self._faults = Throttle(FAULT_LOG_S)
+        self.faults = self._faults.counts  # exception type -> steps that raised
         self.steps = 0
+        self.clock_steps = 0  # of them, steps on the service's own clock (real time)
+        self._last_step = time.monotonic()
+        self._anchor = (0.0, time.monotonic())  # (stamp s, arrival) of the newest input
         self.last_tick: dict[str, int] = {}  # output topic -> newest tick published
         self.join_window = 64  # ticks kept waiting for a late input
         self.done = threading.Event()
+        self._closing = threading.Event()
         self._queue: queue.Queue = queue.Queue()
         self._lock = threading.Lock()
         self._pending: dict[int, dict] = {}
@@ -98,6 +135,11 @@ class ServiceShell:
         self._token = session.liveliness().declare_token(key(robot, f"{name}/alive"))
         self._worker = threading.Thread(target=self._work, name=f"carmi-{name}", daemon=True)
         self._worker.start()
+        self._clock = None
+        if realtime and self.spec.clock_hz > 0:
+            self._clock = threading.Thread(target=self._run_clock, name=f"carmi-{name}-clock")
+            self._clock.daemon = True
+            self._clock.start()
 
     # ------------------------------------------------------------ receiving
 
@@ -110,7 +152,14 @@ class ServiceShell:
                 msg = codec.decode(sample.payload.to_bytes(), schema)
             except codec.MessageError as e:
                 self.dropped[topic] += 1
-                log.warning("%s: dropped %s: field %s: %s", self.name, key_expr, e.field, e.reason)
+                # a line for the first of each (key, field), then one per DROP_LOG_S: a flood
+                # of bad messages must not become a flood of lines
+                unlogged = self._drops.count(f"{key_expr} {e.field}")
+                if unlogged is not None:
+                    log.warning(
+                        "%s: dropped %s: field %s: %s (%d such since the last line)",
+                        *(self.name, key_expr, e.field, e.reason, unlogged),
+                    )
                 return
             self.received[topic] += 1
             # Handled on the thread zenoh-python delivered the sample on, not handed to the
@@ -138,8 +187,11 @@ class ServiceShell:
             "service": self.name,
             "sender": self.sender,
             "steps": self.steps,
+            "clock_steps": self.clock_steps,
             "received": dict(self.received),
             "dropped": dict(self.dropped),
+            "faults": dict(self.faults),
+            "logic": dict(getattr(self.logic, "counters", {})),
             "matched": self._outbox.matched(),
             "published": dict(self.last_tick),
         }
@@ -189,26 +241,62 @@ class ServiceShell:
 
     def _take_newest(self, topic: str, msg: dict, arrived: float) -> None:
         self._latest[topic] = (msg, arrived)
+        self._anchor = (msg["header"]["stamp_ns"] / 1e9, arrived)
         if topic != self.spec.inputs[0]:
             return
-        now = time.monotonic()
+        self._step(self._fresh_inputs(time.monotonic()), msg["header"]["stamp_ns"], -1)
+
+    def _fresh_inputs(self, now: float) -> dict:
         inputs = {
             t: (m if now - at <= self.spec.stale_s else None) for t, (m, at) in self._latest.items()
         }
         for t in self.spec.inputs:
             inputs.setdefault(t, None)
-        self._step(inputs, msg["header"]["stamp_ns"], -1)
+        return inputs
+
+    def _run_clock(self) -> None:
+        """Real time: step when no step came for one clock period (the first input silent).
+
+        The time handed to the logic runs on from the newest input's stamp, so the logic's
+        own timers (e.g. its acceleration steps) see the time that really passed.
+        """
+        period = 1.0 / self.spec.clock_hz
+        while not self._closing.wait(period / 4):
+            with self._lock:
+                now = time.monotonic()
+                if now - self._last_step < period:
+                    continue
+                stamp_s, arrived = self._anchor
+                self.clock_steps += 1
+                try:
+                    self._step(self._fresh_inputs(now), int((stamp_s + now - arrived) * 1e9), -1)
+                except zenoh.ZError:  # the session was closed under a shell not yet closed
+                    return
 
     def _step(self, inputs: dict, stamp_ns: int, tick: int) -> None:
+        self._last_step = time.monotonic()
+        saved = self.logic.snapshot() if hasattr(self.logic, "snapshot") else None
         try:
             outputs = self.logic.step(inputs, stamp_ns / 1e9)
-        except Exception:
-            log.exception("%s: logic failed at tick %s", self.name, tick)
+        except Exception as e:
+            if saved is not None:
+                self.logic.restore(saved)  # no half-made step left behind
+            self.fault(e, tick)
             return
         self.steps += 1
         for topic in self.spec.outputs:
             if topic in outputs:
                 self.publish(topic, outputs[topic], stamp_ns=stamp_ns, tick=tick)
+
+    def fault(self, error: Exception, tick: int) -> None:
+        kind = type(error).__name__
+        unlogged = self._faults.count(kind)
+        if unlogged is not None:
+            log.error(
+                "%s: logic raised %s at tick %s (%d of this type since the last line)",
+                *(self.name, kind, tick, unlogged),
+                exc_info=error,
+            )
 
     def publish(self, topic: str, body: dict, *, stamp_ns: int, tick: int) -> None:
         self._outbox.put(topic, body, stamp_ns=stamp_ns, tick=tick)
@@ -217,6 +305,9 @@ class ServiceShell:
     # ------------------------------------------------------------ closing
 
     def close(self) -> None:
+        self._closing.set()  # stops the clock
+        if self._clock is not None:
+            self._clock.join(5.0)
         self._queue.put(_STOP)
         self._worker.join(5.0)
         for entity in (*self._subscribers, *self._queryables):

@@ -16,6 +16,8 @@ class ServiceSpec:
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
     stale_s: float
+    # real-time mode only: the logic also steps this often when no input arrived (0: off)
+    clock_hz: float = 0.0
     # a service that can front a device instead (the ultrasonic service and its board)
     board_inputs: tuple[str, ...] = ()
     board_outputs: tuple[str, ...] = ()
@@ -61,6 +63,7 @@ def parse_topology(text: str) -> Topology:
             inputs=tuple(spec["inputs"]),
             outputs=tuple(spec["outputs"]),
             stale_s=float(spec.get("stale_s", 0.3)),
+            clock_hz=float(spec.get("clock_hz", 0.0)),
             board_inputs=board_inputs,
             board_outputs=board_outputs,
         )

@@ -93,15 +93,29 @@ def samples() -> dict[str, dict]:
             "safety": None,
         },
         "cmd.drive": {"v": 0.25, "w": -0.1},
-        "cmd.turntable": {"angle": 0.5, "rate": 2.0944},
+        "cmd.turntable": {"angle": 0.5, "rate": 2.0943951},
         "state.turntable": {"angle": 0.48, "rate": 0.0},
         "state.odometry": {"x": 1.5, "y": 3.5, "yaw": 0.0, "v": 0.0, "w": 0.0},
     }
 
 
+def _with(body: dict, field: str, index: int, value: float = np.nan) -> dict:
+    """A copy of body whose array `field` has `value` at `index`."""
+    array = np.array(body[field], dtype=float)
+    array[index] = value
+    return {**body, field: array}
+
+
+def _nan_body() -> dict:
+    body = samples()["kinect.bodies"]
+    body["bodies"][0]["position"][2] = float("nan")
+    return body
+
+
 def refused() -> list[dict]:
     """Encoded messages every decoder must refuse, with the field it must name."""
     good = {"v": 0.25, "w": -0.1}
+    ranges = samples()["ultrasonic.ranges"]
     cases = [
         ("wrong type", "cmd.drive", {**good, "v": "fast"}, "v"),
         ("missing field", "cmd.drive", {"v": 0.25}, "w"),
@@ -115,6 +129,18 @@ def refused() -> list[dict]:
             "image.data",
         ),
         ("array dtype", "kinect.depth", {"image": np.zeros((2, 2), np.float32)}, "image.dtype"),
+        ("nan number", "cmd.drive", {**good, "v": float("nan")}, "v"),
+        ("infinite number", "cmd.turntable", {"angle": float("inf"), "rate": 1.0}, "angle"),
+        ("above maximum", "cmd.drive", {**good, "v": 5.0}, "v"),
+        ("below minimum", "cmd.drive", {**good, "w": -1.6}, "w"),
+        ("nan in a finite array", "ultrasonic.ranges", _with(ranges, "bearings", 3), "bearings[3]"),
+        (
+            "inf where only nan is allowed",
+            "ultrasonic.ranges",
+            _with(ranges, "ranges_m", 2, np.inf),
+            "ranges_m[2]",
+        ),
+        ("nan nested", "kinect.bodies", _nan_body(), "bodies[0].position[2]"),
     ]
     out = []
     for name, schema, body, field in cases:
