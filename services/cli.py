@@ -35,8 +35,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from services.common.files import FileRefused
+
     args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except FileRefused as e:  # a file handed over that is not what it claims: one line
+        print(f"carmi: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -8,10 +8,10 @@ import signal
 import socket
 import subprocess
 import sys
-import tomllib
-from pathlib import Path
 
 from services.common import bus
+from services.common.files import FileRefused
+from services.common.params import file_params, load_params
 from services.common.runtime import ServiceShell
 from services.common.sched import apply_sched, parse_sched
 from services.common.stopping import SignalStop
@@ -25,18 +25,19 @@ def make_logic(name: str, params: dict | None = None):
     return importlib.import_module(f"services.{name}.logic").Logic(params)
 
 
-def params_file(path: str | None) -> dict | None:
-    """The [params] table of a service's config file (e.g. /etc/carmi/<service>.toml)."""
+def params_file(path: str | None, name: str | None = None) -> dict | None:
+    """The [params] table of a service's config file (e.g. /etc/carmi/<service>.toml),
+    its values checked against the service's defaults when `name` is given (FileRefused)."""
     if not path:
         return None
-    return tomllib.loads(Path(path).read_text()).get("params", {})
+    return file_params(path, load_params(name) if name else None)
 
 
 def start_shell(session, name: str, args: argparse.Namespace | None = None, **kw) -> ServiceShell:
     """A service's shell on a session; a package with a `service.make_shell` has its own."""
     module = service_module(name)
     if module is None:
-        params = params_file(getattr(args, "config", None))
+        params = params_file(getattr(args, "config", None), name)
         return ServiceShell(session, name, make_logic(name, params), **kw)
     return module.make_shell(session, args, **kw)
 
@@ -110,6 +111,11 @@ def service_main(name: str, argv: list[str] | None = None) -> int:
     """Entry point of one service process; exit status 0 on SIGINT/SIGTERM or max ticks."""
     args = service_parser(name).parse_args(argv)
     configure_logging(args.log_level)
+    try:
+        check_config(name, args)
+    except FileRefused as e:
+        print(f"{name}: {e}", file=sys.stderr)
+        return 2
     stop = install_stop_handlers()
     if args.sched is not None:
         apply_sched(args.sched)  # before the session: Zenoh's threads inherit it
@@ -129,6 +135,13 @@ def service_main(name: str, argv: list[str] | None = None) -> int:
         shell.close()
     log.info("%s: stopped", name)
     return 0
+
+
+def check_config(name: str, args) -> None:
+    """Read --config once before the session opens: a bad file is refused, exit 2."""
+    if getattr(args, "config", None):
+        defaults = load_params(name) if name in SERVICE_ORDER else None
+        file_params(args.config, defaults)
 
 
 def orphaned(parent_pid: int | None) -> bool:

@@ -4,19 +4,23 @@ import importlib.resources
 import tomllib
 from pathlib import Path
 
+from services.common.files import FileRefused, check_like, read_toml
+
 
 def load_params(
     package: str, overrides: dict | None = None, path: str | Path | None = None
 ) -> dict:
     """Defaults from `services/<package>/config.toml` [params], then a file, then overrides.
 
-    A key that the defaults do not know is refused: a typo must not pass silently.
+    A key that the defaults do not know is refused: a typo must not pass silently. A file
+    that is not UTF-8 TOML, or whose values are not of their defaults' kind (a number for a
+    number, finite), is refused naming the file and field (FileRefused).
     """
     text = importlib.resources.files(f"services.{package}").joinpath("config.toml").read_text()
     params = dict(tomllib.loads(text).get("params", {}))
     layers = []
     if path is not None:
-        layers.append((str(path), tomllib.loads(Path(path).read_text()).get("params", {})))
+        layers.append((str(path), file_params(path, params)))
     if overrides:
         layers.append(("overrides", overrides))
     for origin, layer in layers:
@@ -25,6 +29,16 @@ def load_params(
             raise KeyError(f"{origin}: unknown parameter(s) for {package}: {', '.join(unknown)}")
         params.update(layer)
     return params
+
+
+def file_params(path: str | Path, defaults: dict | None = None) -> dict:
+    """The [params] table of a config file, checked against the defaults when given."""
+    table = read_toml(path).get("params", {})
+    if not isinstance(table, dict):
+        raise FileRefused(str(path), "params", "not a table")
+    if defaults is not None:
+        check_like(str(path), "params", table, defaults)
+    return table
 
 
 class ParamLogic:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from services.common.files import FileRefused, read_text
 from services.common.optics import focal_px
 
 
@@ -85,7 +86,12 @@ def save_calibration(path, m0, scale, ir_yaw_deg: float = 0.0, ir_pitch_deg: flo
 
 def load_calibration(path) -> dict:
     """Read a calibration file; missing keys are refused, so a bad file fails loudly."""
-    data = json.loads(Path(path).read_text())
+    try:
+        data = json.loads(read_text(path))
+    except json.JSONDecodeError as e:
+        raise FileRefused(str(path), "", f"not JSON: {e}") from None
+    if not isinstance(data, dict):
+        raise FileRefused(str(path), "", "not a JSON object")
     missing = {"m0", "scale", "ir_yaw_deg", "ir_pitch_deg"} - set(data)
     if missing:
         raise KeyError(f"{path}: calibration lacks {', '.join(sorted(missing))}")

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from services.common.files import FileRefused, read_text
 from services.referee.profile import load_profile
 from services.referee.world import (
     point_box_distance,
@@ -333,9 +334,9 @@ def load_scenario(path) -> Scenario:
     """Read and validate one scenario file."""
     p = Path(path)
     try:
-        text = p.read_text()
-    except OSError as e:
-        raise ScenarioError(str(p), "<file>", e.strerror or str(e)) from None
+        text = read_text(p)  # a binary file is refused here, not half-parsed
+    except FileRefused as e:
+        raise ScenarioError(str(p), "<file>", e.problem) from None
     return parse_scenario(text, file=str(p))
 
 

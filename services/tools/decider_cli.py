@@ -48,6 +48,7 @@ def drive_rooms(count: int, seed: int, processes: bool, jobs: int = 1) -> list:
     free; a trial depends only on its room and seed, so the result is the same for any
     `jobs` (tests/test_tune.py checks 1 against 2).
     """
+    from services.common.files import read_text
     from services.referee.engine import SERVICE_TIMEOUT_S
     from services.referee.generate import generate_rooms
     from services.referee.runner import crew_up
@@ -56,7 +57,7 @@ def drive_rooms(count: int, seed: int, processes: bool, jobs: int = 1) -> list:
 
     with tempfile.TemporaryDirectory() as tmp:
         paths = generate_rooms(Path(tmp), count, seed)
-        scenarios = [parse_scenario(p.read_text(), file=p.name) for p in paths]
+        scenarios = [parse_scenario(read_text(p), file=p.name) for p in paths]
     rooms = [(k, count, sc) for k, sc in enumerate(scenarios)]
     setup = functools.partial(crew_up, processes, "carmi", SERVICE_TIMEOUT_S, rooms[0][2])
     return map_on_workers(drive_one_room, rooms, jobs, setup)[0]
