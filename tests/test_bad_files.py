@@ -32,7 +32,7 @@ def one_line(proc, path: Path, words: str):
         (BINARY, "not UTF-8 text (byte 0x80 at offset 128)"),
         (b'name = "x"\n\0\n', "not text (a NUL byte at offset 11)"),
         (b"\x89PNG\r\n\x1a\n", "not UTF-8 text"),
-        (b"{\"name\": \"json\"}\n", "<toml>"),  # a JSON file named .toml: not TOML
+        (b'{"name": "json"}\n', "<toml>"),  # a JSON file named .toml: not TOML
     ],
 )
 def test_a_scenario_that_is_not_a_scenario_file(tmp_path, content, words):

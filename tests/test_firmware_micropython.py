@@ -49,7 +49,7 @@ def test_board_tests_under_cpython():
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60
     )
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "14 passed, 0 failed" in r.stdout
+    assert "15 passed, 0 failed" in r.stdout
 
 
 def _node_ready() -> str | None:
@@ -78,7 +78,7 @@ def test_board_tests_under_micropython():
     )
     assert r.returncode == 0, r.stdout + r.stderr
     assert "MicroPython v1." in r.stdout  # the real interpreter, not CPython
-    assert "14 passed, 0 failed" in r.stdout
+    assert "15 passed, 0 failed" in r.stdout
 
 
 def _mpy_board(engine):

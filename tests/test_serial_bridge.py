@@ -257,3 +257,32 @@ def test_frozen_sim_clock_does_not_hang_poll():
     assert bridge.ranges_valid
     clock.t = 0.6  # the sim moved on past stale_s without new ranges
     assert not bridge.ranges_valid
+
+
+@pytest.mark.parametrize(
+    ("v", "w"), [(math.nan, 0.0), (0.1, math.inf), (-math.inf, 0.0), (math.nan, math.nan)]
+)
+def test_a_non_finite_drive_is_refused_with_a_stop(v, w):
+    port = FakeSerial()
+    bridge, _ = make_bridge([port])
+    assert bridge.send_drive(v, w)
+    msgs = p.Decoder("pc_to_board").feed(bytes(port.tx))
+    assert [m.name for m in msgs] == ["STOP"] and bridge.refused == 1
+
+
+def test_a_non_finite_head_command_holds_the_head():
+    port = FakeSerial()
+    bridge, _ = make_bridge([port])
+    assert bridge.send_turntable(math.nan, 1.0)
+    (msg,) = p.Decoder("pc_to_board").feed(bytes(port.tx))
+    assert (msg.name, msg.fields["rate_cdeg_s"]) == ("TURNTABLE", 0) and bridge.refused == 1
+
+
+def test_drive_clamped_to_the_configured_maximum():
+    # 5 m/s and 9 rad/s asked; 0.5 m/s and 1.5 rad/s on a 0.3 m track: 0.5 -+ 0.225 m/s
+    port = FakeSerial()
+    bridge, _ = make_bridge([port])
+    assert bridge.send_drive(5.0, 9.0)
+    (msg,) = p.Decoder("pc_to_board").feed(bytes(port.tx))
+    assert (msg.fields["left_mm_s"], msg.fields["right_mm_s"]) == (275, 725)
+    assert bridge.refused == 0

@@ -27,6 +27,13 @@ uint16_t carmi_servo_ticks(int16_t angle_cdeg) {
   return (uint16_t)half_us;
 }
 
+int16_t carmi_clamp_wheel(int16_t mm_s, uint16_t max_mm_s) {
+  int32_t limit = max_mm_s > 32767 ? 32767 : (int32_t)max_mm_s;
+  if (mm_s > limit) return (int16_t)limit;
+  if (mm_s < -limit) return (int16_t)-limit;
+  return mm_s;
+}
+
 uint8_t carmi_wheel_duty(int16_t mm_s, uint16_t max_mm_s) {
   uint32_t mag = (uint32_t)(mm_s < 0 ? -(int32_t)mm_s : mm_s);
   if (max_mm_s == 0) return 0;

@@ -19,6 +19,8 @@ int32_t carmi_head_step(int32_t pos_mcdeg, int16_t target_cdeg, uint16_t rate_cd
                         uint16_t dt_ms);
 /* Servo pulse width in half-microseconds (Timer1 ticks at prescaler 8, 16 MHz). */
 uint16_t carmi_servo_ticks(int16_t angle_cdeg);
+/* A commanded wheel speed within +-max_mm_s (the fastest wheel speed; what ODOM reports). */
+int16_t carmi_clamp_wheel(int16_t mm_s, uint16_t max_mm_s);
 /* PWM duty 0..255 for a wheel speed magnitude; full duty at max_mm_s. */
 uint8_t carmi_wheel_duty(int16_t mm_s, uint16_t max_mm_s);
 /* 1 once more than deadman_ms passed since the last valid drive command. */

@@ -81,6 +81,9 @@ static void apply_wheel(uint8_t pwm_pin, uint8_t dir_pin, int16_t mm_s) {
 }
 
 static void set_wheels(int16_t left, int16_t right) {
+  /* a DRIVE beyond the motors' top speed is held to it, and ODOM reports what was held */
+  left = carmi_clamp_wheel(left, cfg.max_wheel_mm_s);
+  right = carmi_clamp_wheel(right, cfg.max_wheel_mm_s);
   wheel_mm_s[0] = left;
   wheel_mm_s[1] = right;
   apply_wheel(PIN_LEFT_PWM, PIN_LEFT_DIR, left);

@@ -36,6 +36,12 @@ int main(void) {
   CHECK(carmi_wheel_duty(-1000, 1000) == 255);
   CHECK(carmi_wheel_duty(3000, 1000) == 255);
   CHECK(carmi_wheel_duty(0, 1000) == 0);
+  CHECK(carmi_clamp_wheel(5000, 1000) == 1000);
+  CHECK(carmi_clamp_wheel(-32768, 1000) == -1000);
+  CHECK(carmi_clamp_wheel(-999, 1000) == -999);
+  CHECK(carmi_clamp_wheel(0, 0) == 0);
+  CHECK(carmi_clamp_wheel(-32768, 65535) == -32767); /* the limit itself fits an i16 */
+  CHECK(carmi_clamp_wheel(32767, 65535) == 32767);
   CHECK(!carmi_deadman_expired(1250, 1000, 250));
   CHECK(carmi_deadman_expired(1251, 1000, 250));
   CHECK(!carmi_deadman_expired(5, 0xFFFFFFF0UL, 250)); /* across the millis() wrap */

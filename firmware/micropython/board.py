@@ -3,7 +3,7 @@
 # faults, periodic reports. All I/O goes through a HAL object (hal.py on a board, a fake
 # in the tests), so this module runs unchanged under CPython and MicroPython.
 from board_logic import clip_head, deadman_expired, echo_to_mm, head_step, servo_us
-from board_logic import trunc_div, wheel_duty
+from board_logic import clamp_wheel, trunc_div, wheel_duty
 from carmi_proto import Decoder, encode_frame
 from proto_spec import BOARD_KINDS, CONFIG_DEFAULTS, FAULTS, PROTO_VERSION, RESETS
 
@@ -76,7 +76,9 @@ class Board:
     # ---- motors ----
     def set_wheels(self, left, right):
         self.count_ticks()
-        self.wheels = [left, right]
+        # a DRIVE beyond the motors' top speed is held to it, and ODOM reports what was held
+        top = self.cfg["max_wheel_mm_s"]
+        self.wheels = [clamp_wheel(left, top), clamp_wheel(right, top)]
         for side in (0, 1):
             mm_s = self.wheels[side]
             self.hal.motor(side, wheel_duty(mm_s, self.cfg["max_wheel_mm_s"]), mm_s >= 0)

@@ -33,6 +33,12 @@ def servo_us(angle_cdeg):
     return SERVO_CENTER_US + angle_cdeg * SERVO_US_PER_LIMIT / HEAD_LIMIT_CDEG
 
 
+def clamp_wheel(mm_s, max_mm_s):
+    """A commanded wheel speed within +-max_mm_s (the fastest wheel speed; what ODOM reports)."""
+    limit = min(max_mm_s, 32767)
+    return max(-limit, min(limit, mm_s))
+
+
 def wheel_duty(mm_s, max_mm_s):
     """PWM duty 0..255 for a wheel speed; full duty at max_mm_s."""
     if max_mm_s <= 0:

@@ -334,6 +334,13 @@ class Logic(ParamLogic):
             self._last = (centres.mean(axis=0), half)
         return centres
 
+    def snapshot(self):
+        """What a step may change, to put back when it raised (see ServiceShell)."""
+        return self._last
+
+    def restore(self, saved) -> None:
+        self._last = saved
+
     def step(self, inputs: dict, t: float) -> dict:
         frame = inputs.get("airmt/frame")
         if frame is None:

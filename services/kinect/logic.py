@@ -105,4 +105,10 @@ class Logic(ParamLogic):
         frame = inputs.get("kinect/depth")
         if frame is None:
             return {}
-        return {"kinect/depth_array": self.depth_array(np.asarray(frame["image"]))}
+        image = np.asarray(frame["image"])
+        if image.shape != (self.p["height"], self.p["width"]):
+            # the trims and cells are made for this size: another would average empty cells
+            raise ValueError(
+                f"depth image {image.shape} where {self.p['height']} x {self.p['width']}"
+            )
+        return {"kinect/depth_array": self.depth_array(image)}

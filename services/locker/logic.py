@@ -241,6 +241,13 @@ class Logic(ParamLogic):
             return self._out(None, "none", False)
         return self._out(same[0], "hold", False)
 
+    def snapshot(self):
+        """What a step may change, to put back when it raised (see ServiceShell)."""
+        return self.held_id, self.held_t
+
+    def restore(self, saved) -> None:
+        self.held_id, self.held_t = saved
+
     def step(self, inputs: dict, t: float) -> dict:
         p = self.p
         marker = inputs.get("airmt/marker")

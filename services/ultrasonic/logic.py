@@ -121,6 +121,13 @@ class Logic(ParamLogic):
             "repulsion": perimeter_repulsion(perimeter, p["r_min_m"]),
         }
 
+    def snapshot(self):
+        """What a step may change, to put back when it raised (see ServiceShell)."""
+        return self.head_angle
+
+    def restore(self, saved) -> None:
+        self.head_angle = saved
+
     def step(self, inputs: dict, t: float) -> dict:
         raw = inputs.get("ultrasonic/raw")
         turntable = inputs.get("state/turntable")

@@ -121,10 +121,14 @@ class SerialBridge:
         ticks_per_m: float = 1000.0,
         stale_s: float = 0.5,
         reconnect_s: float = 0.5,
+        max_speed_mps: float = 0.5,
+        max_turn_radps: float = 1.5,
         open_serial: Callable = open_pyserial,
         clock: Callable[[], float] = time.monotonic,
     ):
         self.port, self.baud = port, baud
+        self.max_speed_mps, self.max_turn_radps = max_speed_mps, max_turn_radps
+        self.refused = 0  # commands with a non-finite number: a STOP (drive) or a hold (head)
         self.track_m, self.stale_s, self.reconnect_s = track_m, stale_s, reconnect_s
         self._open_serial, self._clock = open_serial, clock
         self.decoder = p.Decoder("board_to_pc")
@@ -315,12 +319,29 @@ class SerialBridge:
         )
 
     def send_drive(self, v: float, w: float) -> bool:
-        """`cmd/drive` body (v m/s, w rad/s); repeat it faster than the board's deadman."""
+        """`cmd/drive` body (v m/s, w rad/s); repeat it faster than the board's deadman.
+
+        Within max_speed_mps / max_turn_radps; a non-finite v or w is refused: STOP.
+        """
+        if not (math.isfinite(v) and math.isfinite(w)):
+            self._refuse("cmd/drive", v=v, w=w)
+            return self.send_stop()
+        v = min(max(v, -self.max_speed_mps), self.max_speed_mps)
+        w = min(max(w, -self.max_turn_radps), self.max_turn_radps)
         return self.send_wheels(*wheel_speeds_mm_s(v, w, self.track_m))
 
     def send_turntable(self, angle_rad: float, rate_rad_s: float) -> bool:
+        """A non-finite angle or rate is refused: the head holds (rate 0)."""
+        if not (math.isfinite(angle_rad) and math.isfinite(rate_rad_s)):
+            self._refuse("cmd/turntable", angle=angle_rad, rate=rate_rad_s)
+            return self._send("TURNTABLE", {"target_cdeg": 0, "rate_cdeg_s": 0})
         rate = max(0, min(65535, round(math.degrees(abs(rate_rad_s)) * 100.0)))
         return self._send("TURNTABLE", {"target_cdeg": rad_to_cdeg(angle_rad), "rate_cdeg_s": rate})
+
+    def _refuse(self, topic: str, **values: float) -> None:
+        self.refused += 1
+        if self.refused == 1 or self.refused % 100 == 0:
+            LOG.warning("refused %s %s: not finite (%d refused)", topic, values, self.refused)
 
     def send_config(self, **fields: int) -> bool:
         """CONFIG; fields left out are sent as 0 (= keep the board's value)."""

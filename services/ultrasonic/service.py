@@ -36,6 +36,7 @@ import serial
 
 from services.common import launch
 from services.common.bus import key
+from services.common.files import read_toml
 from services.common.launch import params_file
 from services.common.runtime import ServiceShell
 from services.common.topology import Topology, load_topology
@@ -52,7 +53,7 @@ def serial_settings(args: argparse.Namespace | None = None, path: Path = CONFIG)
     settings = dict(tomllib.loads(path.read_text()).get("serial", {}))
     config = getattr(args, "config", None)
     if config:
-        settings.update(tomllib.loads(Path(config).read_text()).get("serial", {}))
+        settings.update(read_toml(config).get("serial", {}))
     for name in ("port", "baud"):
         value = getattr(args, name, None) if args is not None else None
         if value:
@@ -237,6 +238,7 @@ def board_status(bridge: SerialBridge, sent_ticks: int = 0) -> dict:
         "resets": bridge.resets,
         "reconnects": bridge.reconnects,
         "faults_seen": bridge.faults_seen,
+        "refused_commands": bridge.refused,
         "ranges_valid": bridge.ranges_valid,
         "sent_ticks": sent_ticks,
         "board_heartbeat": dict(heartbeat.fields) if heartbeat is not None else None,
@@ -320,6 +322,8 @@ def make_bridge(settings: dict, open_serial=None, clock=None) -> SerialBridge:
         track_m=float(settings.get("track_m", 0.30)),
         ticks_per_m=float(settings.get("ticks_per_m", 1000.0)),
         stale_s=float(settings.get("stale_s", 0.5)),
+        max_speed_mps=float(settings.get("max_speed_mps", 0.5)),
+        max_turn_radps=float(settings.get("max_turn_radps", 1.5)),
         **kw,
     )
 
@@ -331,7 +335,7 @@ def make_shell(
     settings = serial_settings(args)
     if port:
         settings["port"] = port
-    params = params_file(getattr(args, "config", None))
+    params = params_file(getattr(args, "config", None), "ultrasonic")
     if not settings.get("port"):
         return ServiceShell(session, "ultrasonic", Logic(params), **kw)
     holder: list[BoardShell] = []

@@ -72,6 +72,17 @@ def test_deadman_stops_motors():
     assert len(faults) == 1 and faults[0][2]["raised"] == FAULTS["deadman"]
 
 
+def test_a_drive_beyond_the_top_speed_is_held_to_it():
+    # max_wheel_mm_s 1000 (the default): 5000 mm/s is driven and reported as 1000
+    hal, b, dec = make()
+    received(hal, dec)
+    hal.rx += cp.encode_frame("DRIVE", 0, {"left_mm_s": 5000, "right_mm_s": -32768})
+    run(hal, b, 50)
+    assert hal.motors == [(255, True), (255, False)] and b.wheels == [1000, -1000]
+    odom = [m for m in received(hal, dec) if m[0] == "ODOM"]
+    assert (odom[-1][2]["left_mm_s"], odom[-1][2]["right_mm_s"]) == (1000, -1000)
+
+
 def test_head_rate_limit():
     hal, b, dec = make()
     hal.rx += cp.encode_frame("TURNTABLE", 0, {"target_cdeg": 4500, "rate_cdeg_s": 9000})
