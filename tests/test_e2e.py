@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from services.common.topology import SERVICE_ORDER
 from services.referee import runner
 from services.referee.engine import Engine
 from services.referee.local import services_up
@@ -36,7 +37,7 @@ def test_one_process_and_processes_give_the_same_trajectory():
     assert single.result["trials"][0]["outcome"] == "success"
     assert len(trajectory(single)) > 20
     assert trajectory(single) == trajectory(multi)
-    assert codes == [0] * 6  # every service process exited cleanly on SIGTERM
+    assert codes == [0] * len(SERVICE_ORDER)  # every service process exited cleanly on SIGTERM
 
 
 def run_empty_cmd(out, *extra) -> list[str]:
