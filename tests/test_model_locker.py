@@ -297,3 +297,21 @@ def test_range_fits_within_the_gate_of_any_range_and_always_without_one():
     assert not range_fits(3.4, [4.0], 0.35, 0.05)
     assert range_fits(3.4, [4.0, 3.3], 0.35, 0.05)
     assert range_fits(1.0, [], 0.35, 0.05)
+
+
+def test_a_body_whose_chest_is_inferred_locks_as_a_tracked_one():
+    # her lower body behind a sofa: the camera infers her chest; the marker still picks her
+    def with_state(state):
+        bodies = [
+            {**body(1, 256.0), "chest_state": "tracked"},
+            {**body(2, 336.0, position=(1, 0, 3)), "chest_state": state},
+        ]
+        logic = Logic({"scale": [0.8, 0.5]})
+        marker = lock(logic, [100.0, 0.0], bodies)
+        held = lock(logic, None, bodies, t=0.5)
+        return marker, held
+
+    marker, held = with_state("inferred")
+    assert marker["locked"] and marker["how"] == "marker" and marker["id"] == 2
+    assert held["locked"] and held["how"] == "hold" and held["id"] == 2
+    assert (marker, held) == with_state("tracked")

@@ -301,3 +301,60 @@ def test_a_short_occlusion_keeps_the_id_a_long_one_changes_it():
     long = subject_ids_while_a_decoy_crosses(0.3)  # hidden 1.0 s
     assert sum(i is None for i in long) >= 9
     assert len({i for i in long if i is not None}) == 2
+
+
+# ---- bodies as the Kinect v2 tracks them: enough of the body, the chest tracked or inferred
+
+
+def behind(extra: str, height: float = 1.1) -> World:
+    """The robot's camera at (1, 3, 0.9) looking +x at a child 3 m away, at (4, 3)."""
+    text = ROOM.replace("XMAX", "6.0").replace(
+        "pose = [-0.5, 1.0, 0.0]", f"pose = [4.0, 3.0, 3.14]\nheight = {height}"
+    )
+    return World(parse_scenario(text + extra), PROFILE, 0)
+
+
+def test_a_child_behind_a_sofa_with_head_and_shoulders_above_it_is_tracked_inferred():
+    # a 0.9 m child right behind a 0.7 m sofa (x 3.3-3.8): the sight line to her chest
+    # (0.648 m) passes x = 3.8 at 0.9 - 0.252 * 2.8 / 3 = 0.665 m, inside the sofa; to her
+    # shoulders (0.738 m) at 0.749 m, above it
+    w = behind(box(3.55, 3.0, 0.5, 1.6, z=(0.0, 0.7)), height=0.9)
+    _, visible = (m[0] for m in S.joints_in_sight(w, w.scenario.persons, 5.5))
+    names = [j[0] for j in S.BODY_JOINTS]
+    assert [n for n, v in zip(names, visible, strict=True) if v] == [
+        "head", "neck", "shoulder_left", "shoulder_right",
+    ]  # fmt: skip
+    assert not w.subject_in_view()  # the chest alone, as the referee tracked before
+    bodies = S.BodyTracker(PROFILE).frame(w)
+    assert len(bodies) == 1 and bodies[0]["chest_state"] == "inferred"
+    # head, neck and both shoulders in sight: their mean stands on her axis
+    assert bodies[0]["position"] == pytest.approx([0.0, 0.72 * 0.9 - 0.9, 3.0])
+    assert bodies[0]["pixel"][0] == pytest.approx(256.0)
+
+
+def test_a_child_in_plain_sight_has_her_chest_tracked():
+    bodies = S.BodyTracker(PROFILE).frame(behind(""))
+    assert len(bodies) == 1 and bodies[0]["chest_state"] == "tracked"
+
+
+def test_a_taller_sofa_hiding_her_shoulders_hides_her():
+    # 0.78 m: the shoulders' sight line (0.749 m at x = 3.8) is inside; head and neck alone
+    # are 2 of 9 joints
+    w = behind(box(3.55, 3.0, 0.5, 1.6, z=(0.0, 0.78)), height=0.9)
+    assert S.BodyTracker(PROFILE).frame(w) == []
+
+
+def test_a_sliver_past_a_wall_is_no_body_half_a_body_is_one():
+    # a full-height block at x 2.8-3.2 (2 m from the camera, 1 m before her) whose left edge
+    # is at y = 3 + e: a joint offset L across her (at 3 m) shows past it when L * 2/3 > e.
+    # Left shoulder L = 0.12 m (0.08 at the block), left hip 0.09 (0.06), centre line 0.
+    def bodies(edge):
+        return S.BodyTracker(PROFILE).frame(behind(box(3.0, 3.0 + edge - 1.0, 0.4, 2.0, (0, 2.4))))
+
+    assert bodies(0.07) == []  # the left shoulder only: 1 of 9
+    assert bodies(0.05) == []  # left shoulder and hip: 2 of 9
+    half = bodies(-0.02)  # centre line and left side: 7 of 9, the right shoulder hidden
+    assert len(half) == 1 and half[0]["chest_state"] == "tracked"
+    assert S.body_tracked(np.array([1, 0, 1, 1, 0, 0, 0, 0, 0], bool), 0.6)  # head, shoulders
+    assert not S.body_tracked(np.array([1, 1, 1, 0, 1, 1, 0, 0, 0], bool), 0.6)  # 5 of 9
+    assert S.body_tracked(np.array([1, 1, 1, 0, 1, 1, 1, 0, 0], bool), 0.6)  # 6 of 9

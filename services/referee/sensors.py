@@ -197,13 +197,89 @@ def render_depth(world: World, rng: np.random.Generator) -> np.ndarray:
 # ---------------------------------------------------------------- bodies
 
 
+# Upper-body joints the tracker looks for, as the Kinect v2 names them: (name, height as a
+# share of the person's height, offset across the line of sight as a share of the radius,
+# + to the camera's left). Child proportions: head centre 0.93, shoulders 0.82, hips 0.52.
+# The spine-chest joint's height is the profile's chest_height_ratio.
+BODY_JOINTS = (
+    ("head", 0.93, 0.0),
+    ("neck", 0.86, 0.0),
+    ("shoulder_left", 0.82, 0.8),
+    ("shoulder_right", 0.82, -0.8),
+    ("spine_chest", None, 0.0),
+    ("spine_mid", 0.62, 0.0),
+    ("hip_left", 0.52, 0.6),
+    ("hip_right", 0.52, -0.6),
+    ("spine_base", 0.50, 0.0),
+)
+HEAD_AND_SHOULDERS = ("head", "shoulder_left", "shoulder_right")
+CHEST = "spine_chest"
+
+
+def joint_points(world: World, person) -> np.ndarray:
+    """World positions (9, 3) of a person's BODY_JOINTS, seen from the depth camera now."""
+    x, y, _ = person_pose_at(person, world.t)
+    cx, cy, _, _ = world.depth_camera_pose()
+    dx, dy = x - cx, y - cy
+    norm = math.hypot(dx, dy) or 1.0
+    left = np.array([-dy / norm, dx / norm])  # across the line of sight, to the camera's left
+    chest_ratio = world.profile["depth"]["chest_height_ratio"]
+    out = np.empty((len(BODY_JOINTS), 3))
+    for i, (_, ratio, side) in enumerate(BODY_JOINTS):
+        xy = np.array([x, y]) + side * person.radius * left
+        out[i] = (xy[0], xy[1], (chest_ratio if ratio is None else ratio) * person.height)
+    return out
+
+
+def joints_in_sight(world: World, persons, max_range_m: float):
+    """Per person, its joint points (9, 3) and which are in sight (bool (9,)): in the depth
+    view, within the body range and not occluded by walls, obstacles or other people (one
+    batched test for all)."""
+    points = [joint_points(world, p) for p in persons]
+    masks = [np.array([world.in_depth_view(q, max_range_m) for q in pts]) for pts in points]
+    ends, ignores, where = [], [], []
+    for k, (p, pts, m) in enumerate(zip(persons, points, masks, strict=True)):
+        for i in np.nonzero(m)[0]:
+            ends.append(pts[i])
+            ignores.append((p.id,))
+            where.append((k, i))
+    if ends:
+        clear = world.sight_lines(world.depth_camera_pose()[:3], ends, ignores)
+        for (k, i), ok in zip(where, clear, strict=True):
+            masks[k][i] = bool(ok)
+    return points, masks
+
+
+def body_tracked(visible: np.ndarray, min_share: float) -> bool:
+    """The rule: head and both shoulders in sight, or at least min_share of the joints."""
+    names = [j[0] for j in BODY_JOINTS]
+    if all(visible[names.index(n)] for n in HEAD_AND_SHOULDERS):
+        return True
+    return float(np.mean(visible)) >= min_share - 1e-9
+
+
+def chest_estimate(points: np.ndarray, visible: np.ndarray):
+    """(chest xyz, state): the joint itself when in sight ("tracked"); else ("inferred")
+    at the chest's height above the mean floor position of the joints in sight."""
+    i = [j[0] for j in BODY_JOINTS].index(CHEST)
+    if visible[i]:
+        return tuple(float(c) for c in points[i]), "tracked"
+    xy = points[visible, :2].mean(axis=0)
+    return (float(xy[0]), float(xy[1]), float(points[i, 2])), "inferred"
+
+
 class BodyTracker:
-    """Kinect-like body tracking: ids that survive short occlusions, new ids after long ones."""
+    """Kinect-like body tracking: ids that survive short occlusions, new ids after long ones.
+
+    A person is tracked by body_tracked's rule over BODY_JOINTS; the spine-chest joint
+    (the reported pixel and position) is "tracked" when in sight, else "inferred".
+    """
 
     def __init__(self, profile: dict):
         self.lost_s = profile["depth"]["lost_s"]
         self.max_bodies = profile["depth"]["max_bodies"]
         self.max_range_m = profile["depth"]["body_max_range_m"]
+        self.min_share = profile["depth"]["body_min_joint_share"]
         self._next_id = 1
         self._tracks: dict[str, tuple[int, float]] = {}  # person id -> (tracking id, last seen)
 
@@ -221,21 +297,31 @@ class BodyTracker:
                 return person_id
         return None
 
+    def seen(self, world: World) -> list[tuple]:
+        """(person, chest xyz, chest state) of every person tracked now, in file order."""
+        persons = world.scenario.persons
+        points, masks = joints_in_sight(world, persons, self.max_range_m)
+        out = []
+        for p, pts, visible in zip(persons, points, masks, strict=True):
+            if visible.any() and body_tracked(visible, self.min_share):
+                out.append((p, *chest_estimate(pts, visible)))
+        return out
+
     def frame(self, world: World) -> list[dict]:
         """The bodies in view now, ordered left to right in the image (never by role)."""
-        seen = []
-        for p in world.seen_persons(self.max_range_m):
-            chest = world.chest_of(p)
-            seen.append((world.depth_frame_of(chest)[2], p, chest))
+        seen = [
+            (world.depth_frame_of(chest)[2], p, chest, state)
+            for p, chest, state in self.seen(world)
+        ]
         seen.sort(key=lambda s: s[0])
         bodies = []
-        for _, p, chest in seen[: self.max_bodies]:
+        for _, p, chest, state in seen[: self.max_bodies]:
             tid = self._track_id(p.id, world.t)
             self._tracks[p.id] = (tid, world.t)
             u, v = depth_pixel_of(world, chest)
             xr, yu, zf = world.depth_frame_of(chest)
             bodies.append(
-                {"id": tid, "pixel": [u, v], "position": [xr, yu, zf], "chest_state": "tracked"}
+                {"id": tid, "pixel": [u, v], "position": [xr, yu, zf], "chest_state": state}
             )
         bodies.sort(key=lambda b: b["pixel"][0])
         return bodies
