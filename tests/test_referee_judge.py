@@ -135,3 +135,48 @@ def test_summary_without_comparisons_gives_nulls():
     s = judge.summary([{"trials": [trial("timeout", 1.0)]}], sim_s=12.34567, wall_s=1.0)
     assert s["shorter_side_rate"] is None and s["mean_improvement_pct"] is None
     assert s["mean_oracle_ratio"] is None and s["sim_s"] == 12.346
+    assert s["median_found_s"] is None and s["median_relock_s"] is None
+
+
+def view_trial(pattern: str, locks: str, dt: float = 0.5) -> list[dict]:
+    """Ticks every dt: pattern 'v' = her body tracked, '.' not; locks 'y' on her, 'n' on
+    someone else, '.' nothing."""
+    table = {"y": True, "n": False, ".": None}
+    return [
+        record(i * dt, subject_visible=v == "v", locked_is_subject=table[k])
+        for i, (v, k) in enumerate(zip(pattern, locks, strict=True))
+    ]
+
+
+def test_found_s_is_the_first_tick_locked_on_her():
+    assert judge.found_s(view_trial("..vvvv", "...nyy")) == 2.0
+    assert judge.found_s(view_trial("..vvvv", "...nn.")) is None
+    res = judge.trial_result(view_trial("..vvvv", "...nyy"), 0, 1, "timeout", None, None, 0.1)
+    assert res["found_s"] == 2.0 and res["relock_s"] == []
+
+
+def test_relock_s_after_each_absence_of_a_second_or_more():
+    # ticks 0.5 s apart: in view 0-1.0, out 1.5-2.0 (gone 1.5, back 2.5: 1.0 s, counts),
+    # locked again at 3.5 (1.0 s after); out 4.0 only (back 4.5: 0.5 s, not counted);
+    # out 5.0-6.0 (back 6.5: 1.5 s), never locked again
+    pattern = "vvv" + ".." + "vvv" + "." + "vv" + "..." + "vv"
+    locks__ = "yyy" + ".." + "..y" + "." + "yy" + "..." + ".."
+    recs = view_trial(pattern, locks__)
+    assert judge.absences(recs) == [(3, 5), (8, 9), (11, 14)]
+    assert judge.relock_s(recs) == [1.0, None]
+    # locked the moment she is back (the hold kept the id): 0
+    assert judge.relock_s(view_trial("v...v", "y...y")) == [0.0]
+    # out of view from the start is not an absence (found_s says when she was found)
+    assert judge.relock_s(view_trial("....vv", "....yy")) == []
+    assert judge.relock_s(view_trial("vv....", "yy....")) == []  # never back
+
+
+def test_summary_medians_of_found_and_relock():
+    trials = [trial("success", 3.0), trial("timeout", 3.0), trial("success", 3.0)]
+    for t, found, relock in zip(
+        trials, (4.0, None, 2.0), ([1.0, None], [], [3.0, 0.5]), strict=True
+    ):
+        t["found_s"], t["relock_s"] = found, relock
+    s = judge.summary([{"trials": trials}], sim_s=1.0, wall_s=1.0)
+    assert s["median_found_s"] == 3.0  # of 4 and 2
+    assert s["median_relock_s"] == 1.0  # of 1, 3, 0.5

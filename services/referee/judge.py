@@ -112,6 +112,44 @@ def lock_counts(records: list[dict]) -> dict:
     return counts
 
 
+RELOCK_GAP_S = 1.0  # an absence from view this long or longer makes her return a relock
+
+
+def found_s(records: list[dict]) -> float | None:
+    """Sim time (s) of the first tick locked on the subject; None if never."""
+    return next((rec["t"] for rec in records if rec.get("locked_is_subject")), None)
+
+
+def absences(records: list[dict]) -> list[tuple[int, int]]:
+    """(first tick out of view, first tick back) index pairs of each absence from view
+    after she had been in view, ``in view`` being ``subject_visible``; an absence still
+    open at the end is left out (she never came back)."""
+    out, gone, seen = [], None, False
+    for i, rec in enumerate(records):
+        visible = bool(rec.get("subject_visible"))
+        if visible and gone is not None:
+            out.append((gone, i))
+            gone = None
+        elif not visible and seen and gone is None:
+            gone = i
+        seen = seen or visible
+    return out
+
+
+def relock_s(records: list[dict], gap_s: float = RELOCK_GAP_S) -> list[float | None]:
+    """For each return into view after an absence of >= gap_s (from the first tick out to
+    the first tick back), the seconds from that tick until the first tick at or after it
+    locked on her; None when no such tick followed before the trial ended."""
+    out = []
+    for gone, back in absences(records):
+        t_back = records[back]["t"]
+        if t_back - records[gone]["t"] < gap_s - 1e-9:
+            continue
+        t_lock = found_s(records[back:])
+        out.append(None if t_lock is None else rounded(t_lock - t_back))
+    return out
+
+
 def min_clearance(records: list[dict]) -> float | None:
     """Smallest clearance (m) between the robot's body and anything, over the trial."""
     values = [r["clearance_m"] for r in records if r.get("clearance_m") is not None]
@@ -159,6 +197,8 @@ def trial_result(
         "final_range_m": rounded(last.get("range_m")),
         "line_of_sight": bool(last.get("line_of_sight", False)),
         "lock": lock_counts(records),
+        "found_s": rounded(found_s(records)),
+        "relock_s": relock_s(records),
         "alternate": alternate_summary(alternate),
         "oracle_m": rounded(oracle_m),
         "wall_s": rounded(wall_s),
@@ -224,6 +264,26 @@ def oracle_ratios(trials: list[dict]) -> list[float]:
     ]
 
 
+def median(values: list[float]) -> float | None:
+    """The middle value (the mean of the middle two), None for no values."""
+    v = sorted(values)
+    if not v:
+        return None
+    mid = len(v) // 2
+    return v[mid] if len(v) % 2 else 0.5 * (v[mid - 1] + v[mid])
+
+
+def found_medians(trials: list[dict]) -> dict:
+    """median_found_s over the trials that found her; median_relock_s over every relock
+    of every trial (those never locked again left out); None when there is none."""
+    found = [t["found_s"] for t in trials if t.get("found_s") is not None]
+    relocks = [r for t in trials for r in t.get("relock_s") or () if r is not None]
+    return {
+        "median_found_s": rounded(median(found)),
+        "median_relock_s": rounded(median(relocks)),
+    }
+
+
 def summary(scenario_results: list[dict], sim_s: float, wall_s: float) -> dict:
     """The summary object: outcome counts, route choice figures, times."""
     trials = [t for sc in scenario_results for t in sc["trials"]]
@@ -236,6 +296,7 @@ def summary(scenario_results: list[dict], sim_s: float, wall_s: float) -> dict:
         "shorter_side_rate": rounded(mean([float(s) for s in shorter])),
         "mean_improvement_pct": rounded(mean([improvement_pct(c, a) for c, a in pairs])),
         "mean_oracle_ratio": rounded(mean(oracle_ratios(trials))),
+        **found_medians(trials),
         "sim_s": rounded(sim_s),
         "wall_s": rounded(wall_s),
     }
