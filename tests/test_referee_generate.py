@@ -123,3 +123,145 @@ def test_a_room_whose_decoy_hides_her_vest_from_the_start_is_not_seen():
     world.head = generate.head_toward(world, world.subject_chest())
     assert world.line_of_sight(world.depth_camera_pose()[:3], world.subject_chest(), ("child",))
     assert generate.vest_leds_in_view(world) == 1
+
+
+# ---- --category: rooms drawn like real homes (services/referee/homes.py)
+
+# sha256 of the rooms the generator wrote before --category existed (at b3d441a): the
+# default category must keep them byte for byte
+OLD_ROOMS = {
+    (5, 0): "825a3dac3728204fd95b09d869ac48d7df3535348af7e1fc4616bb4bad027098",
+    (5, 1): "4acfb502a5608d9e4fa96160016ca5aab49a4495c3ae7b3a5763d479d592469e",
+    (5, 2): "8775cc0696f60357265ed753134178fe0ba1f9f4a3989986c8d657c9938a005d",
+    (5, 3): "da292e9629abebbaca8a2b2cde77a0b2616ff9f02fc7cbcaae2e2ada20b5c5cb",
+    (1002, 0): "5270001c47c639e8253913da0a5e6806164d82ee56340dd7795740399db36e8a",
+    (1002, 1): "598f4fe9c3acce40f49cc4ab8b8cbf0763e8728e651250cd74029a4fc34fa218",
+}
+
+
+def test_the_default_category_keeps_the_old_rooms_byte_for_byte(rooms, tmp_path):
+    import hashlib
+
+    def digest(path):
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+
+    for k, path in enumerate(rooms):
+        assert digest(path) == OLD_ROOMS[(5, k)], path.name
+    for path in generate.generate_rooms(tmp_path, 2, seed=1002, category="default"):
+        assert digest(path) == OLD_ROOMS[(1002, int(path.stem.split("-")[-1]))], path.name
+
+
+@pytest.fixture(scope="module")
+def hidden(tmp_path_factory):
+    return generate.generate_rooms(tmp_path_factory.mktemp("hidden"), 4, 9, "hidden-start")
+
+
+def test_hidden_starts_hold_every_sub_kind_out_of_the_depth_view(hidden):
+    from services.referee import homes
+
+    kinds = []
+    for path in hidden:
+        sc = load_scenario(path)
+        kind = sc.description.split("(")[1].split(")")[0]
+        kinds.append(kind)
+        assert homes.reachable(sc)
+        _, visible, tracked = homes.start_view(sc, turned=True)
+        if kind == "low":  # chest behind the sofa, head above it (her shoulders may show)
+            assert not visible[4] and visible[0]
+            continue
+        assert not homes.start_view(sc, turned=False)[2], path.name  # not tracked at the start
+        if kind == "beside":  # seen once the head turns to her
+            assert generate.seen_from_start(sc)
+        else:
+            assert not visible.any() and not tracked
+    assert kinds == ["low", "block", "beside", "doorway"]
+    assert "hidden-start-9-0" in hidden[0].read_text()
+    door = load_scenario(hidden[3])
+    assert len(door.room) == 12  # two rooms and a doorway between them
+
+
+def test_table_rooms_put_a_legless_top_in_the_way(tmp_path):
+    from services.referee import homes
+
+    for path in generate.generate_rooms(tmp_path, 2, 9, "table"):
+        sc = load_scenario(path)
+        tops = [o for o in sc.obstacles if o.z[0] > 0.0 and o.z[1] <= 0.8 + 1e-9]
+        assert tops, path.name
+        for o in tops:
+            assert 0.6 - 1e-9 <= o.z[1] and o.z[1] - o.z[0] == pytest.approx(0.04, abs=2e-3)
+        r, s = sc.robot_pose[:2], sc.subject.pose[:2]
+        assert any(homes.in_the_way(generate_box(o), r, s) for o in tops)
+        assert generate.seen_from_start(sc) and homes.reachable(sc)
+
+
+def generate_box(o) -> dict:
+    return {"kind": "box", "center": o.center, "size": o.size, "yaw": o.yaw, "z": o.z}
+
+
+def test_passage_rooms_leave_one_way_0_7_to_1_0_m_wide(tmp_path):
+    paths = generate.generate_rooms(tmp_path, 2, 9, "passage")
+    for path, kind in zip(paths, ("wall", "between"), strict=True):
+        sc = load_scenario(path)
+        assert f"passage ({kind})" in sc.description
+        poly = np.asarray(sc.room)
+        row = [o for o in sc.obstacles[: 2 if kind == "between" else 1]]
+        axis = 0 if row[0].size[0] < row[0].size[1] else 1  # the row runs along 1 - axis
+        span = poly.max(axis=0)[1 - axis]
+        ends = sorted(
+            e for o in row for e in (o.center[1 - axis] - o.size[1 - axis] / 2,
+                                     o.center[1 - axis] + o.size[1 - axis] / 2)
+        )  # fmt: skip
+        inner = [b - a for a, b in zip(ends[1::2], ends[2::2], strict=False)]
+        gaps = [ends[0], *inner, span - ends[-1]]
+        wide = [g for g in gaps if g > 0.1]
+        assert len(wide) == 1 and 0.7 - 1e-3 <= wide[0] <= 1.0 + 1e-3, (path.name, gaps)
+        assert generate.seen_from_start(sc)
+
+
+def test_a_mixed_batch_takes_each_category_in_turn(tmp_path):
+    paths = generate.generate_rooms(tmp_path, 4, 9, "mixed")
+    assert [p.stem for p in paths] == ["room-9-0", "table-9-1", "passage-9-2", "hidden-start-9-3"]
+    assert paths[3].read_text() == generate.draw_room(9, 3, "hidden-start")  # doorway
+    assert paths[0].read_text() == generate.draw_room(9, 0)
+    with pytest.raises(ValueError, match="unknown category"):
+        generate.generate_rooms(tmp_path, 1, 9, "attic")
+
+
+UNREACHABLE = """
+name = "walled-in"
+time_limit_s = 3
+trials = 1
+[room]
+polygon = [[0, 0], [8, 0], [8, 6], [0, 6]]
+[robot]
+pose = [1.5, 3.0, 0.0]
+[[person]]
+id = "child"
+role = "subject"
+pose = [6.0, 3.0, 3.14]
+[[obstacle]]
+kind = "box"
+center = [4.5, 3.0]
+size = [0.2, 5.9]
+z = [0.0, 2.4]
+[expect]
+outcome = "success"
+"""
+
+
+def test_a_subject_that_can_never_be_reached_is_refused_yet_runs_to_timeout():
+    from services.referee import homes, runner
+    from services.referee.engine import Engine
+    from services.referee.local import services_up
+
+    sc = parse_scenario(UNREACHABLE)  # a full-height wall of furniture, no way round
+    assert not homes.reachable(sc)
+    assert not homes.acceptable(sc, "hidden-start", "block")
+    with services_up(False) as (session, _):
+        engine = Engine(session)
+        engine.wait_ready(sc)
+        run = runner.run_scenario(engine, sc, runner.RunOptions(trials=1, alternate=False))
+        engine.close()
+    trial = run.result["trials"][0]
+    assert trial["outcome"] == "timeout" and "message" not in trial
+    assert trial["oracle_m"] is None and trial["found_s"] is None

@@ -63,6 +63,12 @@ def add_parser(sub) -> None:
     g.add_argument("outdir")
     g.add_argument("--count", type=int, default=10)
     g.add_argument("--seed", type=int, default=0)
+    g.add_argument(
+        "--category",
+        choices=("default", "table", "passage", "hidden-start", "mixed"),  # generate.CATEGORIES
+        default="default",
+        help="what the rooms test (docs/rooms.md); mixed: all four in turn",
+    )
     g.set_defaults(func=generate_command)
 
 
@@ -199,7 +205,7 @@ def write_outputs(doc: dict, runs, args) -> None:
 def generate_command(args) -> int:
     from services.referee.generate import generate_rooms
 
-    for path in generate_rooms(Path(args.outdir), args.count, args.seed):
+    for path in generate_rooms(Path(args.outdir), args.count, args.seed, args.category):
         print(path)
     return 0
 

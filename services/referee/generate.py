@@ -39,6 +39,29 @@ TRIALS = 3
 STRAYS_SHARE = 0.3  # rooms with 1-3 stray bright spots for the IR camera ([ir] strays)
 
 
+# --category: "default" is the rooms above; the others are drawn by homes.py
+CATEGORIES = ("default", "table", "passage", "hidden-start", "mixed")
+MIXED = ("default", "table", "passage", "hidden-start")  # room k of a mixed batch: MIXED[k % 4]
+HIDDEN_KINDS = ("low", "block", "beside", "doorway")  # where she hides at the start
+PASSAGE_KINDS = ("wall", "between")  # furniture to a wall, or between two pieces
+
+
+def room_kind(category: str, k: int) -> tuple[str, str | None]:
+    """(category, sub-kind) of room k. The sub-kind depends on k alone, so room k of a
+    mixed batch is room k of its category's batch: (k + k // 4) cycles through every
+    sub-kind in each 4 rooms of a category's batch and in the 4 rooms of a category in
+    16 of a mixed one."""
+    kind = MIXED[k % len(MIXED)] if category == "mixed" else category
+    kinds = {"hidden-start": HIDDEN_KINDS, "passage": PASSAGE_KINDS}.get(kind)
+    return kind, None if kinds is None else kinds[(k + k // 4) % len(kinds)]
+
+
+def room_name(seed: int, k: int, category: str = "default") -> str:
+    """room-<seed>-<k> for a default room, <category>-<seed>-<k> for the others."""
+    kind, _ = room_kind(category, k)
+    return f"room-{seed}-{k}" if kind == "default" else f"{kind}-{seed}-{k}"
+
+
 @dataclass
 class Room:
     """A room being drawn: everything a scenario file holds."""
@@ -237,15 +260,18 @@ def point_gap(world: oracle.BodyWorld, pts: np.ndarray, outline: np.ndarray) -> 
     return np.where(inside, -1.0, d.min(axis=1))
 
 
-def draw_obstacles(rng, room: Room) -> None:
-    """0-8 obstacles; the first often across the way from the robot to the subject."""
+def draw_obstacles(
+    rng, room: Room, most: int = MAX_OBSTACLES, blocking: float = BLOCKING_SHARE
+) -> None:
+    """0-`most` obstacles; the first often (`blocking`) across the way from the robot to
+    the subject."""
     poly = np.asarray(room.polygon)
     lo, hi = poly.min(axis=0), poly.max(axis=0)
     s = np.asarray(room.persons[0]["pose"][:2])
     r = np.asarray(room.robot[:2])
-    for k in range(int(rng.integers(MAX_OBSTACLES + 1))):
+    for k in range(int(rng.integers(most + 1))):
         for _ in range(20):
-            if k == 0 and rng.random() < BLOCKING_SHARE:
+            if k == 0 and rng.random() < blocking:
                 centre = r + rng.uniform(0.3, 0.6) * (s - r) + rng.normal(0, 0.2, 2)
             else:
                 centre = rng.uniform(lo, hi)
@@ -343,8 +369,16 @@ def vest_leds_in_view(world) -> int:
     return len(sensors.ir_spots(world, strays=False))
 
 
-def draw_room(seed: int, k: int) -> str:
-    """The text of room k for this seed: drawn until it validates and can be solved."""
+def draw_room(seed: int, k: int, category: str = "default") -> str:
+    """The text of room k for this seed: drawn until it validates and can be solved.
+
+    `category` is one of CATEGORIES; "mixed" picks room k's category from MIXED.
+    """
+    kind, sub = room_kind(category, k)
+    if kind != "default":
+        from services.referee.homes import draw_special_room
+
+        return draw_special_room(seed, k, kind, sub)
     rng = np.random.default_rng([seed, k])
     name = f"room-{seed}-{k}"
     for _ in range(TRIES):
@@ -364,13 +398,15 @@ def draw_room(seed: int, k: int) -> str:
     raise RuntimeError(f"{name}: no solvable room in {TRIES} draws")
 
 
-def generate_rooms(out_dir, count: int, seed: int) -> list[Path]:
-    """Write ``count`` random rooms into ``out_dir``; their paths, in order."""
+def generate_rooms(out_dir, count: int, seed: int, category: str = "default") -> list[Path]:
+    """Write ``count`` random rooms of a category into ``out_dir``; their paths, in order."""
+    if category not in CATEGORIES:
+        raise ValueError(f"unknown category {category!r} (one of {', '.join(CATEGORIES)})")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for k in range(count):
-        path = out / f"room-{seed}-{k}.toml"
-        path.write_text(draw_room(seed, k))
+        path = out / f"{room_name(seed, k, category)}.toml"
+        path.write_text(draw_room(seed, k, category))
         paths.append(path)
     return paths
