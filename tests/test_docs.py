@@ -134,3 +134,9 @@ def test_carmi_results_refuses_a_bad_manifest_naming_file_and_field(tmp_path, ca
     )
     assert main(["results", str(tmp_path)]) == 2
     assert "manifest.toml: run[0].kind: 'poem'" in capsys.readouterr().err
+
+
+def test_every_document_is_in_the_docs_index():
+    linked = {Path(t).name for t in markdown_links(DOCS / "README.md")}
+    unlinked = {p.name for p in DOCS.glob("*.md")} - linked - {"README.md"}
+    assert unlinked == set(), "add them to docs/README.md"

@@ -13,3 +13,7 @@ def test_readme_shows_the_current_topology():
 
 def test_readme_quick_start_is_two_make_commands():
     assert "make run" in README and "make test" in README
+
+
+def test_readme_is_short_enough_to_read():
+    assert len(README.splitlines()) <= 200
