@@ -6,6 +6,7 @@ off whatever the file says (services.common.bus.build_config).
 """
 
 import argparse
+import os
 import sys
 
 import zenoh
@@ -20,15 +21,24 @@ def build_config(path: str, listen=(), cfg=()) -> zenoh.Config:
     return bus.build_config(path, mode="router", listen=listen, cfg=cfg)
 
 
-def serve(config: zenoh.Config, stop: SignalStop, watchdog: sdnotify.Watchdog) -> None:
-    """Hold the router open until `stop` is set, keeping systemd's watchdog fed."""
+def serve(
+    config: zenoh.Config,
+    stop: SignalStop,
+    watchdog: sdnotify.Watchdog,
+    parent_pid: int | None = None,
+) -> None:
+    """Hold the router open until `stop` is set (or the launcher `parent_pid` is gone),
+    keeping systemd's watchdog fed."""
     with zenoh.open(config) as session:
         endpoints = " ".join(listen_endpoints(config))
         print(f"carmi router {session.zid()} listening on {endpoints}", flush=True)
         sdnotify.ready()
-        tick = watchdog.interval_s if watchdog.enabled else 1.0
+        tick = min(watchdog.interval_s, 0.5) if watchdog.enabled else 0.5
         while not stop.wait(tick):
             watchdog.maybe_ping()
+            if parent_pid is not None and os.getppid() != parent_pid:
+                print("carmi router: launcher gone: stopping", file=sys.stderr, flush=True)
+                break
         sdnotify.stopping()
 
 
@@ -36,11 +46,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", required=True, help="router config (json5)")
     parser.add_argument("--listen", action="append", default=[], help="endpoint, replaces file's")
     parser.add_argument("--cfg", action="append", default=[], help="KEY:JSON5 override")
+    parser.add_argument(
+        "--parent-pid",
+        type=int,
+        default=None,
+        metavar="PID",
+        help="exit when this process, the launcher, is gone (not under systemd)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     config = build_config(args.config, args.listen, args.cfg)
-    serve(config, SignalStop(), sdnotify.Watchdog())
+    serve(config, SignalStop(), sdnotify.Watchdog(), getattr(args, "parent_pid", None))
     return 0
 
 

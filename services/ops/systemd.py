@@ -99,13 +99,25 @@ def device_settings(service: str) -> list[tuple[str, str]]:
     ]
 
 
+def exec_argv(
+    service: str,
+    python: str = PYTHON,
+    config_dir: str = CONFIG_DIR,
+    robot: str = "${CARMI_ROBOT}",
+    extra: dict[str, tuple[str, ...]] = EXTRA_ARGS,
+) -> list[str]:
+    """The unit's ExecStart as an argument list; the referee's real-time loop starts the
+    services with it too (its own config folder, robot name, and no serial port)."""
+    argv = [python, "-m", f"services.{service}", "--zenoh-config", f"{config_dir}/zenoh.json5"]
+    argv += ["--robot", robot, "--realtime", *extra.get(service, ())]
+    if PARAMS_FILES:
+        argv += ["--config", f"{config_dir}/{service}.toml"]
+    return argv
+
+
 def service_command(service: str, python: str) -> str:
     """Free-running on the clock, with the robot's session config (launch.service_parser)."""
-    argv = [python, "-m", f"services.{service}", "--zenoh-config", f"{CONFIG_DIR}/zenoh.json5"]
-    argv += ["--robot", "${CARMI_ROBOT}", "--realtime", *EXTRA_ARGS.get(service, ())]
-    if PARAMS_FILES:
-        argv += ["--config", f"{CONFIG_DIR}/{service}.toml"]
-    return " ".join(argv)
+    return " ".join(exec_argv(service, python))
 
 
 def render(sections: list[tuple[str, list[tuple[str, str]]]]) -> str:

@@ -5,6 +5,7 @@ import json
 import sys
 from pathlib import Path
 
+from services.common.launch import sched_arg
 from services.referee.scenario import ScenarioError, load_scenario
 
 
@@ -26,6 +27,12 @@ def add_parser(sub) -> None:
         )
         r.add_argument("--processes", action="store_true", help="every service its own process")
         r.add_argument(
+            "--realtime",
+            action="store_true",
+            help="free-running on the wall clock: the services as the systemd units start them,"
+            " clients of a carmi router (docs/realtime.md)",
+        )
+        r.add_argument(
             "--decider-mode", choices=["paper", "always-left", "always-right", "target-only"]
         )
         r.add_argument(
@@ -46,6 +53,13 @@ def add_parser(sub) -> None:
             type=int,
             default=1,
             help="scenarios run at once, each worker with its own services (not with --board)",
+        )
+        r.add_argument(
+            "--sched",
+            type=sched_arg,
+            metavar="POLICY",
+            help="--realtime: CPU scheduling of the services and the world (default: the"
+            " units', fifo:10; other, fifo:PRIO, rr:PRIO)",
         )
         r.add_argument("--robot", default="carmi")
         r.add_argument(
@@ -109,6 +123,12 @@ def run_command(args) -> int:
     if args.connect and args.board != "sim":
         print("carmi referee: --board runs the services here: not with --connect", file=sys.stderr)
         return 2
+    if args.realtime and (args.connect or args.board != "sim" or args.jobs > 1):
+        print(
+            "carmi referee: --realtime starts its own stack: not with --connect, --board or --jobs",
+            file=sys.stderr,
+        )
+        return 2
     if args.connect:
         return ask_running_referee(args, scenarios)
     if args.jobs > 1 and args.board != "sim":
@@ -122,6 +142,8 @@ def run_command(args) -> int:
     options = runner.RunOptions(
         args.trials, args.seed, not args.no_alternate, args.decider_mode, overrides
     )
+    if args.realtime:
+        return run_realtime(args, scenarios, options)
     if args.jobs > 1:
         return run_parallel(args, scenarios, options)
     with contextlib.ExitStack() as stack:
@@ -144,6 +166,28 @@ def run_command(args) -> int:
         doc, runs = runner.run_suite(engine, scenarios, options, runner.print_progress)
         engine.close()
     return finish(doc, runs, codes, args)
+
+
+def run_realtime(args, scenarios, options) -> int:
+    """The suite on the wall clock against the robot's stack (services/referee/realtime.py)."""
+    from services.referee import runner
+    from services.referee.engine import TrialError
+    from services.referee.realtime import RealtimeCrew
+
+    try:
+        crew = RealtimeCrew(args.robot, args.timeout, sched=args.sched)
+    except (TrialError, RuntimeError) as e:
+        print(f"carmi referee: {e}", file=sys.stderr)
+        return 1
+    try:
+        crew.engine.wait_ready(scenarios[0])
+        doc, runs = runner.run_suite(crew.engine, scenarios, options, runner.print_progress)
+    except TrialError as e:
+        print(f"carmi referee: {e}", file=sys.stderr)
+        crew.close()
+        return 1
+    codes = crew.close()
+    return finish(doc, runs, list(codes.values()), args)
 
 
 def finish(doc: dict, runs, codes: list[int], args) -> int:

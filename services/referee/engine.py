@@ -61,6 +61,7 @@ class TrialRun:
     outcome: str = "error"
     error: str | None = None
     wall_s: float = 0.0
+    extra: dict = field(default_factory=dict)  # added to the trial's result (real time)
 
 
 SERVICE_TIMEOUT_S = 10.0  # a service silent this long fails the trial

@@ -71,6 +71,7 @@ def run_scenario(
         result = judge.trial_result(
             main.records, k, seed, main.outcome, alternate, oracle_m, main.wall_s, main.error
         )
+        result.update(main.extra)  # real time: latency_ms, stale_stops, late_frames
         results.append(result)
         run.records.append(main.records)
         run.alternates.append(alt_records)
