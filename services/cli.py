@@ -10,6 +10,7 @@ COMMANDS = (
     "services.common.cli",
     "services.referee.cli",
     "services.tools.bench.cli",
+    "services.tools.chaos",
 )
 OPTIONAL = (
     "services.tools.calibrate",

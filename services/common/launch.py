@@ -215,5 +215,7 @@ def stop_processes(procs: list[subprocess.Popen], timeout: float = 10.0) -> list
     return codes
 
 
-def run_all_in_process(session, robot: str = "carmi", names=SERVICE_ORDER) -> list[ServiceShell]:
-    return [start_shell(session, n, None, robot=robot) for n in names]
+def run_all_in_process(
+    session, robot: str = "carmi", names=SERVICE_ORDER, realtime: bool = False
+) -> list[ServiceShell]:
+    return [start_shell(session, n, None, robot=robot, realtime=realtime) for n in names]

@@ -34,6 +34,7 @@ from services.ops.zconfig import credentials
 REPO = Path(__file__).resolve().parents[2]
 ROUTER_CONFIG = REPO / "deploy" / "zenoh" / "router.json5"
 SESSION_TEMPLATE = REPO / "deploy" / "zenoh" / "zenoh.json5"
+MONITOR_TEMPLATE = REPO / "deploy" / "zenoh" / "monitor.json5"
 TEMPLATE_ENDPOINT = "tcp/127.0.0.1:7447"
 ROUTER = "router"
 
@@ -48,9 +49,13 @@ def write_config_dir(folder: Path, port: int, services_pw: str, monitor_pw: str)
     """The files install.sh puts in /etc/carmi, for a router on `port`."""
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "zenoh-credentials.txt").write_text(f"services:{services_pw}\nmonitor:{monitor_pw}\n")
-    session = SESSION_TEMPLATE.read_text().replace("CHANGE-ME", services_pw)
-    session = session.replace(TEMPLATE_ENDPOINT, f"tcp/127.0.0.1:{port}")
-    (folder / "zenoh.json5").write_text(session)
+    endpoint = f"tcp/127.0.0.1:{port}"
+    for template, name, password in (
+        (SESSION_TEMPLATE, "zenoh.json5", services_pw),
+        (MONITOR_TEMPLATE, "monitor.json5", monitor_pw),
+    ):
+        text = template.read_text().replace("CHANGE-ME", password)
+        (folder / name).write_text(text.replace(TEMPLATE_ENDPOINT, endpoint))
     for name in systemd.robot_services(systemd.load_topology()):
         shutil.copy(REPO / "services" / name / "config.toml", folder / f"{name}.toml")
     for path in folder.iterdir():

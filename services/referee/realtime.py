@@ -66,7 +66,7 @@ class SensorClock:
             self.late += 1
         self.due_s += self.period_s
         if self.due_s < published_s - self.period_s:  # far behind: the missed slots are gone
-            missed = math.ceil((published_s - self.due_s) / self.period_s)
+            missed = math.ceil((published_s - self.period_s - self.due_s) / self.period_s)
             self.late += missed
             self.due_s += missed * self.period_s
 
@@ -115,6 +115,7 @@ class RealtimeEngine(Engine):
         self._decisions: list[dict] = []
         self._frame_stamps: set[int] = set()
         self._latencies: list[float] = []
+        self.latencies_at: list[tuple[float, float]] = []  # (frame world time, latency s)
         self._command_arrivals: list[float] = []  # monotonic s of each cmd/drive of the trial
         self.alive_events: list[tuple[float, str, bool]] = []  # (monotonic, service, alive)
         self.hooks: list = []  # f(engine, world) after each world step (chaos)
@@ -152,7 +153,9 @@ class RealtimeEngine(Engine):
             stamp = msg["header"]["stamp_ns"]
             if stamp in self._frame_stamps:  # the first command of that frame only
                 self._frame_stamps.discard(stamp)
-                self._latencies.append(arrived - self._t0 - stamp / 1e9)
+                latency = arrived - self._t0 - stamp / 1e9
+                self._latencies.append(latency)
+                self.latencies_at.append((stamp / 1e9, latency))
         elif topic == "cmd/turntable":
             self._head = Command(msg, arrived)
         elif topic == "statemachine/state" and msg.get("decision"):
@@ -208,6 +211,7 @@ class RealtimeEngine(Engine):
             self._decisions.clear()
             self._frame_stamps.clear()
             self._latencies.clear()
+            self.latencies_at = []
             self._command_arrivals.clear()
             self._drive, self._head = Command(), Command()
             self._t0 = time.monotonic()
