@@ -171,3 +171,34 @@ def test_chaos_kill_of_the_statemachine_stops_the_base_and_it_comes_back(tmp_pat
     assert pair["restarts"] == {"statemachine": 1}
     assert pair["outcome"] == "success" and pair["collisions"] == 0
     assert pair["result"]["stale_stops"] >= 1
+
+
+def gone(pid: int) -> bool:
+    """The process has exited (a zombie waiting for its reaper counts as exited)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return True
+    return "\nState:\tZ" in status
+
+
+def test_a_killed_launcher_leaves_no_orphans():
+    up = subprocess.Popen(
+        [*CLI, "up", "--processes", "--realtime", "--sched", "other", "--log-level", "INFO"],
+        cwd=REPO,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    pids = []
+    try:
+        for _ in range(7):  # the router and six services
+            pids.append(int(read_until(up.stderr, r"started \(pid (\d+)\)", 60).group(1)))
+        read_until(up.stderr, r"carmi up: router on", 60)
+    finally:
+        up.kill()  # no SIGTERM: the launcher cannot stop its children
+        up.wait(10)
+        up.stderr.close()
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline and not all(gone(p) for p in pids):
+        time.sleep(0.1)
+    assert [p for p in pids if not gone(p)] == []
