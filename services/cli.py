@@ -7,9 +7,10 @@ import sys
 # subcommand modules, each with add_parser(subparsers); imported lazily so that one broken
 # or slow part never stops the others' commands
 COMMANDS = (
-    "services.common.cli",
+    "services.ops.up",
     "services.referee.cli",
     "services.tools.bench.cli",
+    "services.tools.chaos",
 )
 OPTIONAL = (
     "services.tools.calibrate",

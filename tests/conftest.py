@@ -26,6 +26,7 @@ TIERS = {
         "test_referee_scenario",
         "test_referee_sensors",
         "test_referee_world",
+        "test_robot_description",
         "test_schemas",
         "test_serial_protocol",
         "test_smallstats",

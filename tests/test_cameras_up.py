@@ -8,7 +8,6 @@ import sys
 import numpy as np
 
 from services.common import bus
-from services.common import cli as up_cli
 from services.common.launch import free_ports
 from services.common.topology import (
     ALL_SERVICES,
@@ -17,6 +16,7 @@ from services.common.topology import (
     SOURCES,
     load_topology,
 )
+from services.ops import up as up_cli
 from tests.busutil import Collector, wait_until
 from tests.test_ircam import referee_ir_frames, write_video
 
@@ -55,6 +55,7 @@ def test_up_processes_sources_passes_realtime_and_the_config_dir(tmp_path, monke
     monkeypatch.setattr(up_cli, "spawn_processes", spawn)
     monkeypatch.setattr(up_cli, "install_stop_handlers", Stopped)
     args = argparse.Namespace(
+        realtime=False,
         log_level="WARNING", processes=True, sources=True, config_dir=str(tmp_path),
         robot="carmi", sched=None,
     )  # fmt: skip

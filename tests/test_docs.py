@@ -140,3 +140,12 @@ def test_every_document_is_in_the_docs_index():
     linked = {Path(t).name for t in markdown_links(DOCS / "README.md")}
     unlinked = {p.name for p in DOCS.glob("*.md")} - linked - {"README.md"}
     assert unlinked == set(), "add them to docs/README.md"
+
+
+def test_result_json_documents_the_real_time_fields():
+    from services.referee import realtime
+
+    documented = table_fields(DOCS / "result-json.md", "Real-time trial fields")
+    source = Path(realtime.__file__).read_text()
+    assert documented == {"latency_ms", "stale_stops", "late_frames"}
+    assert all(f'"{name}"' in source for name in documented)

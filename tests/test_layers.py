@@ -2,8 +2,9 @@
 
 - services.common, the shared runtime: only itself;
 - robot nodes (every other services/<name>/ that runs on the robot): common and themselves;
-- services.referee, the simulator: common and the robot nodes (the board emulator speaks the
-  ultrasonic node's serial protocol), never tools or operations;
+- services.referee, the simulator: common, the robot nodes (the board emulator speaks the
+  ultrasonic node's serial protocol) and operations (a real-time run starts the stack as the
+  systemd units do), never tools;
 - services.ops, operations: common, and the referee's scenario files (the monitor draws a
   simulated room);
 - services.tools: anything.
@@ -39,7 +40,7 @@ def allowed(package: str) -> set[str]:
     if package == "common":
         return {"common"}
     if package == "referee":
-        return {"common", "referee", *ROBOT_NODES}
+        return {"common", "referee", "ops", *ROBOT_NODES}
     if package == "ops":
         return {"common", "ops", "referee"}
     if package == "tools":

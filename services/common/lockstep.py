@@ -86,6 +86,7 @@ class TickAnswers:
     def close(self) -> None:
         for sub in self._subs:
             sub.undeclare()
+        self._subs = []
 
 
 def reset_request(seed: int, trial: int, overrides: dict | None = None) -> bytes:

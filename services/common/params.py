@@ -38,6 +38,10 @@ def file_params(path: str | Path, defaults: dict | None = None) -> dict:
     table = read_toml(path).get("params", {})
     if not isinstance(table, dict):
         raise FileRefused(str(path), "params", "not a table")
+    try:  # a copied config.toml names robot description values as the shipped one does
+        table = {k: resolve(v) for k, v in table.items()}
+    except KeyError as e:
+        raise FileRefused(str(path), "params", str(e)) from None
     if defaults is not None:
         check_like(str(path), "params", table, defaults)
     return table

@@ -16,7 +16,16 @@ from .loops import BASE_TABLE, HEAD_TABLE
 from .memory import Memory
 from .tables import Machine
 
-ALWAYS_NEEDED = ("locker/subject", "ultrasonic/ranges", "state/turntable")
+# Without any of these the base must not move: the verdict stands for the depth camera's
+# chain (a dead kinect or decider silences it) and the grid for what the ring cannot see
+# (table tops); in lock-step every input is there each tick, so this only acts in real time.
+ALWAYS_NEEDED = (
+    "locker/subject",
+    "ultrasonic/ranges",
+    "state/turntable",
+    "decider/verdict",
+    "mapper/grid",
+)
 log = logging.getLogger("carmi")
 LOG_EVERY = 100  # a non-finite command is logged the first time, then once per this many
 

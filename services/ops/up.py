@@ -1,4 +1,4 @@
-"""`carmi up` and `carmi topology`."""
+"""`carmi up` and `carmi topology`: the launcher (operations: it starts what systemd would)."""
 
 import argparse
 import sys
@@ -16,6 +16,7 @@ from services.common.launch import (
 )
 from services.common.sched import apply_sched
 from services.common.topology import ALL_SERVICES, ROBOT_SERVICES, load_topology, mermaid
+from services.ops.stack import RobotStack
 
 
 def add_parser(sub) -> None:
@@ -34,8 +35,14 @@ def add_parser(sub) -> None:
         metavar="DIR",
         help="each service's --config DIR/<service>.toml where that file exists (/etc/carmi)",
     )
+    up.add_argument(
+        "--realtime",
+        action="store_true",
+        help="free-running, as on the robot; with --processes: a carmi router and the"
+        " services as the systemd units start them, supervised (docs/realtime.md)",
+    )
     up.add_argument("--log-level", default="INFO")
-    add_sched_arg(up, "unchanged")
+    add_sched_arg(up, "unchanged; --processes --realtime: the units', fifo:10")
     up.set_defaults(func=up_command)
     topo = sub.add_parser("topology", help="print the service graph")
     topo.add_argument("--format", choices=["mermaid", "table"], default="table")
@@ -67,13 +74,15 @@ def service_args(configs: dict[str, str], name: str) -> argparse.Namespace | Non
 def up_command(args) -> int:
     configure_logging(args.log_level)
     stop = install_stop_handlers()
+    if args.processes and args.realtime:
+        return robot_stack(args, stop)
     names = up_names(args.sources)
     configs = service_configs(args.config_dir, names)
     if args.processes:
         ports = free_ports(len(names))
         extra_for = {name: ["--config", path] for name, path in configs.items()}
         # on the robot everything runs free on the clock (the sources stamp tick -1)
-        extra = ["--realtime"] if args.sources else []
+        extra = ["--realtime"] if args.sources or args.realtime else []
         procs = spawn_processes(
             names, ports, args.robot, extra=extra, extra_for=extra_for, sched=args.sched
         )
@@ -86,10 +95,9 @@ def up_command(args) -> int:
     if not (args.listen or args.connect or args.zenoh_config):
         conf = bus.isolated_config()
     with bus.open_session(conf) as session:
+        realtime = args.realtime or args.sources
         shells = [
-            start_shell(
-                session, n, service_args(configs, n), robot=args.robot, realtime=args.sources
-            )
+            start_shell(session, n, service_args(configs, n), robot=args.robot, realtime=realtime)
             for n in names
         ]
         print(f"carmi up: {', '.join(names)} on one session", file=sys.stderr)
@@ -97,6 +105,21 @@ def up_command(args) -> int:
         for shell in shells:
             shell.close()
     return 0
+
+
+def robot_stack(args, stop) -> int:
+    """The robot's stack by hand: router and services as systemd starts them, supervised."""
+
+    stack = RobotStack(args.robot, log_level=args.log_level, sched=args.sched, sources=args.sources)
+    print(
+        f"carmi up: router on {stack.endpoint}, {', '.join(stack.names)} supervised;"
+        f" monitor with --zenoh-config {stack.config_dir / 'monitor.json5'}",
+        file=sys.stderr,
+        flush=True,
+    )
+    stop.wait()
+    codes = stack.close()
+    return 0 if all(c == 0 for c in codes.values()) else 1
 
 
 def topology_command(args) -> int:
