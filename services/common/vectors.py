@@ -75,7 +75,15 @@ def samples() -> dict[str, dict]:
             "right": -1.483,
             "verdict": "left",
             "target_cell": 1.0,
-            "mode": "paper",
+            "mode": "map",
+            "plan": {
+                "left_m": 2.897,
+                "right_m": 2.081,
+                "chosen": "right",
+                "reason": "shorter",
+                "goal": [1.65, -0.85],
+            },
+            "path": np.array([[0.0, 0.0], [0.1, -0.11], [0.2, -0.22]]),
         },
         "statemachine.state": {
             "head": "locked",
@@ -139,6 +147,12 @@ def refused() -> list[dict]:
         ),
         ("array dtype", "kinect.depth", {"image": np.zeros((2, 2), np.float32)}, "image.dtype"),
         ("enum", "preview.image", {**samples()["preview.image"], "format": "gif"}, "format"),
+        (
+            "path not (k, 2)",
+            "decider.verdict",
+            {**samples()["decider.verdict"], "path": np.zeros(4)},
+            "path.shape",
+        ),
         ("grid shape", "mapper.grid", {**grid_sample(), "width": 5}, "cells"),
         (
             "non-finite origin",

@@ -8,7 +8,10 @@ are still published, as the paper's logs keep them).
 
 Modes (per trial, `reset(overrides={"mode": ...})`): `paper` (eq 20-22), `always-left`,
 `always-right` (the sums as in `paper`, the verdict forced), `target-only` (D' and R'
-weighted 0: only P' decides).
+weighted 0: only P' decides), `map` (the side of the shorter plan on `mapper/grid`, round
+the first obstruction on the line to her, services/decider/planner.py; the paper's verdict
+breaks ties and stands in when there is no plan; docs/decider-map.md). Every verdict carries
+`plan` (null unless `map`) and `path` (the chosen plan's waypoints, (0, 2) without one).
 
 Recorded contradiction (docs/model.md, section 2): two of the paper's logs disagree with its own
 eq 22 (non-uniform clear, L = -109.1 vs R = -109.4 reported as "right"; non-uniform right,
@@ -18,12 +21,17 @@ eq 22 (non-uniform clear, L = -109.1 vs R = -109.4 reported as "right"; non-unif
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from services.common.forces import ATTRACTIVE, inverse_square_force
 from services.common.params import ParamLogic
 
-MODES = ("paper", "always-left", "always-right", "target-only")
+from . import planner
+
+MODES = ("paper", "always-left", "always-right", "target-only", "map")
+NO_PATH = np.zeros((0, 2))
 
 
 def target_distance(cells: int, p: float) -> np.ndarray:
@@ -96,6 +104,87 @@ def subject_cell(subject: dict | None, cells: int) -> float | None:
     return float(min(max(float(subject["cell"]), 0.0), cells - 1.0))
 
 
+def her_position(subject: dict | None, turntable: dict | None, pose) -> tuple | None:
+    """Her position in the odometry frame: the robot pose (x, y, yaw) turned by the head
+    angle and her head-frame bearing, out to her range (as the state machine places her);
+    None when any of them is missing or not finite."""
+    if subject is None or not subject.get("locked") or pose is None or turntable is None:
+        return None
+    bearing, rng = subject.get("bearing"), subject.get("range_m")
+    if bearing is None or rng is None:
+        return None
+    a = pose[2] + float(turntable["angle"]) + float(bearing)
+    xy = (pose[0] + float(rng) * math.cos(a), pose[1] + float(rng) * math.sin(a))
+    return xy if all(math.isfinite(v) for v in xy) else None
+
+
+def robot_pose(odometry: dict | None, grid: dict | None) -> tuple | None:
+    """(x, y, yaw) from the odometry, else the pose the grid was built at."""
+    if odometry is not None:
+        return float(odometry["x"]), float(odometry["y"]), float(odometry["yaw"])
+    if grid is not None:
+        return tuple(float(v) for v in grid["robot"])
+    return None
+
+
+def plan_record(left_m, right_m, chosen, reason: str, goal) -> dict:
+    """The verdict's `plan` object (lengths rounded to the millimetre)."""
+    return {
+        "left_m": None if left_m is None else round(float(left_m), 3),
+        "right_m": None if right_m is None else round(float(right_m), 3),
+        "chosen": chosen,
+        "reason": reason,
+        "goal": None if goal is None else [float(goal[0]), float(goal[1])],
+    }
+
+
+def choose_side(left_m, right_m, paper_side: str, tie_m: float, forced: str | None):
+    """(side, reason) from the two plans' lengths (None: no path on that side)."""
+    if forced:
+        return forced, "forced"
+    if left_m is None and right_m is None:
+        return paper_side, "no path: paper's verdict"
+    if left_m is None:
+        return "right", "no path on the left"
+    if right_m is None:
+        return "left", "no path on the right"
+    if abs(left_m - right_m) <= tie_m:
+        return paper_side, "tie: paper's verdict"
+    return ("left" if left_m < right_m else "right"), "shorter"
+
+
+def map_verdict(
+    inputs: dict, paper_side: str | None, p: dict
+) -> tuple[str | None, dict, np.ndarray]:
+    """(verdict, plan, path) of map mode for one tick."""
+    if paper_side is None:
+        return None, plan_record(None, None, None, "no subject", None), NO_PATH
+    grid = inputs.get("mapper/grid")
+    forced = p["force_side"] or None
+    side = forced or paper_side
+    if grid is None:
+        return side, plan_record(None, None, side, "no grid: paper's verdict", None), NO_PATH
+    pose = robot_pose(inputs.get("state/odometry"), grid)
+    her = her_position(inputs.get("locker/subject"), inputs.get("state/turntable"), pose)
+    if her is None:
+        why = "no head angle" if inputs.get("state/turntable") is None else "no range"
+        return side, plan_record(None, None, side, f"{why}: paper's verdict", None), NO_PATH
+    plans = planner.plan_both_sides(grid, pose[:2], her, planner.PlanParams.from_params(p))
+    if plans["reason"]:
+        reason = f"{plans['reason']}: paper's verdict" if not forced else "forced"
+        return side, plan_record(None, None, side, reason, None), NO_PATH
+    left, right = plans["left"], plans["right"]
+    left_m = left.length_m if left else None
+    right_m = right.length_m if right else None
+    side, reason = choose_side(left_m, right_m, paper_side, p["tie_m"], forced)
+    if not plans["obstructed"] and not forced:
+        reason = "no obstruction: paper's verdict"
+    chosen = plans[side]
+    path = planner.resample(chosen.path, p["path_spacing_m"]) if chosen else NO_PATH
+    goal = chosen.goal if chosen else None
+    return side, plan_record(left_m, right_m, side, reason, goal), path
+
+
 class Logic(ParamLogic):
     """`kinect/depth_array` + `ultrasonic/ranges` + `locker/subject` -> `decider/verdict`."""
 
@@ -105,6 +194,10 @@ class Logic(ParamLogic):
         self.trial_params(overrides)
         if self.p["mode"] not in MODES:
             raise ValueError(f"decider: mode must be one of {MODES}, not {self.p['mode']!r}")
+        if self.p["force_side"] not in ("", "left", "right"):
+            raise ValueError(
+                f"decider: force_side must be left, right or empty, not {self.p['force_side']!r}"
+            )
 
     def weights(self) -> tuple[float, float, float, float]:
         """(w_D, w_R, w_P, c_T) for the current mode."""
@@ -132,6 +225,8 @@ class Logic(ParamLogic):
             "verdict": chosen,
             "target_cell": p_cell,
             "mode": mode,
+            "plan": None,
+            "path": NO_PATH,
         }
 
     def step(self, inputs: dict, t: float) -> dict:
@@ -139,4 +234,18 @@ class Logic(ParamLogic):
         depth = force_array(inputs.get("kinect/depth_array"), "repulsion", cells)
         perimeter = force_array(inputs.get("ultrasonic/ranges"), "repulsion", cells)
         p_cell = subject_cell(inputs.get("locker/subject"), cells)
-        return {"decider/verdict": self.decide(depth, perimeter, p_cell)}
+        out = self.decide(depth, perimeter, p_cell)
+        if self.p["mode"] == "map":
+            paper_side = self.paper_side(out, inputs.get("locker/subject"), cells)
+            out["verdict"], out["plan"], out["path"] = map_verdict(inputs, paper_side, self.p)
+        return {"decider/verdict": out}
+
+    @staticmethod
+    def paper_side(out: dict, subject: dict | None, cells: int) -> str | None:
+        """The paper's verdict on this tick's sums; with a locked subject that has no cell
+        (she is off the depth view) eq 22 on the sums alone; None without a lock."""
+        if out["verdict"] is not None:
+            return out["verdict"]
+        if subject is not None and subject.get("locked"):
+            return verdict(out["left"], out["right"], None, cells)
+        return None

@@ -26,7 +26,7 @@ def add_parser(sub) -> None:
         )
         r.add_argument("--processes", action="store_true", help="every service its own process")
         r.add_argument(
-            "--decider-mode", choices=["paper", "always-left", "always-right", "target-only"]
+            "--decider-mode", choices=["paper", "always-left", "always-right", "target-only", "map"]
         )
         r.add_argument(
             "--set",

@@ -35,10 +35,19 @@ class ScenarioRun:
     alternates: list[list[dict] | None] = field(default_factory=list)
 
 
+def forced_side(overrides: dict, side: str) -> dict:
+    """Overrides that force a run to `side`: the state machine's first verdict, and the map
+    decider's plans (map mode plans only that side, so the path it hands the state machine
+    goes round that way; other modes ignore `force_side`)."""
+    overrides.setdefault("statemachine", {})["force_first_verdict"] = side
+    overrides.setdefault("decider", {})["force_side"] = side
+    return overrides
+
+
 def _overrides(options: RunOptions, force: str | None = None) -> dict:
     overrides = {name: dict(params) for name, params in options.overrides.items()}
     if force is not None:  # else a --set statemachine.force_first_verdict stands
-        overrides.setdefault("statemachine", {})["force_first_verdict"] = force
+        forced_side(overrides, force)
     if options.decider_mode:
         overrides.setdefault("decider", {})["mode"] = options.decider_mode
     return overrides

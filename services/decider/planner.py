@@ -1,0 +1,545 @@
+"""Map mode's planner: one plan round each side of the first obstruction, on the mapper's grid.
+
+The grid is `mapper/grid` (Nav2 costs: 0 free, 1-253 a cost, 254 lethal, 255 unknown, not
+inflated), in the odometry frame. The planner
+
+1. coarsens it to `plan_resolution_m` (a block is an obstacle if any of its cells is lethal,
+   unknown only if all of its cells are, else it holds its highest cost): planning at 10 cm
+   instead of 5 cm is 4x fewer cells and keeps a 0.5 m gap three cells wide;
+2. inflates the obstacles by the body (`inflate`, as Nav2's inflation layer: lethal where a
+   cell's centre is nearer an obstacle's centre than the radius plus half a cell, since the
+   obstacle may fill its cell up to its edge; beyond, a cost decaying as exp(-k d) over the
+   inflation margin);
+3. finds the goal: the cells of the follow zone round her (`zone_m` from her) from which the
+   grid has a clear line of sight to her (`goal_cells`, `line_of_sight_on_grid`);
+4. for each side, closes the other with a virtual wall from the first blocked cell of the
+   straight line robot -> her, outward (`virtual_wall`), and runs A* on 8-connected cells
+   (`plan_side`; costs per metre: 1 + inflation + unknown + the map's own cost);
+5. simplifies each cell path by line of sight on the inflated grid (`simplify`), measures it
+   (`path_length`) and resamples it for the path follower (`resample`).
+
+The side of a plan (the contract in docs/decider-map.md): "left" passes the first obstruction
+with it on its right. The virtual wall for the left plan runs from the first blocked cell to
+the right (perpendicular to robot -> her) to the grid's edge, so a plan cannot pass that way.
+
+Unknown cells (255) are optimistic: traversable at `unknown_cost` extra per metre, never
+inflated, and see-through for the line of sight. The mapper leaves the band nearer than
+1.42 m unknown until the ring clears it, and a room's far side unknown until the camera turns
+there; treating unknown as lethal would leave no plan in most ticks.
+
+All functions are pure: numpy arrays in, numbers and arrays out (OpenCV only for the distance
+transform and the wall's dilation).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+LETHAL, UNKNOWN = 254, 255
+SQRT2 = math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class PlanGrid:
+    """The coarse planning grid: cell [j, i] covers origin + [i, i + 1) * res in x, rows in y."""
+
+    origin: tuple[float, float]
+    res: float
+    occupied: np.ndarray  # bool (h, w): an obstacle cell (not inflated)
+    unknown: np.ndarray  # bool (h, w): no evidence
+    cost: np.ndarray  # float (h, w) in [0, 1]: the map's own cost of a known, free-ish cell
+
+
+@dataclass(frozen=True)
+class Plan:
+    length_m: float
+    path: np.ndarray  # (k, 2) odom-frame waypoints, robot first, goal last (simplified)
+    goal: tuple[float, float]
+
+
+# ---------------------------------------------------------------- the grid
+
+
+def coarsen(cells: np.ndarray, factor: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(occupied, unknown, cost) of `factor` x `factor` blocks of a Nav2 cost image (the
+    rows and columns that do not fill a whole block are left out)."""
+    cells = np.asarray(cells, dtype=np.uint8)
+    h, w = (cells.shape[0] // factor) * factor, (cells.shape[1] // factor) * factor
+    blocks = cells[:h, :w].reshape(h // factor, factor, w // factor, factor).swapaxes(1, 2)
+    blocks = blocks.reshape(h // factor, w // factor, factor * factor)
+    occupied = (blocks == LETHAL).any(axis=2)
+    unknown = (blocks == UNKNOWN).all(axis=2)
+    known = np.where(blocks < LETHAL, blocks, 0).max(axis=2)
+    return occupied, unknown & ~occupied, known.astype(float) / 253.0
+
+
+def window(grid: dict, factor: int, corners, margin_m: float) -> tuple[slice, slice]:
+    """Rows and columns of the grid's cells within `margin_m` of the box round `corners`
+    (odom points), widened to whole blocks of `factor` cells."""
+    res, (ox, oy) = float(grid["resolution"]), grid["origin"]
+    h, w = np.asarray(grid["cells"]).shape
+    pts = np.asarray(corners, dtype=float).reshape(-1, 2)
+    lo, hi = pts.min(axis=0) - margin_m, pts.max(axis=0) + margin_m
+    i0 = max(0, int(math.floor((lo[0] - ox) / res / factor)) * factor)
+    j0 = max(0, int(math.floor((lo[1] - oy) / res / factor)) * factor)
+    i1 = min(w, int(math.ceil((hi[0] - ox) / res / factor)) * factor)
+    j1 = min(h, int(math.ceil((hi[1] - oy) / res / factor)) * factor)
+    return slice(j0, max(j0, j1)), slice(i0, max(i0, i1))
+
+
+def plan_grid(grid: dict, plan_res: float, corners=None, margin_m: float = 0.0) -> PlanGrid:
+    """The planning grid of a `mapper/grid` message, coarsened to about `plan_res`; only the
+    part within `margin_m` of the box round `corners` when they are given."""
+    res = float(grid["resolution"])
+    factor = max(1, int(round(plan_res / res)))
+    cells = np.asarray(grid["cells"])
+    rows, cols = slice(0, cells.shape[0]), slice(0, cells.shape[1])
+    if corners is not None:
+        rows, cols = window(grid, factor, corners, margin_m)
+    occupied, unknown, cost = coarsen(cells[rows, cols], factor)
+    origin = (
+        float(grid["origin"][0]) + cols.start * res,
+        float(grid["origin"][1]) + rows.start * res,
+    )
+    return PlanGrid(origin, res * factor, occupied, unknown, cost)
+
+
+def cell_of(xy, origin, res: float) -> tuple[int, int]:
+    """(i, j) of the cell holding point xy (column, row)."""
+    return int(math.floor((xy[0] - origin[0]) / res)), int(math.floor((xy[1] - origin[1]) / res))
+
+
+def centres(ij: np.ndarray, origin, res: float) -> np.ndarray:
+    """(k, 2) odom-frame centres of cells (k, 2) given as (i, j)."""
+    ij = np.asarray(ij, dtype=float).reshape(-1, 2)
+    return np.asarray(origin, dtype=float) + (ij + 0.5) * res
+
+
+def obstacle_distance(occupied: np.ndarray, res: float) -> np.ndarray:
+    """Distance (m) from each cell's centre to the nearest obstacle cell's centre (inf
+    without any obstacle)."""
+    if not occupied.any():
+        return np.full(occupied.shape, np.inf)
+    free = (~occupied).astype(np.uint8)
+    return cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(float) * res
+
+
+def inflate(
+    occupied: np.ndarray, res: float, radius_m: float, margin_m: float, scaling: float
+) -> np.ndarray:
+    """Nav2's inflation: inf (lethal) where a cell's centre is nearer an obstacle cell's
+    centre than radius + res / 2 (the obstacle may reach its cell's edge); beyond that, a cost
+    exp(-scaling * (d - lethal)) in (0, 1] out to `margin_m` more; 0 farther."""
+    d = obstacle_distance(occupied, res)
+    lethal = radius_m + res / 2.0
+    cost = np.where(d < lethal + margin_m, np.exp(-scaling * np.maximum(d - lethal, 0.0)), 0.0)
+    return np.where(d < lethal, np.inf, cost)
+
+
+# ---------------------------------------------------------------- her and the goal
+
+
+def segment_samples(a, b, step: float) -> np.ndarray:
+    """(k, 2) points from a to b, at most `step` apart, both ends included."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    n = max(1, int(math.ceil(math.dist(a, b) / step)))
+    return a + np.linspace(0.0, 1.0, n + 1)[:, None] * (b - a)
+
+
+def line_of_sight_on_grid(
+    blocked: np.ndarray, origin, res: float, points, target, skip_end_m: float = 0.0
+) -> np.ndarray:
+    """bool (k,): the segment from each of `points` (k, 2) to `target` crosses no blocked
+    cell (sampled every res / 2; cells off the grid are clear), leaving out the last
+    `skip_end_m` before the target (her own body may be on the map there)."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    target = np.asarray(target, dtype=float)
+    if len(points) == 0:
+        return np.zeros(0, dtype=bool)
+    span = target - points  # (k, 2)
+    length = np.hypot(span[:, 0], span[:, 1])
+    samples = int(math.ceil(float(length.max()) / (res / 2.0))) + 1
+    frac = np.linspace(0.0, 1.0, samples)[None, :]  # (1, s)
+    keep = frac * length[:, None] <= (length[:, None] - skip_end_m)  # (k, s)
+    xs = points[:, 0:1] + frac * span[:, 0:1]
+    ys = points[:, 1:2] + frac * span[:, 1:2]
+    i = np.floor((xs - origin[0]) / res).astype(np.int64)
+    j = np.floor((ys - origin[1]) / res).astype(np.int64)
+    h, w = blocked.shape
+    inside = keep & (i >= 0) & (i < w) & (j >= 0) & (j < h)
+    hit = np.zeros(i.shape, dtype=bool)
+    hit[inside] = blocked[j[inside], i[inside]]
+    return ~hit.any(axis=1)
+
+
+def ray_reach(
+    blocked: np.ndarray, origin, res: float, eye_xy, max_m: float, skip_m: float, rays: int
+) -> np.ndarray:
+    """(rays,) distance (m) from `eye_xy` to the first blocked cell along each of `rays`
+    rays (ray k at angle 2 pi k / rays; sampled every res / 2 from `skip_m` out to `max_m`;
+    inf when the ray meets none). A point is seen when it is nearer than its ray's reach."""
+    h, w = blocked.shape
+    angles = np.arange(rays) * (2.0 * math.pi / rays)
+    steps = np.arange(skip_m, max_m + res, res / 2.0)
+    xs = eye_xy[0] + np.cos(angles)[:, None] * steps[None, :]
+    ys = eye_xy[1] + np.sin(angles)[:, None] * steps[None, :]
+    i = np.floor((xs - origin[0]) / res).astype(np.int64)
+    j = np.floor((ys - origin[1]) / res).astype(np.int64)
+    inside = (i >= 0) & (i < w) & (j >= 0) & (j < h)
+    hit = np.zeros(i.shape, dtype=bool)
+    hit[inside] = blocked[j[inside], i[inside]]
+    first = np.where(hit.any(axis=1), steps[np.argmax(hit, axis=1)], np.inf)  # (rays,)
+    return first
+
+
+def seen_cells(first: np.ndarray, cells_xy: np.ndarray, eye_xy, res: float) -> np.ndarray:
+    """bool (k,): of points (k, 2), those nearer the eye than the first block of their ray
+    (`first`, from `ray_reach`), up to (not past) the blocked sample."""
+    rays = len(first)
+    dx, dy = cells_xy[:, 0] - eye_xy[0], cells_xy[:, 1] - eye_xy[1]
+    ray = np.round(np.arctan2(dy, dx) / (2.0 * math.pi / rays)).astype(np.int64) % rays
+    return np.hypot(dx, dy) < first[ray] - res / 2.0 + 1e-9
+
+
+def goal_cells(
+    occupied: np.ndarray,
+    lethal: np.ndarray,
+    origin,
+    res: float,
+    her_xy,
+    zone_m: tuple[float, float],
+    skip_end_m: float,
+    rays: int = 180,
+) -> np.ndarray:
+    """bool (h, w): cells whose centre is zone_m[0]..zone_m[1] from her, not lethal (the body
+    fits there), that she sees past the obstacles on the grid (`ray_reach`; her own body,
+    within skip_end_m, left out)."""
+    h, w = occupied.shape
+    jj, ii = np.mgrid[0:h, 0:w]
+    cx, cy = origin[0] + (ii + 0.5) * res, origin[1] + (jj + 0.5) * res
+    d = np.hypot(cx - her_xy[0], cy - her_xy[1])
+    ring = (d >= zone_m[0]) & (d <= zone_m[1]) & ~lethal
+    where = np.flatnonzero(ring)
+    if len(where):
+        first = ray_reach(occupied, origin, res, her_xy, zone_m[1], skip_end_m, rays)
+        pts = np.stack([cx.ravel()[where], cy.ravel()[where]], axis=1)
+        ring.ravel()[where[~seen_cells(first, pts, her_xy, res)]] = False
+    return ring
+
+
+# ---------------------------------------------------------------- sides
+
+
+def first_blocked(lethal: np.ndarray, origin, res: float, a, b) -> tuple[float, float] | None:
+    """The first point of the straight line a -> b (sampled every res / 2) in a lethal cell,
+    after the run of lethal cells a starts in (the robot may start inside the inflation);
+    None when the line is clear."""
+    h, w = lethal.shape
+    started_free = False
+    for x, y in segment_samples(a, b, res / 2.0):
+        i, j = int(math.floor((x - origin[0]) / res)), int(math.floor((y - origin[1]) / res))
+        if not (0 <= i < w and 0 <= j < h):
+            continue
+        if not lethal[j, i]:
+            started_free = True
+        elif started_free:
+            return float(x), float(y)
+    return None
+
+
+def wall_direction(robot_xy, her_xy, side: str) -> np.ndarray:
+    """Unit vector the virtual wall runs along: for the left plan, to the right of the line
+    robot -> her (it shuts the right way round), for the right plan to its left."""
+    u = np.asarray(her_xy, dtype=float) - np.asarray(robot_xy, dtype=float)
+    u /= max(float(np.hypot(*u)), 1e-9)
+    left_normal = np.array([-u[1], u[0]])
+    return -left_normal if side == "left" else left_normal
+
+
+def virtual_wall(shape, origin, res: float, start, direction) -> np.ndarray:
+    """bool (h, w): the cells along the ray from `start` in `direction` to the grid's edge,
+    dilated by one cell (a cross) so that no diagonal step slips through."""
+    h, w = shape
+    reach = math.hypot(h, w) * res
+    pts = segment_samples(start, np.asarray(start) + reach * np.asarray(direction), res / 4.0)
+    i = np.floor((pts[:, 0] - origin[0]) / res).astype(np.int64)
+    j = np.floor((pts[:, 1] - origin[1]) / res).astype(np.int64)
+    inside = (i >= 0) & (i < w) & (j >= 0) & (j < h)
+    wall = np.zeros((h, w), dtype=np.uint8)
+    wall[j[inside], i[inside]] = 1
+    cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+    return cv2.dilate(wall, cross).astype(bool)
+
+
+# ---------------------------------------------------------------- search
+
+
+def step_costs(
+    inflation: np.ndarray,
+    unknown: np.ndarray,
+    map_cost: np.ndarray,
+    w_inflation: float,
+    unknown_cost: float,
+    w_map: float,
+) -> np.ndarray:
+    """Cost per metre of entering each cell: 1 + w_inflation * inflation + unknown_cost on
+    unknown cells + w_map * the map's own cost; inf where lethal."""
+    return 1.0 + w_inflation * inflation + unknown_cost * unknown + w_map * map_cost
+
+
+def heuristic(shape, origin, res: float, her_xy, zone_max_m: float) -> np.ndarray:
+    """Admissible A* heuristic (m): no goal is nearer than (distance to her - zone_max), and
+    no step costs less than its length."""
+    h, w = shape
+    jj, ii = np.mgrid[0:h, 0:w]
+    d = np.hypot(origin[0] + (ii + 0.5) * res - her_xy[0], origin[1] + (jj + 0.5) * res - her_xy[1])
+    return np.maximum(d - zone_max_m, 0.0)
+
+
+@dataclass(frozen=True)
+class Search:
+    """A grid made ready for A*: flat lists with a border of inf cells (no bounds checks)."""
+
+    width: int  # padded row length
+    cost: list  # per-metre cost of entering each cell, inf: never
+    h: list  # heuristic (m), -1 on goal cells
+
+
+def prepare_search(cost: np.ndarray, goals: np.ndarray, h_m: np.ndarray) -> Search:
+    h, w = cost.shape
+    c = np.full((h + 2, w + 2), np.inf)
+    c[1:-1, 1:-1] = cost
+    hh = np.full((h + 2, w + 2), 0.0)
+    hh[1:-1, 1:-1] = np.where(goals, -1.0, h_m)
+    return Search(w + 2, c.ravel().tolist(), hh.ravel().tolist())
+
+
+def with_wall(search: Search, wall: np.ndarray) -> Search:
+    """The same search with the cells of `wall` (bool (h, w)) never entered."""
+    jj, ii = np.nonzero(wall)
+    cost = list(search.cost)
+    for k in ((jj + 1) * search.width + ii + 1).tolist():
+        cost[k] = math.inf
+    return Search(search.width, cost, search.h)
+
+
+def astar(search: Search, start: tuple[int, int], res: float) -> list[tuple[int, int]] | None:
+    """A* on a prepared grid (see plan_side)."""
+    wp, cl, hl = search.width, search.cost, search.h
+    inf = math.inf
+    s = (start[1] + 1) * wp + start[0] + 1
+    dia = res * SQRT2
+    straight = ((1, res), (-1, res), (wp, res), (-wp, res))
+    diagonal = tuple((dj * wp + di, di, dj * wp) for di in (1, -1) for dj in (1, -1))
+    g = [inf] * len(cl)
+    parent = {s: -1}
+    done = bytearray(len(cl))
+    g[s] = 0.0
+    heap = [(max(hl[s], 0.0), s)]
+    pop, push = heapq.heappop, heapq.heappush
+    found = -1
+    while heap:
+        u = pop(heap)[1]
+        if done[u]:
+            continue
+        if hl[u] < 0.0:
+            found = u
+            break
+        done[u] = 1
+        gu = g[u]
+        for off, length in straight:
+            v = u + off
+            nv = gu + cl[v] * length
+            if nv < g[v]:
+                g[v] = nv
+                parent[v] = u
+                hv = hl[v]
+                push(heap, (nv + hv if hv > 0.0 else nv, v))
+        for off, di, dj in diagonal:
+            v = u + off
+            if cl[u + di] == inf or cl[u + dj] == inf:
+                continue
+            nv = gu + cl[v] * dia
+            if nv < g[v]:
+                g[v] = nv
+                parent[v] = u
+                hv = hl[v]
+                push(heap, (nv + hv if hv > 0.0 else nv, v))
+    if found < 0:
+        return None
+    path = []
+    while found >= 0:
+        path.append((found % wp - 1, found // wp - 1))
+        found = parent[found]
+    return path[::-1]
+
+
+def plan_side(
+    cost: np.ndarray, goals: np.ndarray, h_m: np.ndarray, start: tuple[int, int], res: float
+) -> list[tuple[int, int]] | None:
+    """A* on 8-connected cells from `start` (i, j) to any goal cell: the cheapest cell path
+    [(i, j), ...] (start first) or None. Entering a cell costs its `cost` (per metre) times
+    the step's length (res, or res * sqrt 2 diagonally); a diagonal step needs both cells
+    beside it passable (no corner cutting). Cells of inf cost are never entered; `h_m` must
+    not overestimate the cost to a goal (then the path is the cheapest)."""
+    return astar(prepare_search(cost, goals, h_m), start, res)
+
+
+def nearest_passable(cost: np.ndarray, start: tuple[int, int], reach: int):
+    """The passable cell nearest `start` within `reach` cells (start itself if passable);
+    None if there is none (or start is off the grid)."""
+    h, w = cost.shape
+    i0, j0 = start
+    if not (0 <= i0 < w and 0 <= j0 < h):
+        return None
+    if np.isfinite(cost[j0, i0]):
+        return start
+    j_lo, j_hi, i_lo, i_hi = max(0, j0 - reach), min(h, j0 + reach + 1), max(0, i0 - reach), None
+    i_hi = min(w, i0 + reach + 1)
+    window = np.isfinite(cost[j_lo:j_hi, i_lo:i_hi])
+    if not window.any():
+        return None
+    jj, ii = np.nonzero(window)
+    d2 = (ii + i_lo - i0) ** 2 + (jj + j_lo - j0) ** 2
+    k = int(np.argmin(d2))
+    if d2[k] > reach * reach:
+        return None
+    return int(ii[k] + i_lo), int(jj[k] + j_lo)
+
+
+# ---------------------------------------------------------------- the path
+
+
+def path_length(points) -> float:
+    """Length (m) of the polyline (k, 2)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(p) < 2:
+        return 0.0
+    return float(np.hypot(*np.diff(p, axis=0).T).sum())
+
+
+def simplify(points, lethal: np.ndarray, origin, res: float) -> np.ndarray:
+    """String pulling: from each kept point, the farthest later point in a straight clear
+    line (no lethal cell on it) is the next one kept. Ends are kept."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(p) <= 2:
+        return p
+    kept, a = [0], 0
+    while a < len(p) - 1:
+        later = p[a + 1 :]
+        clear = line_of_sight_on_grid(lethal, origin, res, later, p[a])
+        # the first blocked one bounds the reach: the farthest clear point before it
+        blocked = np.flatnonzero(~clear)
+        last = (blocked[0] - 1) if len(blocked) else len(later) - 1
+        nxt = a + 1 + max(int(last), 0)
+        kept.append(nxt)
+        a = nxt
+    return p[kept]
+
+
+def resample(points, spacing: float) -> np.ndarray:
+    """(k, 2) points along the polyline, `spacing` apart from its start, its end included."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(p) < 2:
+        return p.copy()
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    along = np.concatenate([[0.0], np.cumsum(seg)])
+    total = along[-1]
+    s = np.arange(0.0, total, spacing)
+    s = np.append(s, total) if total - s[-1] > 1e-9 else s
+    return np.stack([np.interp(s, along, p[:, 0]), np.interp(s, along, p[:, 1])], axis=1)
+
+
+# ---------------------------------------------------------------- both sides
+
+
+@dataclass(frozen=True)
+class PlanParams:
+    plan_resolution_m: float
+    radius_m: float
+    inflation_margin_m: float
+    cost_scaling: float
+    w_inflation: float
+    unknown_cost: float
+    w_map: float
+    zone_m: tuple[float, float]
+    sight_skip_m: float
+    start_escape_m: float
+    detour_m: float
+
+    @classmethod
+    def from_params(cls, p: dict) -> PlanParams:
+        return cls(
+            plan_resolution_m=p["plan_resolution_m"],
+            radius_m=p["radius_m"],
+            inflation_margin_m=p["inflation_margin_m"],
+            cost_scaling=p["cost_scaling"],
+            w_inflation=p["w_inflation"],
+            unknown_cost=p["unknown_cost"],
+            w_map=p["w_map"],
+            zone_m=(p["zone_min_m"], p["zone_max_m"]),
+            sight_skip_m=p["sight_skip_m"],
+            start_escape_m=p["start_escape_m"],
+            detour_m=p["detour_m"],
+        )
+
+
+def cell_path_points(cells: list[tuple[int, int]], g: PlanGrid, robot_xy) -> np.ndarray:
+    """The robot's own position, then the centres of the path's cells after the first."""
+    pts = centres(np.asarray(cells[1:], dtype=float), g.origin, g.res) if len(cells) > 1 else None
+    head = np.asarray(robot_xy, dtype=float)[None, :]
+    return head if pts is None else np.vstack([head, pts])
+
+
+def window_corners(robot_xy, her_xy, pp: PlanParams) -> np.ndarray:
+    """Corners of the box planned in: round the robot by `detour_m`, round her by the follow
+    zone's far edge and a cell (a plan that needs more room than that finds no path)."""
+    r, s, d = np.asarray(robot_xy, float), np.asarray(her_xy, float), pp.detour_m
+    z = pp.zone_m[1] + pp.plan_resolution_m
+    return np.array([r - d, r + d, s - z, s + z])
+
+
+def plan_both_sides(grid: dict, robot_xy, her_xy, pp: PlanParams) -> dict:
+    """{"left": Plan | None, "right": Plan | None, "obstructed": bool, "reason": str | None}:
+    one plan per side of the first obstruction on robot -> her. Without an obstruction both
+    sides are the one free plan. `reason` says why no plan could be tried at all."""
+    g = plan_grid(grid, pp.plan_resolution_m, window_corners(robot_xy, her_xy, pp), 0.0)
+    inflation = inflate(g.occupied, g.res, pp.radius_m, pp.inflation_margin_m, pp.cost_scaling)
+    lethal = ~np.isfinite(inflation)
+    cost = step_costs(inflation, g.unknown, g.cost, pp.w_inflation, pp.unknown_cost, pp.w_map)
+    start = nearest_passable(
+        cost, cell_of(robot_xy, g.origin, g.res), int(math.ceil(pp.start_escape_m / g.res))
+    )
+    if start is None:
+        return {"left": None, "right": None, "obstructed": True, "reason": "robot boxed in"}
+    goals = goal_cells(g.occupied, lethal, g.origin, g.res, her_xy, pp.zone_m, pp.sight_skip_m)
+    if not goals.any():
+        return {"left": None, "right": None, "obstructed": True, "reason": "no goal cell"}
+    h_m = heuristic(cost.shape, g.origin, g.res, her_xy, pp.zone_m[1])
+    blocked_at = first_blocked(lethal, g.origin, g.res, robot_xy, her_xy)
+
+    search = prepare_search(cost, goals, h_m)
+
+    def one(extra_wall: np.ndarray | None) -> Plan | None:
+        cells = astar(search if extra_wall is None else with_wall(search, extra_wall), start, g.res)
+        if cells is None:
+            return None
+        pts = simplify(cell_path_points(cells, g, robot_xy), lethal, g.origin, g.res)
+        goal = tuple(float(v) for v in pts[-1])
+        return Plan(path_length(pts), pts, goal)
+
+    if blocked_at is None:
+        free = one(None)
+        return {"left": free, "right": free, "obstructed": False, "reason": None}
+    plans = {}
+    for side in ("left", "right"):
+        wall = virtual_wall(
+            cost.shape, g.origin, g.res, blocked_at, wall_direction(robot_xy, her_xy, side)
+        )
+        plans[side] = one(wall)
+    return {**plans, "obstructed": True, "reason": None}

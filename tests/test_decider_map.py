@@ -1,0 +1,238 @@
+"""Map mode's planner (services/decider/planner.py) and the decider's map verdict, on small
+grids whose answers can be checked by hand."""
+
+import math
+
+import numpy as np
+import pytest
+
+from services.decider import planner as P
+from services.decider.logic import Logic, choose_side, her_position
+
+pytestmark = pytest.mark.unit
+
+RES = 0.1
+ORIGIN = (0.0, 0.0)
+
+
+def test_coarsen_blocks_lethal_wins_unknown_only_when_all():
+    cells = np.array(
+        [
+            [0, 254, 255, 255],
+            [0, 0, 255, 255],
+            [100, 0, 255, 0],
+            [0, 0, 255, 255],
+        ],
+        np.uint8,
+    )
+    occupied, unknown, cost = P.coarsen(cells, 2)
+    assert occupied.tolist() == [[True, False], [False, False]]
+    assert unknown.tolist() == [[False, True], [False, False]]
+    assert cost[1, 0] == pytest.approx(100 / 253) and cost[1, 1] == 0.0
+
+
+def test_inflate_one_obstacle_cell_by_hand():
+    occupied = np.zeros((9, 9), bool)
+    occupied[4, 4] = True
+    infl = P.inflate(occupied, RES, radius_m=0.25, margin_m=0.2, scaling=10.0)
+    # lethal: centre distance < 0.25 + 0.05 = 0.30 m
+    for di, dj in [(0, 0), (1, 0), (2, 0), (1, 1), (2, 1), (2, 2)]:  # 0 .. 0.283 m
+        assert math.isinf(infl[4 + dj, 4 + di])
+    # (3, 0): 0.30 m, the lethal edge: cost exp(0) = 1; (4, 0): 0.40 m: exp(-10 * 0.1)
+    assert infl[4, 7] == pytest.approx(1.0)
+    assert infl[4, 8] == pytest.approx(math.exp(-1.0))
+    assert infl[0, 0] == 0.0  # 0.566 m: beyond 0.30 + 0.2
+
+
+def test_inflate_without_obstacles_is_all_free():
+    assert not P.inflate(np.zeros((3, 3), bool), RES, 0.25, 0.2, 3.0).any()
+
+
+def test_line_of_sight_on_grid_by_hand():
+    blocked = np.zeros((10, 10), bool)
+    blocked[5, 5] = True  # the cell covering x, y in [0.5, 0.6)
+    pts = [[0.05, 0.55], [0.55, 0.05], [0.05, 0.95]]
+    seen = P.line_of_sight_on_grid(blocked, ORIGIN, RES, pts, (0.95, 0.55))
+    assert seen.tolist() == [False, True, True]
+    # the blocked cell within the skipped end: seen
+    assert P.line_of_sight_on_grid(blocked, ORIGIN, RES, [[0.05, 0.55]], (0.6, 0.55), 0.2)[0]
+
+
+def test_goal_cells_ring_and_shadow():
+    # her at (2.05, 2.05); a wall cell column at x in [1.5, 1.6), y 1.5 .. 2.6 hides the west
+    occupied = np.zeros((41, 41), bool)
+    occupied[15:26, 15] = True
+    lethal = np.zeros_like(occupied)
+    her = (2.05, 2.05)
+    goals = P.goal_cells(occupied, lethal, ORIGIN, RES, her, (1.0, 1.5), 0.2)
+    d = lambda i, j: math.hypot((i + 0.5) * RES - her[0], (j + 0.5) * RES - her[1])  # noqa: E731
+    assert goals[20, 32] and d(32, 20) == pytest.approx(1.2)  # east, in the ring, seen
+    assert not goals[20, 8]  # west, 1.2 m away but behind the wall
+    assert not goals[20, 25]  # 0.5 m: nearer than the ring
+    assert all(1.0 <= d(i, j) <= 1.5 for j, i in zip(*np.nonzero(goals), strict=True))
+
+
+def test_plan_side_straight_and_diagonal_costs():
+    cost = np.ones((5, 5))
+    goals = np.zeros((5, 5), bool)
+    goals[4, 4] = True
+    path = P.plan_side(cost, goals, np.zeros((5, 5)), (0, 0), RES)
+    assert path == [(0, 0), (1, 1), (2, 2), (3, 3), (4, 4)]  # 4 diagonals: 0.566 m
+    goals[:] = False
+    goals[0, 4] = True
+    assert P.plan_side(cost, goals, np.zeros((5, 5)), (0, 0), RES) == [(i, 0) for i in range(5)]
+
+
+def test_plan_side_goes_round_a_wall_and_costs_steer_it():
+    cost = np.ones((5, 7))
+    cost[0:4, 3] = np.inf  # a wall at column 3, open at the top row (j = 4)
+    goals = np.zeros((5, 7), bool)
+    goals[0, 6] = True
+    path = P.plan_side(cost, goals, np.zeros((5, 7)), (0, 0), RES)
+    assert (3, 4) in path and path[-1] == (6, 0)
+    cost[4, 3] = np.inf  # shut: no path
+    assert P.plan_side(cost, goals, np.zeros((5, 7)), (0, 0), RES) is None
+
+
+def test_plan_side_does_not_cut_corners():
+    cost = np.ones((2, 2))
+    cost[0, 1] = cost[1, 0] = np.inf
+    goals = np.zeros((2, 2), bool)
+    goals[1, 1] = True
+    assert P.plan_side(cost, goals, np.zeros((2, 2)), (0, 0), RES) is None
+
+
+def test_first_blocked_skips_the_start_run():
+    lethal = np.zeros((10, 10), bool)
+    lethal[5, 0:2] = True  # the robot starts inside inflation
+    lethal[5, 6] = True
+    hit = P.first_blocked(lethal, ORIGIN, RES, (0.05, 0.55), (0.95, 0.55))
+    assert hit is not None and 0.6 <= hit[0] < 0.65
+    assert (
+        P.first_blocked(np.zeros((10, 10), bool), ORIGIN, RES, (0.05, 0.55), (0.95, 0.55)) is None
+    )
+
+
+def test_wall_direction_left_plan_shuts_the_right():
+    # robot -> her along +x: right is -y, so the left plan's wall runs toward -y
+    assert P.wall_direction((0, 0), (1, 0), "left") == pytest.approx([0.0, -1.0])
+    assert P.wall_direction((0, 0), (1, 0), "right") == pytest.approx([0.0, 1.0])
+
+
+def test_virtual_wall_reaches_the_edge_without_diagonal_gaps():
+    wall = P.virtual_wall((10, 10), ORIGIN, RES, (0.55, 0.55), np.array([1.0, 1.0]) / math.sqrt(2))
+    assert wall[5, 5] and wall[9, 9]
+    for k in range(5, 9):  # each diagonal step is closed by a 4-neighbour
+        assert wall[k, k + 1] or wall[k + 1, k]
+
+
+def test_path_length_resample_and_simplify():
+    pts = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 4.0]])
+    assert P.path_length(pts) == pytest.approx(7.0)
+    r = P.resample(pts, 1.0)
+    assert len(r) == 8 and r[-1].tolist() == [3.0, 4.0] and r[4].tolist() == [3.0, 1.0]
+    lethal = np.zeros((50, 50), bool)
+    line = np.array([[0.05 + 0.1 * k, 0.05] for k in range(20)])
+    assert P.simplify(line, lethal, ORIGIN, RES).tolist() == [line[0].tolist(), line[-1].tolist()]
+    lethal[0:10, 25] = True  # a corner: the L path keeps its bend
+    bend = np.array([[0.05, 0.05], [0.05, 1.55], [3.05, 1.55], [3.05, 0.05]])
+    assert len(P.simplify(bend, lethal, ORIGIN, RES)) >= 3
+
+
+def box_grid(x0, x1, y0, y1) -> dict:
+    """A 10 x 10 m mapper grid (5 cm) centred on the robot at the origin, walls round it,
+    one lethal box."""
+    res, origin = 0.05, (-5.0, -5.0)
+    g = np.zeros((200, 200), np.uint8)
+    g[:, :4] = g[:, -4:] = g[:4, :] = g[-4:, :] = 254
+    i0, i1 = int((x0 - origin[0]) / res), int((x1 - origin[0]) / res)
+    j0, j1 = int((y0 - origin[1]) / res), int((y1 - origin[1]) / res)
+    g[j0:j1, i0:i1] = 254
+    return {
+        "origin": list(origin),
+        "resolution": res,
+        "frame": "odom",
+        "width": 200,
+        "height": 200,
+        "robot": [0.0, 0.0, 0.0],
+        "cells": g,
+    }
+
+
+def inputs_with(grid, range_m=4.5) -> dict:
+    return {
+        "mapper/grid": grid,
+        "state/odometry": {"x": 0.0, "y": 0.0, "yaw": 0.0, "v": 0.0, "w": 0.0},
+        "state/turntable": {"angle": 0.0, "rate": 0.0},
+        "locker/subject": {"locked": True, "bearing": 0.0, "range_m": range_m, "cell": 255.5},
+    }
+
+
+def test_map_mode_takes_the_shorter_side_round_a_box():
+    # the box at 0.8-1.2 m ahead reaches 0.9 m to the left, 0.3 m to the right: right is shorter
+    out = Logic({"mode": "map"}).step(inputs_with(box_grid(0.8, 1.2, -0.3, 0.9)), 0.0)
+    v = out["decider/verdict"]
+    assert v["mode"] == "map" and v["verdict"] == "right"
+    assert v["plan"]["reason"] == "shorter" and v["plan"]["right_m"] < v["plan"]["left_m"]
+    assert v["path"].shape[1] == 2 and v["path"][0].tolist() == [0.0, 0.0]
+    assert (v["path"][1:, 1] < 0.05).all()  # it goes round on the right (-y)
+    assert math.dist(v["path"][-1], v["plan"]["goal"]) < 1e-9
+    steps = np.hypot(*np.diff(v["path"], axis=0).T)
+    assert steps.max() <= 0.15 + 1e-9
+    mirrored = Logic({"mode": "map"}).step(inputs_with(box_grid(0.8, 1.2, -0.9, 0.3)), 0.0)
+    assert mirrored["decider/verdict"]["verdict"] == "left"
+
+
+def test_map_mode_forced_side_plans_that_side():
+    v = Logic({"mode": "map", "force_side": "left"}).step(
+        inputs_with(box_grid(0.8, 1.2, -0.3, 0.9)), 0.0
+    )["decider/verdict"]
+    assert v["verdict"] == "left" and v["plan"]["reason"] == "forced"
+    assert v["path"][:, 1].max() > 0.9  # round the left end of the box
+
+
+def test_map_mode_tie_and_fallbacks_take_the_papers_verdict():
+    grid = box_grid(0.8, 1.2, -0.6, 0.6)  # symmetric: a tie
+    logic = Logic({"mode": "map"})
+    v = logic.step(inputs_with(grid), 0.0)["decider/verdict"]
+    paper = Logic({"mode": "paper"}).step(inputs_with(grid), 0.0)["decider/verdict"]["verdict"]
+    assert v["plan"]["reason"] == "tie: paper's verdict" and v["verdict"] == paper
+    no_grid = {**inputs_with(grid), "mapper/grid": None}
+    v = logic.step(no_grid, 0.0)["decider/verdict"]
+    assert v["plan"]["reason"] == "no grid: paper's verdict" and v["verdict"] == paper
+    assert v["path"].shape == (0, 2)
+    shut = box_grid(0.8, 1.2, -5.0, 5.0)  # a wall across the room: no path either side
+    v = logic.step(inputs_with(shut), 0.0)["decider/verdict"]
+    assert v["plan"]["left_m"] is None and v["plan"]["right_m"] is None
+    assert v["plan"]["reason"] == "no path: paper's verdict" and v["verdict"] == paper
+    lost = {**inputs_with(grid), "locker/subject": {"locked": False, "cell": None}}
+    v = logic.step(lost, 0.0)["decider/verdict"]
+    assert v["verdict"] is None and v["plan"]["reason"] == "no subject"
+
+
+def test_map_mode_clear_line_is_not_an_obstruction():
+    v = Logic({"mode": "map"}).step(inputs_with(box_grid(3.0, 3.2, 2.0, 2.2)), 0.0)
+    plan = v["decider/verdict"]["plan"]
+    assert plan["reason"] == "no obstruction: paper's verdict"
+    assert plan["left_m"] == plan["right_m"] == pytest.approx(1.5, abs=0.11)  # to 3.0 m from her
+
+
+def test_paper_mode_has_no_plan():
+    v = Logic({"mode": "paper"}).step(inputs_with(box_grid(0.8, 1.2, -0.3, 0.9)), 0.0)
+    assert v["decider/verdict"]["plan"] is None
+    assert v["decider/verdict"]["path"].shape == (0, 2)
+
+
+def test_her_position_as_the_state_machine_places_her():
+    subject = {"locked": True, "bearing": 0.5, "range_m": 2.0}
+    xy = her_position(subject, {"angle": 0.25}, (1.0, 2.0, 0.25))
+    assert xy == pytest.approx((1.0 + 2.0 * math.cos(1.0), 2.0 + 2.0 * math.sin(1.0)))
+    assert her_position(subject, None, (0, 0, 0)) is None
+
+
+def test_choose_side_rules():
+    assert choose_side(3.0, 2.0, "left", 0.25, None) == ("right", "shorter")
+    assert choose_side(2.1, 2.0, "left", 0.25, None) == ("left", "tie: paper's verdict")
+    assert choose_side(None, 2.0, "left", 0.25, None) == ("right", "no path on the left")
+    assert choose_side(None, None, "right", 0.25, None) == ("right", "no path: paper's verdict")
+    assert choose_side(2.0, 3.0, "left", 0.25, "right") == ("right", "forced")
