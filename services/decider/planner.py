@@ -292,13 +292,17 @@ def step_costs(
     return 1.0 + w_inflation * inflation + unknown_cost * unknown + w_map * map_cost
 
 
-def heuristic(shape, origin, res: float, her_xy, zone_max_m: float) -> np.ndarray:
-    """Admissible A* heuristic (m): no goal is nearer than (distance to her - zone_max), and
-    no step costs less than its length."""
+def heuristic(
+    shape, origin, res: float, her_xy, zone_max_m: float, weight: float = 1.0
+) -> np.ndarray:
+    """Admissible A* heuristic (m), inflated by `weight`: no goal is nearer than (distance to
+    her - zone_max), and no step costs less than its length. weight 1 keeps A* optimal; a
+    little more (1.05) breaks the many near ties of open ground toward her, for far fewer
+    cells expanded and a plan at most that fraction dearer."""
     h, w = shape
     jj, ii = np.mgrid[0:h, 0:w]
     d = np.hypot(origin[0] + (ii + 0.5) * res - her_xy[0], origin[1] + (jj + 0.5) * res - her_xy[1])
-    return np.maximum(d - zone_max_m, 0.0)
+    return weight * np.maximum(d - zone_max_m, 0.0)
 
 
 @dataclass(frozen=True)
@@ -471,6 +475,7 @@ class PlanParams:
     sight_skip_m: float
     start_escape_m: float
     detour_m: float
+    heuristic_weight: float = 1.0
 
     @classmethod
     def from_params(cls, p: dict) -> PlanParams:
@@ -486,6 +491,7 @@ class PlanParams:
             sight_skip_m=p["sight_skip_m"],
             start_escape_m=p["start_escape_m"],
             detour_m=p["detour_m"],
+            heuristic_weight=p["heuristic_weight"],
         )
 
 
@@ -520,7 +526,7 @@ def plan_both_sides(grid: dict, robot_xy, her_xy, pp: PlanParams) -> dict:
     goals = goal_cells(g.occupied, lethal, g.origin, g.res, her_xy, pp.zone_m, pp.sight_skip_m)
     if not goals.any():
         return {"left": None, "right": None, "obstructed": True, "reason": "no goal cell"}
-    h_m = heuristic(cost.shape, g.origin, g.res, her_xy, pp.zone_m[1])
+    h_m = heuristic(cost.shape, g.origin, g.res, her_xy, pp.zone_m[1], pp.heuristic_weight)
     blocked_at = first_blocked(lethal, g.origin, g.res, robot_xy, her_xy)
 
     search = prepare_search(cost, goals, h_m)

@@ -3,6 +3,7 @@
 import functools
 import json
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -28,9 +29,14 @@ def add_parser(sub) -> None:
     t.add_argument("--processes", action="store_true")
     t.add_argument("--jobs", type=int, default=default_jobs(), help=JOBS_HELP)
     t.set_defaults(func=tune_command)
-    c = sub.add_parser(
-        "compare", help="paper decider vs always-left vs target-only on generated rooms"
+    c = sub.add_parser("compare", help="deciders side by side on generated rooms (docs/compare.md)")
+    c.add_argument(
+        "--deciders",
+        default="paper,always-left,target-only",
+        help="comma-separated: paper, always-left, always-right, target-only, map "
+        "(map drives each room three more times, in map mode)",
     )
+    c.add_argument("--category", help="generated room category (carmi referee generate's)")
     c.add_argument("--count", type=int, default=100)
     c.add_argument(
         "--seed", type=int, default=2026, help="generator seed (one you did not tune on)"
@@ -41,25 +47,39 @@ def add_parser(sub) -> None:
     c.set_defaults(func=compare_command)
 
 
-def drive_rooms(count: int, seed: int, processes: bool, jobs: int = 1) -> list:
+def generated_scenarios(count: int, seed: int, category: str | None = None) -> list:
+    """`count` generated rooms (of `category`, when the generator knows categories)."""
+    import inspect
+
+    from services.referee.generate import generate_rooms
+    from services.referee.scenario import parse_scenario
+
+    kwargs = {}
+    if category is not None:
+        if "category" not in inspect.signature(generate_rooms).parameters:
+            raise SystemExit("carmi compare: --category needs a generator with categories")
+        kwargs["category"] = category
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = generate_rooms(Path(tmp), count, seed, **kwargs)
+        return [parse_scenario(p.read_text(), file=p.name) for p in paths]
+
+
+def drive_rooms(count: int, seed: int, processes: bool, jobs: int = 1, work=None, category=None):
     """Generate `count` rooms and drive each both ways, on `jobs` workers; the rooms in order.
 
     Each worker brings up its own services (own loopback ports) and takes the next room
     free; a trial depends only on its room and seed, so the result is the same for any
-    `jobs` (tests/test_tune.py checks 1 against 2).
+    `jobs` (tests/test_tune.py checks 1 against 2). `work(crew, (k, count, scenario))` drives
+    one room (default: both ways in paper mode, tune.Room).
     """
     from services.referee.engine import SERVICE_TIMEOUT_S
-    from services.referee.generate import generate_rooms
     from services.referee.runner import crew_up
-    from services.referee.scenario import parse_scenario
     from services.referee.workers import map_on_workers
 
-    with tempfile.TemporaryDirectory() as tmp:
-        paths = generate_rooms(Path(tmp), count, seed)
-        scenarios = [parse_scenario(p.read_text(), file=p.name) for p in paths]
+    scenarios = generated_scenarios(count, seed, category)
     rooms = [(k, count, sc) for k, sc in enumerate(scenarios)]
     setup = functools.partial(crew_up, processes, "carmi", SERVICE_TIMEOUT_S, rooms[0][2])
-    return map_on_workers(drive_one_room, rooms, jobs, setup)[0]
+    return map_on_workers(work or drive_one_room, rooms, jobs, setup)[0]
 
 
 def drive_one_room(crew, item):
@@ -75,42 +95,42 @@ def drive_one_room(crew, item):
     return room
 
 
-def paper_outcomes(rooms, weights) -> dict:
-    from services.tools.tune import side_of_mode
+def drive_compare_room(with_map: bool, crew, item):
+    """One room for `carmi compare` (compare.CompareRoom), logged as it ends."""
+    from services.tools import compare, tune
 
-    outcomes = []
-    for r in rooms:
-        side = side_of_mode(r.arrays, "paper", weights) if r.arrays else "left"
-        outcomes.append(r.outcome[side])
-    return {k: outcomes.count(k) for k in ("success", "collision", "timeout", "error")}
-
-
-def per_room(room, weights) -> dict:
-    """One room's routes and each decider's side, for the record."""
-    from services.tools.tune import side_of_mode
-
-    modes = ("paper", "always-left", "target-only")
-    sides = {m: side_of_mode(room.arrays, m, weights) for m in modes} if room.arrays else None
-    distance = {s: round(d, 3) for s, d in room.distance.items()}
-    return {"name": room.name, "outcome": room.outcome, "distance_m": distance, "sides": sides}
+    k, count, sc = item
+    room = compare.drive_compare_room(crew.engine, sc, sc.seed, with_map)
+    p = room.paper
+    sides = ", ".join(f"{s} {p.outcome[s]} {p.distance[s]:.2f} m" for s in tune.SIDES)
+    maps = ", ".join(
+        f"{s} {r.outcome} {r.distance_m:.2f} m" + (f" ({r.first_side})" if s == "own" else "")
+        for s, r in room.map_runs.items()
+    )
+    tune.log(
+        f"room {k + 1}/{count} {sc.name}: paper {sides}"
+        + (f"; map {maps}" if maps else "")
+        + f"; oracle {room.oracle_m:.2f} m"
+    )
+    return room
 
 
 def compare_command(args) -> int:
-    from services.tools import tune
+    from services.tools import compare, tune
 
+    try:
+        deciders = compare.parse_deciders(args.deciders)
+    except ValueError as e:
+        print(f"carmi compare: {e}", file=sys.stderr)
+        return 2
     weights = tune.current_weights()
-    rooms = drive_rooms(args.count, args.seed, args.processes, args.jobs)
-    result = {
-        "seed": args.seed,
-        "weights": weights,
-        **tune.rooms_summary(rooms, weights),
-        "paper_outcomes": paper_outcomes(rooms, weights),
-    }
-    result["success_rate"] = result["paper_outcomes"]["success"] / len(rooms)
-    result["per_room"] = [per_room(r, weights) for r in rooms]
+    work = functools.partial(drive_compare_room, "map" in deciders)
+    rooms = drive_rooms(args.count, args.seed, args.processes, args.jobs, work, args.category)
+    meta = {"seed": args.seed, "count": args.count, "category": args.category}
+    result = compare.document(rooms, deciders, weights, meta)
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1) + "\n")
-    print(json.dumps(result))
+    print(json.dumps({k: v for k, v in result.items() if k != "per_room"}))
     return 0
 
 

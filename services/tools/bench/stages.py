@@ -2,8 +2,10 @@
 
 Prints {"stages": {"kinect.depth_array": {"median_ms", "p99_ms", "n"}, "airmt.marker": ...,
 "ultrasonic.perimeter": ..., "locker.subject": ..., "decider.verdict": ...,
-"mapper.update": ...}}. mapper.update is one 512 x 424 depth frame, the ring, the head angle,
-odometry and three bodies into the grid, the cost image included, the robot creeping ahead.
+"mapper.update": ..., "decider.plan": ...}}. mapper.update is one 512 x 424 depth frame, the
+ring, the head angle, odometry and three bodies into the grid, the cost image included, the
+robot creeping ahead. decider.plan is one map-mode decider step (both sides planned, the
+paper's sums beside them) on a 200 x 200 grid of a furnished room (`furnished_grid`).
 
 The synthetic inputs are made here with plain numpy and OpenCV (no referee needed): a
 depth frame of a room with a back wall, the floor and a few boxes, with noise growing with
@@ -197,6 +199,60 @@ def mapper_inputs(depth, ranges, raw, rng: np.random.Generator) -> list[dict]:
     ]
 
 
+def furnished_grid(rng: np.random.Generator) -> dict:
+    """A `mapper/grid` (200 x 200 cells of 5 cm, the robot at the origin facing +x) of a
+    7 x 5 m room: walls, a block 0.8 m ahead, five boxes and a table top, unknown outside
+    the walls and in patches inside (the band the camera has not cleared)."""
+    res, origin = 0.05, (-5.0, -5.0)
+    cells = np.full((200, 200), 255, np.uint8)
+
+    def fill(x0, x1, y0, y1, value):
+        i0, i1 = int((x0 - origin[0]) / res), int((x1 - origin[0]) / res)
+        j0, j1 = int((y0 - origin[1]) / res), int((y1 - origin[1]) / res)
+        cells[j0:j1, i0:i1] = value
+
+    fill(-1.5, 5.5 - 0.1, -2.5, 2.5, 0)
+    for x0, x1, y0, y1 in ((-1.6, -1.5, -2.6, 2.6), (5.4, 5.5, -2.6, 2.6)):
+        fill(x0, x1, y0, y1, 254)
+    for y0, y1 in ((-2.6, -2.5), (2.5, 2.6)):
+        fill(-1.6, 5.5, y0, y1, 254)
+    fill(0.8, 1.2, -0.4 + float(rng.uniform(-0.2, 0.2)), 0.7, 254)  # the block ahead
+    for _ in range(5):
+        x, y = rng.uniform(1.5, 5.0), rng.uniform(-2.2, 2.2)
+        fill(x, x + rng.uniform(0.2, 0.6), y, y + rng.uniform(0.2, 0.6), 254)
+    fill(2.5, 3.3, 1.2, 1.8, 254)  # a table top
+    patches = rng.random((200, 200)) < 0.05
+    cells[patches & (cells == 0)] = 255
+    cells[(rng.random((200, 200)) < 0.02) & (cells == 0)] = 120
+    return {
+        "origin": list(origin),
+        "resolution": res,
+        "frame": "odom",
+        "width": 200,
+        "height": 200,
+        "robot": [0.0, 0.0, 0.0],
+        "cells": cells,
+    }
+
+
+def plan_inputs(decide_inputs: list[dict], rng: np.random.Generator) -> list[dict]:
+    """Map-mode decider inputs: each frame's arrays, a furnished room, her 4-4.5 m ahead."""
+    out = []
+    for x in decide_inputs:
+        subject = {**x["locker/subject"], "locked": True, "bearing": float(rng.uniform(-0.3, 0.3))}
+        subject["range_m"] = float(rng.uniform(4.0, 4.5))
+        out.append(
+            {
+                **x,
+                "locker/subject": subject,
+                "mapper/grid": furnished_grid(rng),
+                "state/odometry": {"x": 0.0, "y": 0.0, "yaw": 0.0, "v": 0.0, "w": 0.0},
+                "state/turntable": {"angle": 0.0, "rate": 0.0},
+            }
+        )
+    return out
+
+
 def bench_stages(n: int = 2000, seed: int = 0) -> dict:
     """Median and p99 of each stage's Logic.step over n calls."""
     rng = np.random.default_rng(seed)
@@ -221,6 +277,7 @@ def bench_stages(n: int = 2000, seed: int = 0) -> dict:
         "locker.subject": time_steps(Locker(), lock_inputs, n),
         "decider.verdict": time_steps(Decider(), decide_inputs, n),
         "mapper.update": time_steps(Mapper(), map_inputs, n),
+        "decider.plan": time_steps(Decider({"mode": "map"}), plan_inputs(decide_inputs, rng), n),
     }
     return {"stages": stages}
 
