@@ -51,6 +51,7 @@ def generated_scenarios(count: int, seed: int, category: str | None = None) -> l
     """`count` generated rooms (of `category`, when the generator knows categories)."""
     import inspect
 
+    from services.common.files import read_text
     from services.referee.generate import generate_rooms
     from services.referee.scenario import parse_scenario
 
@@ -61,7 +62,7 @@ def generated_scenarios(count: int, seed: int, category: str | None = None) -> l
         kwargs["category"] = category
     with tempfile.TemporaryDirectory() as tmp:
         paths = generate_rooms(Path(tmp), count, seed, **kwargs)
-        return [parse_scenario(p.read_text(), file=p.name) for p in paths]
+        return [parse_scenario(read_text(p), file=p.name) for p in paths]
 
 
 def drive_rooms(count: int, seed: int, processes: bool, jobs: int = 1, work=None, category=None):
