@@ -23,6 +23,16 @@ T = 10.0  # s, the tick time of every case
 # The cases check the loops' own commands in one tick; the acceleration stage after them
 # (limits.py, tested in test_statemachine_limits.py) would ramp each from rest.
 UNRAMPED = {"limit_accel_mps2": 1e6, "limit_turn_accel_radps2": 1e6}
+# the map knows nothing in the way: 10 x 10 m of free cells round the start
+FREE_GRID = {
+    "origin": [-5.0, -5.0],
+    "resolution": 0.05,
+    "frame": "odom",
+    "width": 200,
+    "height": 200,
+    "robot": [0.0, 0.0, 0.0],
+    "cells": np.zeros((200, 200), dtype=np.uint8),
+}
 
 
 def inputs(
@@ -49,6 +59,7 @@ def inputs(
         },
         "state/turntable": {"angle": head, "rate": 0.0},
         "state/odometry": {"x": pose[0], "y": pose[1], "yaw": pose[2], "v": 0.0, "w": 0.0},
+        "mapper/grid": FREE_GRID,
     }
 
 
@@ -515,6 +526,16 @@ def test_stale_odometry_matters_only_where_it_is_used():
     assert "state/odometry" in needed_inputs("maneuver", seen=True)
     assert "state/odometry" in needed_inputs("approach", seen=False)
     assert "decider/verdict" in needed_inputs("pathfinding", seen=True)
+
+
+def test_the_base_does_not_move_without_the_verdict_or_the_grid():
+    # a dead depth chain (kinect, decider) or mapper: what the ring cannot see is unknown
+    for missing in ("decider/verdict", "mapper/grid"):
+        assert missing in needed_inputs("approach", seen=True)
+        logic = prime("approach")
+        feed = inputs()
+        feed[missing] = None
+        assert logic.step(feed, T)["cmd/drive"] == {"v": 0.0, "w": 0.0}
 
 
 def test_front_stop_whatever_the_state():

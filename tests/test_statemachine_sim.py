@@ -25,6 +25,17 @@ CAMERA_HALF_FOV = math.radians(35.0)
 DT = 0.1
 
 
+UNKNOWN_GRID = {
+    "origin": [-10.0, -10.0],
+    "resolution": 0.05,
+    "frame": "odom",
+    "width": 400,
+    "height": 400,
+    "robot": [0.0, 0.0, 0.0],
+    "cells": np.full((400, 400), 255, dtype=np.uint8),
+}
+
+
 def ray_box(ox, oy, dx, dy, box) -> float:
     """Distance along a unit ray to an axis-aligned box (cx, cy, hx, hy); inf if missed."""
     cx, cy, hx, hy = box
@@ -123,6 +134,7 @@ class World:
             },
             "state/turntable": {"angle": self.head, "rate": 0.0},
             "state/odometry": {"x": x, "y": y, "yaw": yaw, "v": 0.0, "w": 0.0},
+            "mapper/grid": UNKNOWN_GRID,  # nothing mapped: the ring alone, as the paper's robot
         }
 
     def clearance(self) -> float:

@@ -33,7 +33,7 @@ def add_parser(sub) -> None:
             " clients of a carmi router (docs/realtime.md)",
         )
         r.add_argument(
-            "--decider-mode", choices=["paper", "always-left", "always-right", "target-only"]
+            "--decider-mode", choices=["paper", "always-left", "always-right", "target-only", "map"]
         )
         r.add_argument(
             "--set",
