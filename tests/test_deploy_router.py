@@ -30,6 +30,8 @@ from services.ops.zconfig import credentials as credentials_for
 from services.ops.zconfig import listen_endpoints
 
 SETTLE_S = 0.5  # declarations crossing the router
+MATCH_S = 5.0  # the most to wait for a subscriber to be seen by the publisher
+ARRIVE_S = 2.0  # the most to wait for a put to arrive (a refused one never does)
 DRIVE = "carmi/carmi/cmd/drive"
 
 
@@ -53,10 +55,20 @@ def deliveries(endpoint, publisher, subscriber, key, payload=b"x", cfg=()) -> li
         client(endpoint, *publisher, cfg=cfg) as pub,
     ):
         sub.declare_subscriber(key, keep)
+        publisher = pub.declare_publisher(key)
+        # on a loaded machine declarations cross the router late: wait for them, bounded
+        until(lambda: publisher.matching_status.matching, MATCH_S)
         time.sleep(SETTLE_S)
-        pub.put(key, payload)
-        time.sleep(SETTLE_S)
+        publisher.put(payload)
+        until(lambda: got, ARRIVE_S)
+        publisher.undeclare()
     return got
+
+
+def until(condition, limit_s: float) -> None:
+    deadline = time.monotonic() + limit_s
+    while not condition() and time.monotonic() < deadline:
+        time.sleep(0.02)
 
 
 def test_listen_endpoints_of_a_file_and_of_the_default():

@@ -102,7 +102,7 @@ def cli_put(endpoint: str, user: str, password: str, payload: bytes) -> None:
 
 @pytest.mark.parametrize("who, arrives", [(SERVICES, True), (MONITOR, False)])
 def test_zenoh_cli_put_on_cmd_arrives_only_from_the_services(router, who, arrives):
-    drive = codec.encode("cmd.drive", {"v": 1.0, "w": 0.0}, stamp_ns=0, tick=0, seq=0, sender="x")
+    drive = codec.encode("cmd.drive", {"v": 0.25, "w": 0.0}, stamp_ns=0, tick=0, seq=0, sender="x")
     got = []
     with client(router, *SERVICES) as services:
         services.declare_subscriber(DRIVE, lambda s: got.append(s.payload.to_bytes()))
@@ -111,4 +111,4 @@ def test_zenoh_cli_put_on_cmd_arrives_only_from_the_services(router, who, arrive
         time.sleep(0.5)
     assert got == ([drive.hex().encode()] if arrives else [])
     if arrives:  # the text zenoh-cli sent is the hex of a valid drive command
-        assert codec.decode(bytes.fromhex(got[0].decode()))["v"] == np.float64(1.0)
+        assert codec.decode(bytes.fromhex(got[0].decode()))["v"] == np.float64(0.25)

@@ -141,7 +141,7 @@ def test_a_service_that_stops_answering_ends_the_trial_as_error_naming_it():
 
     scenario = load_scenario(SCENARIOS / "empty.toml")
     with bus.open_session(bus.isolated_config()) as session:
-        names = ("airmt", "kinect", "ultrasonic", "locker", "statemachine")
+        names = tuple(n for n in SERVICE_ORDER if n != "decider")
         shells = run_all_in_process(session, "carmi", names)
         shells.append(ServiceShell(session, "decider", Silent(after=30)))
         engine = Engine(session, service_timeout_s=1.0)
