@@ -13,6 +13,10 @@ BENCHES = {
         "each simulated sensor's render time, 50 obstacles",
     ),
     "stages": ("services.tools.bench.stages", "each service's logic step on realistic inputs"),
+    "people": (
+        "services.tools.bench.people",
+        "depth-only people detector and tracker vs the referee's bodies (CLEAR-MOT)",
+    ),
     "pipeline": (
         "services.tools.bench.pipeline",
         "sensor frame -> drive command through every service process",
@@ -26,6 +30,13 @@ def add_parser(sub) -> None:
     for name, (_, help_text) in BENCHES.items():
         b = bsub.add_parser(name, help=help_text)
         b.add_argument("-n", type=int, default=None, help="samples (default: the benchmark's)")
+        if name == "people":
+            b.add_argument("--rooms", type=int, default=20, help="generated rooms (default 20)")
+            b.add_argument("--seconds", type=float, default=30.0, help="sim time per room")
+            b.add_argument("--seed", type=int, default=2000, help="the room generator's seed")
+            b.add_argument(
+                "--set", action="append", default=[], metavar="PARAM=JSON", help="people param"
+            )
         if name == "pipeline":
             b.add_argument(
                 "--breakdown",
@@ -49,6 +60,13 @@ def bench_command(args) -> int:
         kwargs["breakdown"] = args.breakdown
     if getattr(args, "sched", None):
         kwargs["sched"] = args.sched
+    if args.bench == "people":
+        kwargs = {
+            "rooms": args.rooms,
+            "seconds": args.seconds,
+            "seed": args.seed,
+            "params": dict(module.parse_sets(args.set)),
+        }
     result = fn(**kwargs)
     print(json.dumps(result))
     return 0

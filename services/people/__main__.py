@@ -1,0 +1,5 @@
+import sys
+
+from services.common.launch import service_main
+
+sys.exit(service_main("people"))
