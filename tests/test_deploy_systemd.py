@@ -35,7 +35,11 @@ def test_regenerating_gives_the_committed_units(tmp_path):
 def test_one_unit_per_robot_service_and_a_target():
     topology = systemd.load_topology()
     units = systemd.render_units(topology)
-    expected = {f"carmi-{s}.service" for s in topology["service"] if s != "referee"}
+    expected = {
+        f"carmi-{s}.service"
+        for s, spec in topology["service"].items()
+        if s != "referee" and not spec.get("only_with")
+    }
     assert set(units) == expected | {"carmi-router.service", "carmi.target"}
     wants = dict(settings(units["carmi.target"]))["Wants"].split()
     assert sorted(wants) == sorted(expected | {"carmi-router.service"})

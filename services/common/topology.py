@@ -19,6 +19,9 @@ class ServiceSpec:
     # a service that can front a device instead (the ultrasonic service and its board)
     board_inputs: tuple[str, ...] = ()
     board_outputs: tuple[str, ...] = ()
+    # an optional service: started only with this option (e.g. "--bodies depth"), never by
+    # default, and left out of the default graph's picture and the robot's systemd target
+    only_with: str = ""
 
 
 @dataclass(frozen=True)
@@ -35,13 +38,16 @@ class Topology:
     def subscribers_of(self, topic: str) -> list[str]:
         return [s.name for s in self.services.values() if topic in s.inputs]
 
-    def edges(self) -> list[tuple[str, str, str]]:
-        """(publisher, topic, subscriber) for every wire of the graph."""
+    def edges(self, optional: bool = False) -> list[tuple[str, str, str]]:
+        """(publisher, topic, subscriber) for every wire of the graph (the default graph:
+        optional services left out unless `optional`)."""
+        left_out = set() if optional else {s.name for s in self.services.values() if s.only_with}
         return [
             (pub, topic, sub)
             for topic in self.keys
             for pub in self.publishers_of(topic)
             for sub in self.subscribers_of(topic)
+            if pub not in left_out and sub not in left_out
         ]
 
 
@@ -63,6 +69,7 @@ def parse_topology(text: str) -> Topology:
             stale_s=float(spec.get("stale_s", 0.3)),
             board_inputs=board_inputs,
             board_outputs=board_outputs,
+            only_with=str(spec.get("only_with", "")),
         )
     return Topology(keys=keys, services=services)
 

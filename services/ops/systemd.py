@@ -74,8 +74,13 @@ def load_topology(path: str | Path = TOPOLOGY) -> dict:
 
 
 def robot_services(topology: dict) -> list[str]:
-    """Services that run on the robot, in topology order."""
-    return [name for name in topology["service"] if name not in SIMULATION_ONLY]
+    """Services that run on the robot by default, in topology order (an optional one, with
+    `only_with`, is started by hand where the robot needs it: docs/people.md)."""
+    return [
+        name
+        for name, spec in topology["service"].items()
+        if name not in SIMULATION_ONLY and not spec.get("only_with")
+    ]
 
 
 def unit_name(service: str) -> str:

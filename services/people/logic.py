@@ -12,7 +12,8 @@ For depth cameras without a body SDK. In the spirit of the ground-plane people d
 5. each head's cluster: the points within `gather_m` of it on the floor (then of the body
    axis estimated from them), checked: upright and person-high (top in [min, max]), a
    head-and-shoulders band (the top `head_band_m`) as wide as a person, not cut off by
-   the image's upper edge (walls), seen down to the chest, the chest not hidden; one cut
+   the image's upper edge (walls), seen down to the chest with no gap in height (a shelf
+   over a box is two things), the chest not hidden; one cut
    by the image's side has its axis a torso radius beyond the seen part's inner edge;
 6. the chest: `chest_ratio` of the head's height, on the body axis (the seen surface
    pushed back `surface_to_axis_m` along the line of sight); "tracked" when the lower body
@@ -168,9 +169,12 @@ def near_heads(rows, cols, inside, heads, p: dict) -> np.ndarray:
 # ---------------------------------------------------------------- one person
 
 
-def gather(lateral, forward, centre, radius: float) -> np.ndarray:
-    """Indices of the points within `radius` of `centre` (lateral, forward) on the floor."""
+def gather(lateral, forward, centre, radius: float, height=None, top=None) -> np.ndarray:
+    """Indices of the points within `radius` of `centre` (lateral, forward) on the floor
+    (and, given `height` and `top`, no higher than `top`)."""
     near = (np.abs(lateral - centre[0]) <= radius) & (np.abs(forward - centre[1]) <= radius)
+    if height is not None:
+        near &= height <= top
     idx = np.nonzero(near)[0]
     d2 = (lateral[idx] - centre[0]) ** 2 + (forward[idx] - centre[1]) ** 2
     return idx[d2 <= radius * radius]
@@ -210,20 +214,28 @@ def across_width(lateral: np.ndarray, forward: np.ndarray, centre) -> float:
     return float(part[k_hi] - part[k_lo])
 
 
-def person_at(lateral, height, forward, head, p: dict) -> dict | None:
-    """The person whose head is at cell `head`, or None when the cluster is not one.
+def largest_gap(heights: np.ndarray) -> float:
+    """The tallest empty height interval (m) between the points' lowest and highest."""
+    if heights.size < 2:
+        return 0.0
+    return float(np.diff(np.sort(heights)).max())
+
+
+def person_at(lateral, height, forward, head, head_top: float, p: dict) -> dict | None:
+    """The person whose head is at cell `head`, `head_top` high, or None when the
+    cluster is not one. Points higher than the head are a taller thing beside it.
 
     Returns {"centre": (lateral, forward) of the body axis, "top_m", "low_m" (lowest point
     seen), "width_m" (head-and-shoulders band), "chest_state", "points" (indices of the
     head-and-shoulders band's points)}.
     """
-    first = gather(lateral, forward, cell_centre(*head, p), p["gather_m"])
+    first = gather(lateral, forward, cell_centre(*head, p), p["gather_m"], height, head_top)
     if first.size < p["min_points"]:
         return None
     top = float(height[first].max())
     band = first[height[first] >= top - p["head_band_m"]]
     centre = body_axis(lateral[band], forward[band], p["surface_to_axis_m"])
-    idx = gather(lateral, forward, centre, p["gather_m"])
+    idx = gather(lateral, forward, centre, p["gather_m"], height, head_top)
     if idx.size < p["min_points"]:
         return None
     h = height[idx]
@@ -237,8 +249,14 @@ def person_at(lateral, height, forward, head, p: dict) -> dict | None:
         return None
     if not p["min_width_m"] <= width <= p["max_width_m"]:
         return None
-    if low > chest + p["chest_visible_m"]:
-        return None
+    inside = gather(lateral, forward, centre, p["torso_radius_m"])
+    if np.count_nonzero(height[inside] > top + p["cell_m"]) >= p["min_points"]:
+        return None  # something taller stands where the body would be: a part of it
+    upper = h[h >= chest - p["chest_visible_m"]]  # the body from its chest up
+    if upper.min() > chest + p["chest_visible_m"]:
+        return None  # the chest is not seen
+    if largest_gap(upper) > p["max_gap_m"]:
+        return None  # not one upright body: e.g. a shelf hanging over a low box
     state = "tracked" if low <= p["lower_body_m"] else "inferred"
     return {
         "centre": centre,
@@ -260,6 +278,17 @@ def chest_hidden(depth_mm: np.ndarray, pixel, chest_z: float, p: dict) -> bool:
     if valid.size == 0:
         return False
     return float(np.median(valid)) * 0.001 < chest_z - p["occluder_gap_m"]
+
+
+def top_hidden(depth_mm: np.ndarray, person: dict, p: dict) -> bool:
+    """Something nearer hides what lies just above the head (a shelf in front): the top
+    seen is not the body's top, so its height, and its chest, are unknown."""
+    lat, fwd = person["centre"]
+    above = from_floor(lat, person["top_m"] + 2 * p["cell_m"], fwd, p)
+    u, v = project(above, p)
+    if not (0.0 <= u < p["width"] and 0.0 <= v < p["height"]):
+        return False
+    return chest_hidden(depth_mm, (u, v), above[2], p)
 
 
 def chest_of(person: dict, p: dict) -> list[float]:
@@ -288,7 +317,7 @@ def detect_people(depth_mm: np.ndarray, p: dict) -> list[dict]:
     edge = z.shape[1] - 1
     found: list[dict] = []
     for head in heads:
-        person = person_at(lateral, height, forward, head, p)
+        person = person_at(lateral, height, forward, head, float(hmap[head]), p)
         if person is None or any(
             math.dist(person["centre"], f["centre"]) < p["merge_m"] for f in found
         ):
@@ -308,6 +337,8 @@ def detect_people(depth_mm: np.ndarray, p: dict) -> list[dict]:
         if not (0.0 <= pixel[0] <= p["width"] and 0.0 <= pixel[1] <= p["height"]):
             continue
         if chest_hidden(depth_mm, pixel, position[2], p):
+            continue
+        if top_hidden(depth_mm, person, p):
             continue
         found.append({**person, "position": position, "pixel": pixel})
     found.sort(key=lambda f: f["position"][2])

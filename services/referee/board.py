@@ -263,8 +263,15 @@ def open_board(kind: str):
 class BoardEngine(Engine):
     """Engine whose world is driven through the board (see the module doc)."""
 
-    def __init__(self, session, board, robot: str = "carmi", service_timeout_s: float = 10.0):
-        super().__init__(session, robot, service_timeout_s)
+    def __init__(
+        self,
+        session,
+        board,
+        robot: str = "carmi",
+        service_timeout_s: float = 10.0,
+        bodies: str = "referee",
+    ):
+        super().__init__(session, robot, service_timeout_s, bodies=bodies)
         self.board = board
         serial = serial_settings()
         self.track_m = float(serial["track_m"])

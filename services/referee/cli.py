@@ -47,6 +47,13 @@ def add_parser(sub) -> None:
             default=1,
             help="scenarios run at once, each worker with its own services (not with --board)",
         )
+        r.add_argument(
+            "--bodies",
+            choices=["referee", "depth"],
+            default="referee",
+            help="who gives kinect/bodies: the referee's body tracker (a body SDK's part,"
+            " default), or the people service detecting them in the depth image",
+        )
         r.add_argument("--robot", default="carmi")
         r.add_argument(
             "--timeout", type=float, help="service answer limit, s (default: the engine's, 10)"
@@ -93,7 +100,7 @@ def scenario_files(args) -> list[Path]:
 
 def run_command(args) -> int:
     from services.referee import runner
-    from services.referee.engine import SERVICE_TIMEOUT_S, Engine, TrialError
+    from services.referee.engine import SERVICE_TIMEOUT_S, Engine, TrialError, services_for
     from services.referee.local import services_up
 
     if args.timeout is None:
@@ -108,6 +115,9 @@ def run_command(args) -> int:
         return 2
     if args.connect and args.board != "sim":
         print("carmi referee: --board runs the services here: not with --connect", file=sys.stderr)
+        return 2
+    if args.connect and args.bodies != "referee":
+        print("carmi referee: --bodies runs the services here: not with --connect", file=sys.stderr)
         return 2
     if args.connect:
         return ask_running_referee(args, scenarios)
@@ -128,14 +138,14 @@ def run_command(args) -> int:
         board = board_for(args, stack)  # --board: the emulated board, closed at the end
         port = board.port if board is not None else None
         session, codes = stack.enter_context(
-            services_up(args.processes, args.robot, board_port=port)
+            services_up(args.processes, args.robot, services_for(args.bodies), board_port=port)
         )
         if board is None:
-            engine = Engine(session, args.robot, args.timeout)
+            engine = Engine(session, args.robot, args.timeout, bodies=args.bodies)
         else:
             from services.referee.board import BoardEngine
 
-            engine = BoardEngine(session, board, args.robot, args.timeout)
+            engine = BoardEngine(session, board, args.robot, args.timeout, bodies=args.bodies)
         try:
             engine.wait_ready(scenarios[0])
         except TrialError as e:
@@ -160,7 +170,12 @@ def run_parallel(args, scenarios, options) -> int:
     from services.referee import runner
     from services.referee.workers import WorkerError
 
-    up = {"processes": args.processes, "robot": args.robot, "timeout": args.timeout}
+    up = {
+        "processes": args.processes,
+        "robot": args.robot,
+        "timeout": args.timeout,
+        "bodies": args.bodies,
+    }
     jobs = min(args.jobs, len(scenarios))
     try:
         doc, runs, codes = runner.run_suite_parallel(scenarios, options, jobs, up)

@@ -8,6 +8,7 @@ never be mistaken for one of the next. Truth goes out under `referee/**` only.
 """
 
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -51,6 +52,25 @@ def decision_arrays(verdict: dict) -> dict:
     return {k: verdict[k] for k in keep}
 
 
+BODY_SOURCES = ("referee", "depth")  # who publishes kinect/bodies (--bodies)
+MATCH_M = 0.5  # a detected body names the person whose chest is nearest, within this
+
+
+def services_for(bodies: str) -> tuple[str, ...]:
+    """The services a run needs: the pipeline, and the people service with --bodies depth."""
+    return SERVICE_ORDER if bodies == "referee" else ("people", *SERVICE_ORDER)
+
+
+def person_near(position, chests: dict, limit_m: float = MATCH_M) -> str | None:
+    """The person whose chest (camera frame) is nearest `position`, within `limit_m`."""
+    best, best_d = None, limit_m
+    for pid, chest in chests.items():
+        d = math.dist(position, chest)
+        if d <= best_d:
+            best, best_d = pid, d
+    return best
+
+
 class TrialError(RuntimeError):
     """A trial that could not run: the message names the service and why."""
 
@@ -75,19 +95,28 @@ class Engine:
         robot: str = "carmi",
         service_timeout_s: float = SERVICE_TIMEOUT_S,
         answers: tuple[str, ...] | None = None,
+        bodies: str = "referee",
     ):
         self.session, self.robot = session, robot
         self.topology = load_topology()
         self.spec = self.topology.services["referee"]
+        if bodies not in BODY_SOURCES:
+            raise ValueError(f"bodies: {bodies!r}: expected one of {', '.join(BODY_SOURCES)}")
+        # "depth": the people service detects the bodies from the depth image; the referee
+        # publishes none, and names the locked body by the detector's bodies of the tick
+        self.bodies = bodies
+        judged = self.spec.inputs + (("kinect/bodies",) if bodies == "depth" else ())
         # a tick is answered when every one of these arrived: the judged keys by default
-        self.answer_topics = tuple(answers or self.spec.inputs)
+        self.answer_topics = tuple(answers or judged)
+        self.services = services_for(bodies)
         self.timeout = service_timeout_s
         self.tick = 0
         self._answers: dict[int, dict] = {}
         self.arrivals: dict[int, dict[str, int]] = {}  # tick -> topic -> perf_counter_ns
         self._seen: dict[str, int] = {}
         self._cond = threading.Condition()
-        self._outbox = Outbox(session, robot, self.spec.outputs, self.topology, "referee")
+        outputs = [t for t in self.spec.outputs if t != "kinect/bodies" or bodies == "referee"]
+        self._outbox = Outbox(session, robot, outputs, self.topology, "referee")
         self._truth = session.declare_publisher(key(robot, "referee/truth"))
         self._event = session.declare_publisher(key(robot, "referee/event"))
         # Only the judged keys are subscribed: who is late is asked of the services' status
@@ -158,7 +187,7 @@ class Engine:
         """Name the first service, in pipeline order, whose output for `tick` never came:
         from each service's status (a service that does not answer it is the one)."""
         published = self._published_ticks()
-        for name in SERVICE_ORDER:
+        for name in self.services:
             if name not in published:
                 return f"service {name} did not answer tick {tick} (nor its status)"
             for topic in self.topology.services[name].outputs:
@@ -190,7 +219,7 @@ class Engine:
         for reply in replies:
             if reply.ok is not None and msgpack.unpackb(reply.ok.payload.to_bytes()).get("ok"):
                 answered.add(str(reply.ok.key_expr).split("/")[-2])
-        missing = [n for n in SERVICE_ORDER if n not in answered]
+        missing = [n for n in self.services if n not in answered]
         if missing:
             raise TrialError(f"service {missing[0]} is not running (no reply to its reset)")
 
@@ -228,7 +257,7 @@ class Engine:
             self._publish_sensors(world, rng, bodies, tick, stamp_ns)
             record = self._world_record(world, tracker, bodies)  # while the services work
             answers = self.wait_answers(tick)
-            record.update(self._answers_record(answers, tracker, scenario.subject.id))
+            record.update(self._answers_record(answers, self._person_of(world, tracker, answers)))
             run.records.append(record)
             outcome = judge.trial_outcome(record, scenario.time_limit_s)
             if outcome:
@@ -249,10 +278,11 @@ class Engine:
         longest, so it runs on the services' cores while the depth image renders here.
         """
         yield "airmt/frame", {"image": sensors.render_ir(world, rng)}
-        yield (
-            "kinect/bodies",
-            {"bodies": [{k: b[k] for k in BODY_FIELDS} for b in bodies]},
-        )
+        if self.bodies == "referee":
+            yield (
+                "kinect/bodies",
+                {"bodies": [{k: b[k] for k in BODY_FIELDS} for b in bodies]},
+            )
         ranges = sensors.render_ultrasonic(world, rng)
         yield (
             "ultrasonic/raw",
@@ -269,7 +299,8 @@ class Engine:
 
     def publish_frames(self, frames: dict, tick: int, stamp_ns: int) -> None:
         for topic in SENSOR_TOPICS:
-            self._put(topic, frames[topic], tick, stamp_ns)
+            if topic in frames:  # kinect/bodies is not the referee's with --bodies depth
+                self._put(topic, frames[topic], tick, stamp_ns)
 
     def _publish_sensors(self, world, rng, bodies, tick: int, stamp_ns: int) -> None:
         for topic, body in self.sensor_stream(world, rng, bodies, stamp_ns):
@@ -301,8 +332,18 @@ class Engine:
             "subject_moving": still_walking(subject, world.t),
         }
 
-    def _answers_record(self, answers: dict, tracker, subject_id: str) -> dict:
-        """The services' half of a tick's record."""
+    def _person_of(self, world, tracker, answers: dict):
+        """Who a body id of this tick's kinect/bodies is: the referee's tracker's truth, or
+        with --bodies depth the person nearest the detector's body (within MATCH_M)."""
+        subject = world.scenario.subject.id
+        if self.bodies == "referee":
+            return lambda body_id: tracker.person_of(body_id) == subject
+        chests = {p.id: world.depth_frame_of(world.chest_of(p)) for p in world.scenario.persons}
+        found = {b["id"]: b["position"] for b in answers["kinect/bodies"]["bodies"]}
+        return lambda body_id: body_id in found and person_near(found[body_id], chests) == subject
+
+    def _answers_record(self, answers: dict, is_subject) -> dict:
+        """The services' half of a tick's record (`is_subject`: body id -> is she)."""
         state, verdict, lock = (
             answers["statemachine/state"],
             answers["decider/verdict"],
@@ -317,9 +358,7 @@ class Engine:
             "verdict": verdict["verdict"],
             "decision": state["decision"],
             "decision_arrays": decision_arrays(verdict) if state["decision"] else None,
-            "locked_is_subject": None
-            if locked is None
-            else tracker.person_of(locked) == subject_id,
+            "locked_is_subject": None if locked is None else is_subject(locked),
             "cmd": [answers["cmd/drive"]["v"], answers["cmd/drive"]["w"]],
         }
 

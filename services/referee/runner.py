@@ -110,7 +110,14 @@ def run_suite_parallel(scenarios: list[Scenario], options: RunOptions, jobs: int
     run_suite's but for the wall times. Returns (document, runs, service exit codes).
     A worker that fails raises WorkerError (the others are stopped)."""
     started = time.perf_counter()
-    setup = functools.partial(crew_up, up["processes"], up["robot"], up["timeout"], scenarios[0])
+    setup = functools.partial(
+        crew_up,
+        up["processes"],
+        up["robot"],
+        up["timeout"],
+        scenarios[0],
+        up.get("bodies", "referee"),
+    )
     work = functools.partial(_run_on_crew, options)
     runs, codes = map_on_workers(work, scenarios, jobs, setup)
     return suite_document(runs, time.perf_counter() - started), runs, codes
@@ -125,12 +132,13 @@ class Crew:
 
 
 @contextlib.contextmanager
-def crew_up(processes: bool, robot: str, timeout: float, first: Scenario):
+def crew_up(processes: bool, robot: str, timeout: float, first: Scenario, bodies: str = "referee"):
     """Services up (processes or in this process) and an engine that has seen them answer."""
+    from services.referee.engine import services_for
     from services.referee.local import services_up
 
-    with services_up(processes, robot) as (session, codes):
-        engine = Engine(session, robot, timeout)
+    with services_up(processes, robot, names=services_for(bodies)) as (session, codes):
+        engine = Engine(session, robot, timeout, bodies=bodies)
         try:
             engine.wait_ready(first)
             yield Crew(engine, codes)
