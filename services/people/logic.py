@@ -214,6 +214,17 @@ def across_width(lateral: np.ndarray, forward: np.ndarray, centre) -> float:
     return float(part[k_hi] - part[k_lo])
 
 
+def top_width(lateral, height, forward, centre, top: float, p: dict) -> float:
+    """Width (m) across the line of sight of everything as high as the head (within
+    `top_slice_m` under it) within `isolation_m` of the axis: a head stands alone there,
+    no wider than the body's own head-and-shoulders band."""
+    idx = gather(lateral, forward, centre, p["isolation_m"], height, top)
+    idx = idx[height[idx] >= top - p["top_slice_m"]]
+    if idx.size < 2:
+        return 0.0
+    return across_width(lateral[idx], forward[idx], centre)
+
+
 def largest_gap(heights: np.ndarray) -> float:
     """The tallest empty height interval (m) between the points' lowest and highest."""
     if heights.size < 2:
@@ -249,6 +260,8 @@ def person_at(lateral, height, forward, head, head_top: float, p: dict) -> dict 
         return None
     if not p["min_width_m"] <= width <= p["max_width_m"]:
         return None
+    if top_width(lateral, height, forward, centre, top, p) > width + p["isolation_slack_m"]:
+        return None  # its top goes on beyond the body: a wide thing (a table, a cupboard)
     inside = gather(lateral, forward, centre, p["torso_radius_m"])
     if np.count_nonzero(height[inside] > top + p["cell_m"]) >= p["min_points"]:
         return None  # something taller stands where the body would be: a part of it

@@ -1,6 +1,7 @@
 """`carmi bench stages`: time each navigation stage's Logic.step on synthetic inputs.
 
-Prints {"stages": {"kinect.depth_array": {"median_ms", "p99_ms", "n"}, "airmt.marker": ...,
+Prints {"stages": {"kinect.depth_array": {"median_ms", "p99_ms", "n"},
+"kinect.bodies_from_depth": ... (services/people on the same frames), "airmt.marker": ...,
 "ultrasonic.perimeter": ..., "locker.subject": ..., "decider.verdict": ...}}.
 
 The synthetic inputs are made here with plain numpy and OpenCV (no referee needed): a
@@ -22,6 +23,7 @@ from services.airmt.logic import Logic as Airmt
 from services.decider.logic import Logic as Decider
 from services.kinect.logic import Logic as Kinect
 from services.locker.logic import Logic as Locker
+from services.people.logic import Logic as People
 from services.ultrasonic.logic import Logic as Ultrasonic
 
 DEPTH_SIZE = (512, 424)
@@ -197,6 +199,7 @@ def bench_stages(n: int = 2000, seed: int = 0) -> dict:
     ]
     stages = {
         "kinect.depth_array": time_steps(Kinect(), inputs["depth"], n),
+        "kinect.bodies_from_depth": time_steps(People(), inputs["depth"], n),
         "airmt.marker": time_steps(Airmt(), inputs["ir"], n),
         "ultrasonic.perimeter": time_steps(Ultrasonic(), inputs["raw"], n),
         "locker.subject": time_steps(Locker(), lock_inputs, n),
