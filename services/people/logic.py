@@ -222,7 +222,10 @@ def top_width(lateral, height, forward, centre, top: float, p: dict) -> float:
     idx = idx[height[idx] >= top - p["top_slice_m"]]
     if idx.size < 2:
         return 0.0
-    return across_width(lateral[idx], forward[idx], centre)
+    # the whole extent, not percentiles: a wide thing's corner shows as a one-sided tail
+    r = max(math.hypot(*centre), 1e-6)
+    across = (lateral[idx] * centre[1] - forward[idx] * centre[0]) / r
+    return float(across.max() - across.min())
 
 
 def largest_gap(heights: np.ndarray) -> float:
