@@ -220,3 +220,32 @@ def test_the_people_service_is_optional_and_out_of_the_default_graph():
     assert topo.services["people"].only_with == "--bodies depth"
     assert "people" not in mermaid(topo)
     assert services_for("referee") == tuple(s for s in services_for("depth") if s != "people")
+
+
+def test_the_referee_runs_with_bodies_from_depth_in_place_of_its_own():
+    from services.common import bus
+    from services.referee import runner
+    from services.referee.engine import Engine
+    from services.referee.local import services_up
+
+    scenario = load_scenario(SCENARIOS / "uniform-clear.toml")
+    with services_up(False, names=services_for("depth")) as (session, _):
+        published = []
+        sub = session.declare_subscriber(
+            bus.key("carmi", "kinect/bodies"), lambda s: published.append(s.payload.to_bytes())
+        )
+        engine = Engine(session, bodies="depth")
+        engine.wait_ready(scenario)
+        run = runner.run_scenario(engine, scenario, runner.RunOptions(trials=1, alternate=False))
+        engine.close()
+        sub.undeclare()
+    trial = run.result["trials"][0]
+    assert trial["outcome"] == "success"
+    assert trial["lock"]["frames"] > 20
+    assert trial["lock"]["correct"] >= 0.95 * trial["lock"]["frames"]
+    assert trial["lock"]["wrong"] == 0
+    # every kinect/bodies came from the people service, none from the referee
+    from services.common import codec
+
+    senders = {codec.decode(b, "kinect.bodies")["header"]["sender"] for b in published}
+    assert senders == {"people"}
