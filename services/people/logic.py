@@ -152,12 +152,19 @@ def head_cells(hmap: np.ndarray, p: dict) -> list[tuple[int, int]]:
     return kept
 
 
+def head_reach(p: dict) -> int:
+    """Cells from its head a person's points can lie: the axis is found up to
+    `surface_to_axis_m` behind the head, its points (and the isolation ring) around it."""
+    reach_m = p["gather_m"] + p["surface_to_axis_m"] + max(p["gather_m"], p["isolation_m"])
+    return int(math.ceil(reach_m / p["cell_m"]))
+
+
 def near_heads(rows, cols, inside, heads, p: dict) -> np.ndarray:
     """Points in the cells a person at one of `heads` can reach (the axis is found up to
     `surface_to_axis_m` behind the head, its points within `gather_m` of that): the few
     points each person's checks then look at, instead of the whole frame's."""
     shape = map_shape(p)
-    reach = int(math.ceil((p["gather_m"] * 2 + p["surface_to_axis_m"]) / p["cell_m"]))
+    reach = head_reach(p)
     mask = np.zeros(shape, dtype=bool)
     for r, c in heads:
         mask[max(r - reach, 0) : r + reach + 1, max(c - reach, 0) : c + reach + 1] = True
@@ -329,22 +336,29 @@ def detect_people(depth_mm: np.ndarray, p: dict) -> list[dict]:
     heads = head_cells(hmap, p)
     near = near_heads(rows, cols, inside, heads, p)
     lateral, height, forward = lateral[near], height[near], forward[near]
-    row, column = row[near], column[near]
+    row, column, cell_r, cell_c = row[near], column[near], rows[near], cols[near]
+    reach = head_reach(p)
     edge = z.shape[1] - 1
     found: list[dict] = []
     for head in heads:
-        person = person_at(lateral, height, forward, head, float(hmap[head]), p)
+        # this head's own neighbourhood: its checks look at a few hundred points, not all
+        local = np.flatnonzero(
+            (np.abs(cell_r - head[0]) <= reach) & (np.abs(cell_c - head[1]) <= reach)
+        )
+        person = person_at(
+            lateral[local], height[local], forward[local], head, float(hmap[head]), p
+        )
         if person is None or any(
             math.dist(person["centre"], f["centre"]) < p["merge_m"] for f in found
         ):
             continue
-        band = person.pop("points")
+        band = local[person.pop("points")]
         if row[band].min() == 0:
             continue  # cut by the image's top: a wall, or a person too near to see whole
-        cols = column[band]
-        if cols.min() == 0 or cols.max() == edge:
+        image_cols = column[band]
+        if image_cols.min() == 0 or image_cols.max() == edge:
             # cut by the image's side: the middle lies a torso radius out from the inner edge
-            side = 1.0 if cols.max() == edge else -1.0
+            side = 1.0 if image_cols.max() == edge else -1.0
             person["centre"] = beside_inner_edge(lateral[band], forward[band], side, p)
         position = chest_of(person, p)
         if not p["min_range_m"] <= position[2] <= p["max_range_m"]:
