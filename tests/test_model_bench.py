@@ -9,12 +9,14 @@ from services.airmt.logic import Logic as Airmt
 from services.tools.bench.stages import bench_stages, main, synthetic_depth, synthetic_ir
 
 STAGES = {
-    "kinect.depth_array",
     "airmt.marker",
-    "ultrasonic.perimeter",
-    "locker.subject",
+    "decider.plan",
     "decider.verdict",
+    "kinect.bodies_from_depth",
+    "kinect.depth_array",
+    "locker.subject",
     "mapper.update",
+    "ultrasonic.perimeter",
 }
 
 

@@ -164,8 +164,10 @@ def default_replay_keys(recorded: dict[str, str], topology) -> list[str]:
 def reset_for_replay(session, robot: str, seed: int, trial: int, keys, timeout: float) -> None:
     """Reset, as the referee does before a trial, every service that publishes `keys`."""
     topology = load_topology()
-    sources = {"referee", *topology.sources()}  # the referee and the cameras make sensor keys
-    wanted = {s for k in keys for s in topology.publishers_of(k) if s not in sources}
+    # the referee and the cameras make sensor keys; an optional service (people) may not run
+    sources = {"referee", *topology.sources()}
+    optional = {n for n, spec in topology.services.items() if spec.only_with}
+    wanted = {s for k in keys for s in topology.publishers_of(k) if s not in sources | optional}
     answered = reset_services(session, robot, seed, trial, {}, timeout)
     missing = sorted(wanted - answered)
     if missing:

@@ -61,6 +61,13 @@ def add_parser(sub) -> None:
             help="--realtime: CPU scheduling of the services and the world (default: the"
             " units', fifo:10; other, fifo:PRIO, rr:PRIO)",
         )
+        r.add_argument(
+            "--bodies",
+            choices=["referee", "depth"],
+            default="referee",
+            help="who gives kinect/bodies: the referee's body tracker (a body SDK's part,"
+            " default), or the people service detecting them in the depth image",
+        )
         r.add_argument("--robot", default="carmi")
         r.add_argument(
             "--timeout", type=float, help="service answer limit, s (default: the engine's, 10)"
@@ -113,7 +120,7 @@ def scenario_files(args) -> list[Path]:
 
 def run_command(args) -> int:
     from services.referee import runner
-    from services.referee.engine import SERVICE_TIMEOUT_S, Engine, TrialError
+    from services.referee.engine import SERVICE_TIMEOUT_S, Engine, TrialError, services_for
     from services.referee.local import services_up
 
     if args.timeout is None:
@@ -134,6 +141,12 @@ def run_command(args) -> int:
             "carmi referee: --realtime starts its own stack: not with --connect, --board or --jobs",
             file=sys.stderr,
         )
+        return 2
+    if args.realtime and args.bodies != "referee":
+        print("carmi referee: --bodies depth is lock-step only for now", file=sys.stderr)
+        return 2
+    if args.connect and args.bodies != "referee":
+        print("carmi referee: --bodies runs the services here: not with --connect", file=sys.stderr)
         return 2
     if args.connect:
         return ask_running_referee(args, scenarios)
@@ -156,14 +169,14 @@ def run_command(args) -> int:
         board = board_for(args, stack)  # --board: the emulated board, closed at the end
         port = board.port if board is not None else None
         session, codes = stack.enter_context(
-            services_up(args.processes, args.robot, board_port=port)
+            services_up(args.processes, args.robot, services_for(args.bodies), board_port=port)
         )
         if board is None:
-            engine = Engine(session, args.robot, args.timeout)
+            engine = Engine(session, args.robot, args.timeout, bodies=args.bodies)
         else:
             from services.referee.board import BoardEngine
 
-            engine = BoardEngine(session, board, args.robot, args.timeout)
+            engine = BoardEngine(session, board, args.robot, args.timeout, bodies=args.bodies)
         try:
             engine.wait_ready(scenarios[0])
         except TrialError as e:
@@ -210,7 +223,12 @@ def run_parallel(args, scenarios, options) -> int:
     from services.referee import runner
     from services.referee.workers import WorkerError
 
-    up = {"processes": args.processes, "robot": args.robot, "timeout": args.timeout}
+    up = {
+        "processes": args.processes,
+        "robot": args.robot,
+        "timeout": args.timeout,
+        "bodies": args.bodies,
+    }
     jobs = min(args.jobs, len(scenarios))
     try:
         doc, runs, codes = runner.run_suite_parallel(scenarios, options, jobs, up)

@@ -1,6 +1,7 @@
 """`carmi bench stages`: time each navigation stage's Logic.step on synthetic inputs.
 
-Prints {"stages": {"kinect.depth_array": {"median_ms", "p99_ms", "n"}, "airmt.marker": ...,
+Prints {"stages": {"kinect.depth_array": {"median_ms", "p99_ms", "n"},
+"kinect.bodies_from_depth": ... (services/people on the same frames), "airmt.marker": ...,
 "ultrasonic.perimeter": ..., "locker.subject": ..., "decider.verdict": ...,
 "mapper.update": ..., "decider.plan": ...}}. mapper.update is one 512 x 424 depth frame, the
 ring, the head angle, odometry and three bodies into the grid, the cost image included, the
@@ -27,6 +28,7 @@ from services.decider.logic import Logic as Decider
 from services.kinect.logic import Logic as Kinect
 from services.locker.logic import Logic as Locker
 from services.mapper.logic import Logic as Mapper
+from services.people.logic import Logic as People
 from services.ultrasonic.logic import Logic as Ultrasonic
 
 DEPTH_SIZE = (512, 424)
@@ -272,6 +274,7 @@ def bench_stages(n: int = 2000, seed: int = 0) -> dict:
     map_inputs = mapper_inputs(inputs["depth"], ranges, inputs["raw"], rng)
     stages = {
         "kinect.depth_array": time_steps(Kinect(), inputs["depth"], n),
+        "kinect.bodies_from_depth": time_steps(People(), inputs["depth"], n),
         "airmt.marker": time_steps(Airmt(), inputs["ir"], n),
         "ultrasonic.perimeter": time_steps(Ultrasonic(), inputs["raw"], n),
         "locker.subject": time_steps(Locker(), lock_inputs, n),
