@@ -101,3 +101,77 @@ def test_a_non_finite_internal_value_is_a_stop_logged_and_counted(monkeypatch):
     assert out["cmd/drive"] == {"v": 0.0, "w": 0.0}
     assert out["statemachine/state"]["safety"] == "non-finite cmd/drive.v: stop"
     assert logic.counters["nonfinite_command"] == 1
+
+
+# ---------------------------------------------------------------- implausible inputs
+
+
+def test_a_head_angle_and_bearing_of_1e308_are_refused_not_raised():
+    """The fuzz's (seed 2212) ValueError: angle 1e308 + bearing 1e308 = inf, math.cos(inf)
+    raised in subject_world, so no command left that tick. Both are refused instead: the
+    base stops as for a stale input, the reason names the fields, and it is counted."""
+    logic = Logic()
+    for k in range(3):
+        logic.step(inputs(), 10.0 + 0.1 * k)
+    hostile = inputs(bearing=1e308)
+    hostile["state/turntable"] = {"angle": 1e308, "rate": 0.0}
+    out = logic.step(hostile, 10.3)
+    assert out["cmd/drive"] == {"v": 0.0, "w": 0.0}
+    safety = out["statemachine/state"]["safety"]
+    assert safety == (
+        "refused locker/subject: bearing 1e+308 outside [-3.14159, 3.14159]; "
+        "refused state/turntable: angle 1e+308 outside [-6.28319, 6.28319]"
+    )
+    assert logic.counters["refused_input"] == 2
+    assert math.isfinite(out["cmd/turntable"]["angle"])
+    # the next plausible inputs drive again, ramping from the stop
+    assert logic.step(inputs(), 10.4)["cmd/drive"]["v"] == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize(
+    ("topic", "field", "value", "reason"),
+    [
+        ("state/odometry", "yaw", 1e308, "yaw 1e+308 outside [-1e+06, 1e+06]"),
+        ("state/odometry", "x", -2e6, "x -2e+06 outside [-1e+06, 1e+06]"),
+        ("locker/subject", "range_m", -1.0, "range_m -1 outside [0, 100]"),
+        ("locker/subject", "range_m", 1e300, "range_m 1e+300 outside [0, 100]"),
+    ],
+)
+def test_each_bound_refuses_its_field(topic, field, value, reason):
+    """Refused is missing: the odometry is needed while she is unseen (dead reckoning)."""
+    logic = Logic()
+    hostile = inputs()
+    if topic == "state/odometry":
+        hostile["locker/subject"] = {"locked": False, "marker_visible": False, "bearing": None}
+    hostile[topic] = {**hostile[topic], field: value}
+    out = logic.step(hostile, 10.0)
+    assert out["statemachine/state"]["safety"] == f"refused {topic}: {reason}"
+    assert out["cmd/drive"] == {"v": 0.0, "w": 0.0}
+    assert logic.counters["refused_input"] == 1
+
+
+def test_an_implausible_grid_is_dropped_like_a_missing_one():
+    """A grid is not needed to move (the ring's stop holds): a refused one is no map stop,
+    never a raise; a grid at a plausible place still stops the base."""
+    from services.statemachine import plausible
+
+    p = Logic().p
+    grid = {
+        "origin": [-1e308, 0.0],
+        "resolution": 0.05,
+        "width": 2,
+        "height": 1,
+        "robot": [0.0, 0.0, 0.0],
+        "cells": np.full((1, 2), 254, np.uint8),
+    }
+    assert plausible.grid_problem(grid, p) == "origin[0] -1e+308 outside [-1e+06, 1e+06]"
+    near = {**grid, "origin": [0.2, -0.025]}  # two lethal cells 0.2-0.3 m ahead
+    assert plausible.grid_problem({**near, "resolution": 50.0}, p).startswith("resolution 50")
+    assert plausible.grid_problem(near, p) is None
+    for g, stops in ((grid, False), (near, True)):
+        logic = Logic()
+        got = [logic.step({**inputs(), "mapper/grid": g}, 10.0 + 0.1 * k) for k in range(3)]
+        safety = got[-1]["statemachine/state"]["safety"]
+        assert (safety or "").startswith("map: occupied") == stops, safety
+        assert got[-1]["cmd/drive"]["v"] == (0.0 if stops else pytest.approx(0.15))
+        assert logic.counters["refused_input"] == (0 if stops else 3)

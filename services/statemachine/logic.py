@@ -8,7 +8,7 @@ import numpy as np
 
 from services.common.params import load_params
 
-from . import footprint, limits, sensing
+from . import footprint, limits, plausible, sensing
 from .behaviours.head import encounter_on
 from .behaviours.pathfinding import PathfindingMemory
 from .context import SIDE_NAME, Ctx
@@ -31,9 +31,15 @@ def needed_inputs(base: str, seen: bool) -> tuple[str, ...]:
     return needed
 
 
-def stale_reason(inputs: dict, needed: tuple[str, ...]) -> str | None:
+def stale_reason(inputs: dict, needed: tuple[str, ...], refused: dict | None = None) -> str | None:
+    """Why the base must not move for want of an input: stale ones, and refused ones with
+    their field (plausible.py), or None."""
+    refused = refused or {}
     missing = [k for k in needed if inputs.get(k) is None]
-    return f"stale: {', '.join(missing)}" if missing else None
+    stale = [k for k in missing if k not in refused]
+    parts = [f"stale: {', '.join(stale)}"] if stale else []
+    parts += [f"refused {k}: {refused[k]}" for k in missing if k in refused]
+    return "; ".join(parts) or None
 
 
 def motion_stop_reason(v: float, ranges_m, stop_m: float) -> str | None:
@@ -76,7 +82,8 @@ class Logic:
 
     def __init__(self, params: dict | None = None):
         self.base_params = load_params("statemachine", params)
-        self.counters = {"nonfinite_command": 0}  # the service's life, not one trial's
+        # the service's life, not one trial's
+        self.counters = {"nonfinite_command": 0, "refused_input": 0}
         self.reset()
 
     def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
@@ -96,8 +103,10 @@ class Logic:
         self.fired = None
         self.sent = limits.Sent()  # the base is at rest when a trial begins
         self.stale = False
+        self.refused: dict[str, str] = {}  # this tick's implausible inputs: topic -> reason
 
     def step(self, inputs: dict, t: float) -> dict:
+        inputs = self.refuse_implausible(inputs)
         ctx = self.context(inputs, t)
         ctx.base = self.base.state
         transitions = []
@@ -114,6 +123,17 @@ class Logic:
         return self.outputs(ctx, transitions, safety)
 
     # ------------------------------------------------------------ the tick's context
+
+    def refuse_implausible(self, inputs: dict) -> dict:
+        """The inputs with those no sensor can have measured handed on as missing (counted,
+        logged the first time and then once per LOG_EVERY)."""
+        inputs, self.refused = plausible.refuse_implausible(inputs, self.p)
+        for topic, reason in self.refused.items():
+            self.counters["refused_input"] += 1
+            n = self.counters["refused_input"]
+            if n == 1 or n % LOG_EVERY == 0:
+                log.warning("statemachine: refused %s: %s (%d so far)", topic, reason, n)
+        return inputs
 
     def context(self, inputs: dict, t: float) -> Ctx:
         m = self.mem
@@ -171,7 +191,7 @@ class Logic:
 
         Turning in place stays allowed on the second: the body is a disc, a turn cannot hit.
         """
-        reason = stale_reason(inputs, needed_inputs(self.base.state, ctx.seen))
+        reason = stale_reason(inputs, needed_inputs(self.base.state, ctx.seen), self.refused)
         self.stale = reason is not None
         if reason:
             ctx.v, ctx.w = 0.0, 0.0
