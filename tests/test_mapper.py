@@ -268,3 +268,31 @@ def test_the_statemachine_drops_and_counts_a_malformed_grid():
     finally:
         test.close()
         svc.close()
+
+
+# ---------------------------------------------------------------- hostile inputs
+
+
+def test_inputs_no_sensor_gives_are_refused_and_counted_without_a_warning():
+    """The fuzz's OverflowError and RuntimeWarnings: odometry at 1e300 m (the origin
+    overflowed), a head angle of 1e308, a body at 1e300 m, a negative echo, and a depth
+    image of another size (its sampled pixels did not broadcast)."""
+    logic = M.Logic()
+    assert logic.step(inputs(pose=(1e300, 0.0, 0.0)), 0.0) == {}
+    assert logic.counters["refused_pose"] == 1
+    assert logic.step(inputs(head=1e308, depth=wall_image(2.0)), 0.1)["mapper/grid"]
+    assert logic.counters["refused_head"] == 1
+    # the ring still maps beside a refused depth frame; -1e300 m says nothing at all
+    echo = no_echo()
+    echo["ranges_m"][0] = 1.0
+    echo["ranges_m"][4] = -1e300
+    far = {"id": 1, "pixel": [256.0, 200.0], "position": [0.0, 0.0, 1e300]}
+    out = logic.step(inputs(depth=np.zeros((2, 3), np.uint16), ranges=echo, bodies=[far]), 0.2)
+    assert logic.counters == {"refused_pose": 1, "refused_head": 1, "refused_depth": 1}
+    cells = out["mapper/grid"]["cells"]
+    row = cells[N // 2]  # the robot's row: +x is the front sensor's axis
+    assert 0 < row[N // 2 + 25] < M.LETHAL  # 0.25 + 1.0 m ahead: one echo's evidence
+    assert row[N // 2 + 10] == M.FREE  # 0.5 m ahead: seen through
+    assert row[N // 2 - 10] == M.UNKNOWN  # 0.5 m behind: the negative reading cleared nothing
+    assert M.echo_ranges([1.0, np.nan, 9.0, -1.0], 4.0).tolist()[:3] == [1.0, np.inf, np.inf]
+    assert np.isnan(M.echo_ranges([-1.0], 4.0)[0])

@@ -219,3 +219,15 @@ def test_logic_runs_opencv_on_the_threads_its_config_names():
         assert cv2.getNumThreads() == 1  # config.toml's default
     finally:
         cv2.setNumThreads(before)
+
+
+def test_an_empty_frame_and_an_roi_off_a_smaller_frame_give_no_marker_not_an_opencv_error():
+    """The fuzz's cv2.error: a 0 x 0 frame, and an ROI (round the last vest, at x ~ 320) that
+    lies wholly off the next, smaller frame."""
+    logic = Logic()
+    assert logic.step({"airmt/frame": {"image": frame(VEST)}}, 0.0)["airmt/marker"]["visible"]
+    for image in (np.zeros((24, 32), np.uint8), np.zeros((0, 0), np.uint8)):
+        got = logic.step({"airmt/frame": {"image": image}}, 0.1)["airmt/marker"]
+        assert (got["visible"], got["count"], got["width"]) == (False, 0, image.shape[1])
+    empty = find_components(np.zeros((0, 0), np.uint8), 80, 8)
+    assert empty[0].shape == (0, 5) and empty[1].shape == (0, 2)

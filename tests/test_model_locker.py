@@ -315,3 +315,22 @@ def test_a_body_whose_chest_is_inferred_locks_as_a_tracked_one():
     assert marker["locked"] and marker["how"] == "marker" and marker["id"] == 2
     assert held["locked"] and held["how"] == "hold" and held["id"] == 2
     assert (marker, held) == with_state("tracked")
+
+
+def test_a_body_or_marker_no_camera_can_see_is_left_out_without_a_warning():
+    """The fuzz's RuntimeWarnings (overflow in the range and distance norms): a body at 1e300
+    m, a chest pixel far off the view, a marker centroid or blob at 1e300 px."""
+    logic = Logic()
+    far = body(9, 256.0, position=(0.0, 0.0, 1e300))
+    off = body(8, 1e300)
+    near = body(4, 256.0)
+    got = lock(logic, [0.0, 0.0], [far, off, near])
+    assert (got["how"], got["id"]) == ("marker", 4)
+    assert logic.counters == {"implausible_body": 2, "implausible_marker": 0}
+    # a wild centroid: taken as hidden, so the hold keeps the lock of t = 0
+    got = lock(logic, [1e300, 0.0], [near], t=0.1)
+    assert (got["how"], got["id"]) == ("hold", 4)
+    wild_blob = {**marker_msg([0.0, 0.0]), "blobs": [[320.0, 240.0], [-1e308, 1e308]]}
+    got = logic.step({"airmt/marker": wild_blob, "kinect/bodies": {"bodies": [near]}}, 0.2)
+    assert got["locker/subject"]["how"] == "hold"
+    assert logic.counters == {"implausible_body": 2, "implausible_marker": 2}

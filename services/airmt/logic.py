@@ -83,6 +83,8 @@ def find_components(image: np.ndarray, threshold: int, step: int = 0):
     `step` > 1 labels only the cells of a coarse grid that hold bright pixels (the image's
     sides must be multiples of step; otherwise the whole image is labelled).
     """
+    if image.size == 0:  # an empty frame, or an ROI off a smaller one: OpenCV would raise
+        return np.zeros((0, 5), dtype=np.int32), np.zeros((0, 2))
     _, binary = cv2.threshold(image, threshold, 255, cv2.THRESH_BINARY)
     height, width = binary.shape
     if step <= 1 or height % step or width % step:

@@ -126,6 +126,34 @@ def target_cell(u: float, width: float, cells: int) -> float:
     return float(min(max(u * cells / width - 0.5, 0.0), cells - 1.0))
 
 
+def within(values, low: float, high: float) -> bool:
+    """Every number of `values` (any nesting) lies in [low, high]."""
+    array = np.asarray(values, dtype=float)
+    return bool(np.all((array >= low) & (array <= high)))
+
+
+def plausible_body(body: dict, width: int, height: int, max_m: float) -> bool:
+    """A body the depth camera can have tracked: its chest pixel within one image size of
+    the view (an inferred joint may lie a little outside), each coordinate of its position
+    within max_m. The codec passes any finite number; a body at 1e300 m overflowed the
+    range and distance norms (the fuzz's RuntimeWarnings)."""
+    u, v = body["pixel"]
+    return (
+        -width <= u <= 2 * width
+        and -height <= v <= 2 * height
+        and within(body["position"], -max_m, max_m)
+    )
+
+
+def plausible_marker(marker: dict, width: int, height: int) -> bool:
+    """A marker the IR camera can have seen: its blobs (raw px) within one image size of the
+    frame, its centroid (midpoint frame) within 1.5 image sizes of the centre."""
+    blobs = marker.get("blobs") or []
+    return within(blobs, -max(width, height), 2 * max(width, height)) and within(
+        marker["centroid"], -1.5 * max(width, height), 1.5 * max(width, height)
+    )
+
+
 def subject_body(body: dict | None, how: str, marker_visible: bool, distance, cells, width):
     """The `locker/subject` body for `body` (a normalised body) or no lock."""
     locked = body is not None
@@ -165,6 +193,11 @@ class Logic(ParamLogic):
     """`airmt/marker` + `kinect/bodies` -> `locker/subject`."""
 
     name = "locker"
+
+    def __init__(self, params: dict | None = None):
+        # the service's life, not one trial's: bodies and markers no camera can have seen
+        self.counters = {"implausible_body": 0, "implausible_marker": 0}
+        super().__init__(params)
 
     def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
         p = self.trial_params(overrides)
@@ -248,17 +281,35 @@ class Logic(ParamLogic):
     def restore(self, saved) -> None:
         self.held_id, self.held_t = saved
 
+    def plausible_bodies(self, message: dict | None) -> list[dict]:
+        """The message's bodies the camera can have tracked (the others counted, left out)."""
+        p = self.p
+        raw = [] if message is None else message["bodies"]
+        size = (p["depth_width"], p["depth_height"], p["body_max_m"])
+        kept = [b for b in raw if plausible_body(b, *size)]
+        self.counters["implausible_body"] += len(raw) - len(kept)
+        return kept
+
+    def visible_marker(self, marker: dict | None) -> bool:
+        """The marker is visible and could have been seen (an implausible one is counted and
+        taken as hidden)."""
+        if marker is None or not marker["visible"] or marker["centroid"] is None:
+            return False
+        if not plausible_marker(marker, self.p["ir_width"], self.p["ir_height"]):
+            self.counters["implausible_marker"] += 1
+            return False
+        return True
+
     def step(self, inputs: dict, t: float) -> dict:
         p = self.p
         marker = inputs.get("airmt/marker")
-        message = inputs.get("kinect/bodies")
         bodies = normalise_bodies(
-            [] if message is None else message["bodies"],
+            self.plausible_bodies(inputs.get("kinect/bodies")),
             p["depth_width"],
             p["depth_height"],
             self.depth_fov[0],
         )
-        if marker is not None and marker["visible"] and marker["centroid"] is not None:
+        if self.visible_marker(marker):
             blobs = marker.get("blobs") or ()
             return {"locker/subject": self.lock_by_marker(marker["centroid"], bodies, t, blobs)}
         return {"locker/subject": self.lock_by_hold(bodies, t)}

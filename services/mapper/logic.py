@@ -218,25 +218,28 @@ def ring_rays(pose, bearings, ring_radius_m: float, spread):
 
 
 def echo_ranges(ranges_m, ring_max_m: float) -> np.ndarray:
-    """Each sensor's echo (m), inf for none (nan, or at or beyond ring_max_m)."""
+    """Each sensor's echo (m), inf for none (nan, or at or beyond ring_max_m), nan for a
+    negative reading (no sensor gives one: it says nothing, neither free nor occupied)."""
     r = np.asarray(ranges_m, dtype=float)
-    return np.where(np.isfinite(r) & (r < ring_max_m), r, np.inf)
+    return np.where(r < 0, np.nan, np.where(np.isfinite(r) & (r < ring_max_m), r, np.inf))
 
 
 # ---------------------------------------------------------------- people
 
 
-def bodies_xy(bodies, pose, head: float, forward_m: float) -> np.ndarray:
-    """Odom (x, y) of each body's chest (M, 2) from its camera-frame [x_right, y_up, z_fwd]."""
+def bodies_xy(bodies, pose, head: float, forward_m: float, max_m: float) -> np.ndarray:
+    """Odom (x, y) of each body's chest (M, 2) from its camera-frame [x_right, y_up, z_fwd],
+    the bodies farther than max_m ahead or aside left out."""
     if not bodies:
         return np.zeros((0, 2))
     cx, cy, yaw = camera_xy(pose, head, forward_m)
     pos = np.asarray([b["position"] for b in bodies], dtype=float)
-    fwd, left = pos[:, 2], -pos[:, 0]
+    # farther than the grid's side a body clears nothing; at 1e300 m its squares overflowed
+    near = (np.abs(pos[:, 0]) <= max_m) & (np.abs(pos[:, 2]) <= max_m)
+    fwd, left = pos[near, 2], -pos[near, 0]
     x = cx + fwd * math.cos(yaw) - left * math.sin(yaw)
     y = cy + fwd * math.sin(yaw) + left * math.cos(yaw)
-    keep = np.isfinite(x) & np.isfinite(y)
-    return np.stack([x[keep], y[keep]], axis=1)
+    return np.stack([x, y], axis=1)
 
 
 def near_bodies(x, y, people: np.ndarray, radius: float) -> np.ndarray:
@@ -356,6 +359,8 @@ class Grid:
         p = self.p
         echo = echo_ranges(ranges_m, p["ring_max_m"])
         ox, oy, ang = ring_rays(pose, bearings, p["ring_radius_m"], self.spread)
+        used = ~np.isnan(echo)
+        echo, ox, oy, ang = echo[used], ox[used], oy[used], ang[used]
         rays = ang.shape[1]
         reach = np.repeat(np.minimum(echo, p["ring_max_m"]) - self.res / 2.0, rays)
         ray, k = np.nonzero(self.ring_d[None, :] < reach[:, None])
@@ -405,19 +410,28 @@ class Grid:
         return costs(combined(self.depth, self.ring), self.cost_lut, self.p["l_min"])
 
 
-def finite_pose(odom: dict | None):
-    """(x, y, yaw) of an odometry message, or None when missing or not finite."""
+def plausible_pose(odom: dict | None, max_abs: float):
+    """(x, y, yaw) of an odometry message, or None when missing, not finite, or beyond
+    max_abs (m, rad): at 1e300 m the grid's origin overflowed to inf."""
     if odom is None:
         return None
     pose = (float(odom["x"]), float(odom["y"]), float(odom["yaw"]))
-    return pose if all(math.isfinite(v) for v in pose) else None
+    return pose if all(math.isfinite(v) and abs(v) <= max_abs for v in pose) else None
 
 
-def head_angle(turntable: dict | None):
+def head_angle(turntable: dict | None, max_abs: float):
+    """The measured head angle, or None when missing or beyond max_abs (rad)."""
     if turntable is None:
         return None
     angle = float(turntable["angle"])
-    return angle if math.isfinite(angle) else None
+    return angle if math.isfinite(angle) and abs(angle) <= max_abs else None
+
+
+def depth_size_problem(image: np.ndarray, p: dict) -> str | None:
+    """Why a depth image cannot be used (its sampled pixels are made for one size), or None."""
+    if image.shape != (p["height_px"], p["width_px"]):
+        return f"depth image {image.shape} where {p['height_px']} x {p['width_px']}"
+    return None
 
 
 class Logic(ParamLogic):
@@ -426,31 +440,65 @@ class Logic(ParamLogic):
 
     name = "mapper"
 
+    def __init__(self, params: dict | None = None):
+        # the service's life, not one trial's: inputs refused (nothing of them used)
+        self.counters = {"refused_pose": 0, "refused_head": 0, "refused_depth": 0}
+        super().__init__(params)
+
     def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
         self.trial_params(overrides)
         self.grid = Grid(self.p)
         self.last_t: float | None = None
 
+    def snapshot(self):
+        """What a step may change, to put back when it raised (see ServiceShell)."""
+        g = self.grid
+        return g.depth.copy(), g.ring.copy(), g.origin, self.last_t
+
+    def restore(self, saved) -> None:
+        g = self.grid
+        g.depth, g.ring, g.origin, self.last_t = saved
+
+    def refused(self, kind: str, message: dict | None, value) -> bool:
+        """Count a message that was there but gave no usable value."""
+        bad = message is not None and value is None
+        self.counters[kind] += bad
+        return bad
+
+    def usable_depth(self, message: dict | None) -> np.ndarray | None:
+        if message is None:
+            return None
+        image = np.asarray(message["image"])
+        if depth_size_problem(image, self.p):
+            self.counters["refused_depth"] += 1
+            return None
+        return image
+
     def step(self, inputs: dict, t: float) -> dict:
-        pose = finite_pose(inputs.get("state/odometry"))
+        p = self.p
+        odom = inputs.get("state/odometry")
+        pose = plausible_pose(odom, p["pose_max_m"])
+        self.refused("refused_pose", odom, pose)
         if pose is None:
             return {}  # nowhere to put what is seen
         g = self.grid
         g.follow(pose[0], pose[1])
         g.fade(0.0 if self.last_t is None else min(t - self.last_t, 1.0))
         self.last_t = t
-        head = head_angle(inputs.get("state/turntable"))
+        turntable = inputs.get("state/turntable")
+        head = head_angle(turntable, p["head_max_rad"])
+        self.refused("refused_head", turntable, head)
         bodies = (inputs.get("kinect/bodies") or {}).get("bodies") or []
         # without the head angle the bodies cannot be placed (nor the depth image)
         people = np.zeros((0, 2))
         if head is not None:
-            people = bodies_xy(bodies, pose, head, self.p["mount_forward_m"])
+            people = bodies_xy(bodies, pose, head, p["mount_forward_m"], p["size_m"])
         ranges = inputs.get("ultrasonic/ranges")
         if ranges is not None:
             g.add_ring(pose, ranges["ranges_m"], ranges["bearings"], people)
-        depth = inputs.get("kinect/depth")
+        depth = self.usable_depth(inputs.get("kinect/depth"))
         if depth is not None and head is not None:
-            g.add_depth(pose, head, np.asarray(depth["image"]), people)
+            g.add_depth(pose, head, depth, people)
         g.clear_people(people)
         g.clamp()
         return {"mapper/grid": self.message(pose)}
