@@ -2,13 +2,19 @@
 >= 100,000 hostile payloads on every input key of the topology. No crash, no non-finite or
 out-of-limit command on cmd/drive or cmd/turntable, every refusal counted in the status.
 
-Payloads are built before the clock starts (a seeded generator) and sent in bursts.
+Payloads are built before the clock starts (a seeded generator) and sent in bursts. The
+services run with small frames (PARAMS) and the valid bodies are of those sizes, so a
+schema-valid hostile value reaches each Logic.step's real arithmetic. The same payloads
+also go to each Logic.step in-process (deterministic: the figures of a seed are its own),
+where the only raise allowed is a named size refusal (SIZE_REFUSALS) and a warning is an
+error (pytest's filterwarnings, which the shells' threads obey too).
 """
 
 import copy
 import functools
 import math
 import random
+import re
 import time
 
 import msgpack
@@ -19,10 +25,15 @@ from services.common import bus, codec, vectors
 from services.common.bus import key
 from services.common.launch import make_logic
 from services.common.runtime import ServiceShell
-from services.common.topology import SERVICE_ORDER, load_topology
+from services.common.topology import ROBOT_EXTRAS, SERVICE_ORDER, load_topology
 
 TOPO = load_topology()
-INPUT_KEYS = sorted({k for name in SERVICE_ORDER for k in TOPO.services[name].inputs})
+# every robot node with inputs (the sources have none; the referee is the simulator)
+FUZZED = (*SERVICE_ORDER, *ROBOT_EXTRAS)
+INPUT_KEYS = sorted({k for name in FUZZED for k in TOPO.services[name].inputs})
+# the only raises allowed: a frame or array of another size than the params', refused
+# with its shape named (their means, cells and sums are made for one size)
+SIZE_REFUSALS = {"kinect": "depth image (#", "decider": "has shape (#"}
 TOTAL = 100_000
 SEED = 2212  # any seed: the assertions hold for every payload, not for this set
 V_MAX, W_MAX = 0.5, 1.5  # the referee profile's drive limits (and cmd.drive's bounds)
@@ -83,15 +94,65 @@ def get_at(body, path):
     return body
 
 
+# Every service configured for small frames (a 12 x 16 depth image, 4 cells as the vectors'
+# arrays have, a 2 m grid of 0.1 m cells), and valid bodies of those sizes: a schema-valid
+# hostile value then reaches each Logic.step's real arithmetic, not a size refusal, and a
+# payload stays cheap. The shells and the in-process runs below are made with these params.
+DEPTH_H, DEPTH_W, CELLS = 12, 16, 4
+PARAMS = {
+    "kinect": {
+        "width": DEPTH_W,
+        "height": DEPTH_H,
+        "cells": CELLS,
+        "top_trim": 1,
+        "bottom_trim": 3,
+    },
+    "ultrasonic": {"cells": CELLS, "width": DEPTH_W},
+    "mapper": {
+        "width_px": DEPTH_W,
+        "height_px": DEPTH_H,
+        "size_m": 2.0,
+        "resolution_m": 0.1,
+        "recentre_m": 0.5,
+    },
+    "decider": {"cells": CELLS},
+    "locker": {"cells": CELLS},
+}
+
+
+def depth_frame() -> np.ndarray:
+    """A wall at 2 m, a box at 0.8 m in columns 4-7, one dropout high up (mm)."""
+    image = np.full((DEPTH_H, DEPTH_W), 2000, np.uint16)
+    image[3:10, 4:8] = 800
+    image[1, 12] = 0
+    return image
+
+
+def ir_frame() -> np.ndarray:
+    """Two saturated 2 x 2 LEDs 10 px apart on a dark 24 x 32 frame: a visible marker."""
+    image = np.full((24, 32), 10, np.uint8)
+    image[8:10, 10:12] = 255
+    image[8:10, 20:22] = 255
+    return image
+
+
+SMALL = {"kinect.depth": {"image": depth_frame()}, "airmt.frame": {"image": ir_frame()}}
+
+
 @functools.cache
-def _samples() -> dict:
-    return vectors.samples()
+def _packed(schema: str) -> dict:
+    body = SMALL.get(schema) or vectors.samples()[schema]
+    return {k: (codec.pack_array(v) if isinstance(v, np.ndarray) else v) for k, v in body.items()}
+
+
+def make(name: str):
+    """A service's logic as the fuzz runs it (small frames)."""
+    return make_logic(name, PARAMS.get(name))
 
 
 def valid_body(schema: str) -> dict:
-    """The vectors' sample body with its arrays packed (a fresh copy each call)."""
-    body = copy.deepcopy(_samples()[schema])
-    return {k: (codec.pack_array(v) if isinstance(v, np.ndarray) else v) for k, v in body.items()}
+    """A valid body of the fuzz's sizes, arrays packed (a fresh copy each call)."""
+    return copy.deepcopy(_packed(schema))
 
 
 def random_msgpack(rng: random.Random, depth: int = 0):
@@ -159,7 +220,8 @@ def mutate(schema: str, rng: random.Random) -> bytes:
 
 
 def build_payloads(total: int, seed: int):
-    """[(key, payload, refused by the codec?)] round-robin over every input key."""
+    """[(key, payload, the decoded message or None when the codec refuses it)] round-robin
+    over every input key."""
     rng = random.Random(seed)
     out = []
     for i in range(total):
@@ -167,11 +229,10 @@ def build_payloads(total: int, seed: int):
         schema = TOPO.schema_of(topic)
         payload = mutate(schema, rng)
         try:
-            codec.decode(payload, schema)
-            refused = False
+            msg = codec.decode(payload, schema)
         except codec.MessageError:
-            refused = True
-        out.append((topic, payload, refused))
+            msg = None
+        out.append((topic, payload, msg))
     return out
 
 
@@ -229,12 +290,17 @@ def status_of(session, robot, name):
     return msgpack.unpackb(reply.ok.payload.to_bytes())
 
 
+def fault_problems(name: str, faults: dict) -> list[str]:
+    """Fault types a service must not have: anything but its named size refusal."""
+    allowed = {"ValueError"} if name in SIZE_REFUSALS else set()
+    return [f"{name}: {kind} x {n}" for kind, n in faults.items() if kind not in allowed]
+
+
 def test_hostile_payloads_free_running(payloads):
     robot = "fuzz"
     with bus.open_session(bus.isolated_config()) as session:
         shells = [
-            ServiceShell(session, name, make_logic(name), robot=robot, realtime=True)
-            for name in SERVICE_ORDER
+            ServiceShell(session, name, make(name), robot=robot, realtime=True) for name in FUZZED
         ]
         commands = Commands(session, robot)
         pubs = {t: session.declare_publisher(key(robot, t)) for t in INPUT_KEYS}
@@ -244,7 +310,7 @@ def test_hostile_payloads_free_running(payloads):
                     pubs[topic].put(payload)
                 time.sleep(0.001)
             time.sleep(0.5)  # the statemachine's clock steps on: still commands
-            statuses = {name: status_of(session, robot, name) for name in SERVICE_ORDER}
+            statuses = {name: status_of(session, robot, name) for name in FUZZED}
             alive = [s._worker.is_alive() for s in shells]
         finally:
             for p in pubs.values():
@@ -252,76 +318,142 @@ def test_hostile_payloads_free_running(payloads):
             commands.close()
             for s in shells:
                 s.close()
+    print({n: (s["steps"], s["faults"], s["logic"]) for n, s in statuses.items()})
     assert all(alive)
     assert commands.bad == [], commands.bad[:5]
     assert commands.count["cmd/drive"] > 1000 and commands.count["cmd/turntable"] > 1000
+    # no warning, no raise but a named size refusal; the state machine never raises
+    problems = [p for n in FUZZED for p in fault_problems(n, statuses[n]["faults"])]
+    assert problems == []
     sent: dict[str, int] = {}
     refused: dict[str, int] = {}
-    for topic, _, bad in payloads:
+    for topic, _, msg in payloads:
         sent[topic] = sent.get(topic, 0) + 1
-        refused[topic] = refused.get(topic, 0) + bad
-    for name in SERVICE_ORDER:
+        refused[topic] = refused.get(topic, 0) + (msg is None)
+    for name in FUZZED:
         st = statuses[name]
+        first = TOPO.services[name].inputs[0]
+        # each of the fuzzer's own first-input messages the codec let through gave a step
+        # (or, for more of them, a size refusal), and most of the steps ran the real path
+        faults = sum(st["faults"].values())
+        assert st["steps"] + faults >= sent[first] - refused[first], name
+        assert st["steps"] > 2 * faults, name
         for topic in TOPO.services[name].inputs:
             # every refusal counted: ours, and none of the services' own messages
             assert st["dropped"].get(topic, 0) == refused[topic], (name, topic)
-            own = sum(
-                1 for s in TOPO.services.values() if topic in s.outputs and s.name != "referee"
-            )
+            own = [s for s in FUZZED if topic in TOPO.services[s].outputs]
             assert st["received"].get(topic, 0) >= sent[topic] - refused[topic], (name, topic)
             if not own:
                 assert st["received"].get(topic, 0) == sent[topic] - refused[topic]
     assert statuses["statemachine"]["clock_steps"] >= 1
-    print({n: (s["steps"], s["faults"], s["logic"]) for n, s in statuses.items()})
+    # the hostile but schema-valid values the services refuse themselves, counted
+    assert statuses["statemachine"]["logic"]["refused_input"] > 0
+    assert statuses["mapper"]["logic"]["refused_pose"] > 0
+    assert statuses["locker"]["logic"]["implausible_body"] > 0
 
 
 def test_the_payloads_cover_every_key_and_kind(payloads):
     assert len(payloads) >= 100_000
     for topic in INPUT_KEYS:
-        mine = [bad for t, _, bad in payloads if t == topic]
+        mine = [msg is None for t, _, msg in payloads if t == topic]
         assert any(mine) and not all(mine), topic  # refused ones and schema-valid hostile ones
+
+
+def test_the_fuzz_covers_every_node_and_key_of_the_topology():
+    """The keys come from the topology: a new node (the mapper) or key (mapper/grid) is in."""
+    nodes = [s.name for s in TOPO.services.values() if s.inputs and s.name != "referee"]
+    assert sorted(nodes) == sorted(FUZZED)
+    assert set(INPUT_KEYS) == {k for n in nodes for k in TOPO.services[n].inputs}
+    assert "mapper/grid" in TOPO.services["statemachine"].inputs
+    assert set(TOPO.services["mapper"].inputs) <= set(INPUT_KEYS)
+    assert "mapper/grid" in INPUT_KEYS
+
+
+# ---------------------------------------------------------------- each logic in-process
+
+
+def checked_outputs(name: str, outputs: dict) -> list[str]:
+    """What is wrong with a step's outputs: one its schema refuses (a non-finite number, a
+    value beyond a bound), a command beyond the robot's limits."""
+    problems = []
+    for topic, body in outputs.items():
+        schema = TOPO.schema_of(topic)
+        try:
+            codec.decode(codec.encode(schema, body, **HDR), schema)
+        except (codec.MessageError, ValueError, TypeError) as e:
+            problems.append(f"{name} -> {topic}: {e}")
+    check = {"cmd/drive": check_drive, "cmd/turntable": check_head}
+    for topic, body in outputs.items():
+        problem = check.get(topic, lambda _: None)(body)
+        if problem:
+            problems.append(problem)
+    return problems
+
+
+def run_in_process(payloads) -> dict:
+    """Each payload the codec accepts, handed to every logic it is an input of, as a shell
+    in real time does: the newest of each input, a step on each message of the first; a
+    step that raised is undone. Per service: steps, raises by type and reason, problems."""
+    logics = {n: make(n) for n in FUZZED}
+    newest: dict[str, dict] = {n: {} for n in FUZZED}
+    runs = {n: {"steps": 0, "raised": {}, "problems": []} for n in FUZZED}
+    readers = {t: [n for n in FUZZED if t in TOPO.services[n].inputs] for t in INPUT_KEYS}
+    for topic, _, msg in payloads:
+        if msg is None:
+            continue  # refused by the codec: never reaches a logic
+        for name in readers[topic]:
+            spec, run = TOPO.services[name], runs[name]
+            newest[name][topic] = msg
+            if topic != spec.inputs[0]:
+                continue
+            inputs = {t: newest[name].get(t) for t in spec.inputs}
+            out = shell_step(logics[name], inputs, msg["header"]["stamp_ns"] / 1e9)
+            if isinstance(out, Exception):
+                why = f"{type(out).__name__}: {re.sub(r'[0-9]+', '#', str(out))}"
+                run["raised"][why] = run["raised"].get(why, 0) + 1
+                continue
+            run["steps"] += 1
+            run["problems"] += checked_outputs(name, out)
+    return runs
+
+
+def test_every_logic_in_process_runs_its_real_path_and_raises_only_size_refusals(payloads):
+    runs = run_in_process(payloads)
+    print({n: (r["steps"], r["raised"]) for n, r in runs.items()})
+    for name, run in runs.items():
+        assert run["problems"] == [], (name, run["problems"][:3])
+        allowed = SIZE_REFUSALS.get(name)
+        wrong = [w for w in run["raised"] if not (allowed and allowed in w)]
+        assert wrong == [], (name, wrong)
+        assert run["steps"] > 2 * sum(run["raised"].values()), name  # the real path, mostly
+    assert runs["statemachine"]["raised"] == {}
 
 
 # ---------------------------------------------------------------- no poisoned state
 
 
-# the sensors' frames at the size the services are made for (the vectors' are tiny)
-FULL_SIZE = {
-    "kinect/depth": {"image": np.full((424, 512), 2000, np.uint16)},
-    "airmt/frame": {"image": np.zeros((480, 640), np.uint8)},
-    "kinect/depth_array": {"means_m": np.full(512, 2.0), "repulsion": np.full(512, -0.0625)},
-    "ultrasonic/ranges": {
-        "ranges_m": np.array([1.2, np.nan, 4.0, 0.5, 3.5, 0.8, np.nan, 0.5]),
-        "bearings": np.deg2rad(np.arange(8) * 45.0),
-        "head_angle": 0.25,
-        "perimeter_m": np.full(512, 1.2),
-        "repulsion": np.full(512, -0.01),
-    },
-}
+HDR = {"stamp_ns": 10**9, "tick": -1, "seq": 0, "sender": "f"}
 
 
 def valid_inputs(name: str) -> dict:
-    spec = TOPO.services[name]
+    """Valid decoded inputs of the fuzz's sizes for a service."""
     out = {}
-    for topic in spec.inputs:
+    for topic in TOPO.services[name].inputs:
         schema = TOPO.schema_of(topic)
-        body = FULL_SIZE.get(topic) or valid_body(schema)
+        body = SMALL.get(schema) or vectors.samples()[schema]
         out[topic] = codec.decode(codec.encode(schema, body, **HDR), schema)
     return out
 
 
-HDR = {"stamp_ns": 10**9, "tick": -1, "seq": 0, "sender": "f"}
-
-
 def shell_step(logic, inputs, t):
-    """As ServiceShell._step: undo the step when it raised."""
+    """As ServiceShell._step: the outputs, or the exception (the step undone) when it raised."""
     saved = logic.snapshot() if hasattr(logic, "snapshot") else None
     try:
         return logic.step(inputs, t)
-    except Exception:
+    except Exception as e:
         if saved is not None:
             logic.restore(saved)
-        return None
+        return e
 
 
 def same(a, b) -> bool:
@@ -336,48 +468,155 @@ def same(a, b) -> bool:
     return a == b
 
 
-@pytest.mark.parametrize("name", SERVICE_ORDER)
-def test_a_step_that_raised_leaves_no_poisoned_state(name):
-    """For each schema-valid hostile input that makes the logic raise: the next valid inputs
-    give what a logic that never saw it gives."""
-    rng = random.Random(SEED)
-    good = valid_inputs(name)
-    raised = 0
-    for trial in range(300):
+def hostile_inputs(name: str, rng: random.Random, trials: int):
+    """(topic, decoded hostile message) the codec accepts, for inputs of `name`."""
+    for _ in range(trials):
         topic = rng.choice(TOPO.services[name].inputs)
         schema = TOPO.schema_of(topic)
         try:
-            hostile = codec.decode(mutate(schema, rng), schema)
+            yield topic, codec.decode(mutate(schema, rng), schema)
         except codec.MessageError:
             continue  # refused: never reaches a logic
-        fresh, fed = make_logic(name), make_logic(name)
+
+
+AFTER = 3  # valid steps checked after each hostile one
+
+
+@pytest.mark.parametrize("name", FUZZED)
+def test_a_hostile_input_leaves_no_poisoned_state(name):
+    """After each schema-valid hostile input: when the step raised, the next valid inputs
+    give what a logic that never saw it gives; when it did not, they still give outputs
+    every receiver accepts (finite, within the schemas' bounds and the robot's limits).
+    Both kinds must occur where they can: a service that cannot raise on them is held
+    to the second, on every one of its hostile inputs."""
+    rng = random.Random(SEED)
+    good = valid_inputs(name)
+    raised = accepted = 0
+    for trial, (topic, hostile) in enumerate(hostile_inputs(name, rng, 300)):
+        fresh, fed = make(name), make(name)
         fresh.step(copy.deepcopy(good), 1.0)
         fed.step(copy.deepcopy(good), 1.0)
-        if shell_step(fed, {**copy.deepcopy(good), topic: hostile}, 1.05) is None:
+        out = shell_step(fed, {**copy.deepcopy(good), topic: hostile}, 1.05)
+        if isinstance(out, Exception):
             raised += 1
-            for k in range(2, 5):
-                t = 1.0 + 0.1 * k
-                a = fresh.step(copy.deepcopy(good), t)
-                b = fed.step(copy.deepcopy(good), t)
-                assert same(a, b), (name, topic, trial)
-    print(name, "raised on", raised, "of 300 hostile inputs")
+            assert name in SIZE_REFUSALS, (name, topic, trial, out)
+        else:
+            accepted += 1
+            assert checked_outputs(name, out) == [], (name, topic, trial)
+        for k in range(2, 2 + AFTER):
+            t = 1.0 + 0.1 * k
+            b = fed.step(copy.deepcopy(good), t)
+            assert checked_outputs(name, b) == [], (name, topic, trial, k)
+            if isinstance(out, Exception):
+                assert same(fresh.step(copy.deepcopy(good), t), b), (name, topic, trial)
+    print(name, "raised on", raised, "accepted", accepted, "hostile inputs")
+    assert accepted >= 30  # of 300 trials: the others are refused by the codec
+    assert raised >= 3 if name in SIZE_REFUSALS else raised == 0
 
 
-def test_a_statemachine_step_that_raised_late_is_undone(monkeypatch):
-    """The statemachine never raised above: make it raise after it changed its memory."""
-    from services.statemachine import loops
+def raise_at_the_end(logic, monkeypatch):
+    """Make each step raise after it made all its changes (the worst place to raise)."""
+    real = logic.step
 
-    good = valid_inputs("statemachine")
-    fresh, fed = make_logic("statemachine"), make_logic("statemachine")
+    def step(inputs, t):
+        real(inputs, t)
+        raise RuntimeError("late")
+
+    monkeypatch.setattr(logic, "step", step)
+    return lambda: monkeypatch.setattr(logic, "step", real)
+
+
+@pytest.mark.parametrize("name", FUZZED)
+def test_a_step_that_raised_late_is_undone(name, monkeypatch):
+    """Every logic with state undoes a step that raised after it changed everything: the
+    next outputs equal those of a logic that never made that step."""
+    good = valid_inputs(name)
+    moved = {**good}
+    if "state/odometry" in good:  # a step that moves the robot changes the most
+        moved["state/odometry"] = {**good["state/odometry"], "x": 2.3, "yaw": 0.4}
+    fresh, fed = make(name), make(name)
     for t in (1.0, 1.1):
         fresh.step(copy.deepcopy(good), t)
         fed.step(copy.deepcopy(good), t)
-    real = loops.encounter_on
-    monkeypatch.setattr(loops, "encounter_on", lambda *a: 1 / 0)  # in remember(), last
-    assert shell_step(fed, copy.deepcopy(good), 1.2) is None
-    monkeypatch.setattr(loops, "encounter_on", real)
+    back = raise_at_the_end(fed, monkeypatch)
+    assert isinstance(shell_step(fed, copy.deepcopy(moved), 1.2), RuntimeError)
+    back()
+    for t in (1.2, 1.3, 1.4):
+        assert same(fresh.step(copy.deepcopy(good), t), fed.step(copy.deepcopy(good), t)), name
+
+
+def test_a_statemachine_step_that_raised_late_is_undone(monkeypatch):
+    """The statemachine raising inside its step, after it changed its memory."""
+    from services.statemachine import logic as sm
+
+    good = valid_inputs("statemachine")
+    fresh, fed = make("statemachine"), make("statemachine")
+    for t in (1.0, 1.1):
+        fresh.step(copy.deepcopy(good), t)
+        fed.step(copy.deepcopy(good), t)
+    real = sm.encounter_on
+    monkeypatch.setattr(sm, "encounter_on", lambda *a: 1 / 0)  # in remember(), last
+    assert isinstance(shell_step(fed, copy.deepcopy(good), 1.2), ZeroDivisionError)
+    monkeypatch.setattr(sm, "encounter_on", real)
     for t in (1.2, 1.3, 1.4):
         assert same(fresh.step(copy.deepcopy(good), t), fed.step(copy.deepcopy(good), t))
+
+
+# ---------------------------------------------------------------- hostile grids
+
+
+def hostile_grid(rng: random.Random, pose) -> dict:
+    """A schema-valid mapper/grid: any size and resolution, placed anywhere (also right on
+    the robot, full of lethal cells), extreme finite numbers everywhere."""
+    width, height = rng.choice([1, 2, 7, 40]), rng.choice([1, 3, 40])
+    resolution = rng.choice([0.001, 0.05, 0.1, 1.0, 9.0, 1e6, 1e300])
+    place = rng.choice(["robot", "far", "extreme"])
+    if place == "robot":
+        origin = [pose[0] - width * resolution / 2, pose[1] - height * resolution / 2]
+    elif place == "far":
+        origin = [rng.uniform(-1e6, 1e6), rng.uniform(-1e6, 1e6)]
+    else:
+        origin = [rng.choice(EXTREME_NUMBERS + [1e308, -1e308]) for _ in range(2)]
+    robot = list(pose) if rng.random() < 0.7 else [rng.choice([1e308, -1e300, 5e-324, 0.0])] * 3
+    fill = rng.choice([254, 255, 0, None])
+    cells = np.full((height, width), fill, np.uint8) if fill is not None else None
+    if cells is None:
+        cells = np.array(
+            [rng.choice([0, 1, 128, 253, 254, 255]) for _ in range(width * height)], np.uint8
+        ).reshape(height, width)
+    body = {"origin": origin, "resolution": resolution, "frame": "odom", "width": width}
+    body.update({"height": height, "robot": robot, "cells": cells})
+    return body
+
+
+def test_a_hostile_grid_never_gives_a_bad_command():
+    """500 x 4 schema-valid hostile grids (through the codec) into a state machine that is
+    approaching her, turning and reversing: it never raises and every command is finite
+    and within the limits; a grid can only ever stop it."""
+    rng = random.Random(SEED)
+    good = valid_inputs("statemachine")
+    for k in range(500):
+        logic = make("statemachine")
+        inputs = copy.deepcopy(good)
+        subject = inputs["locker/subject"]
+        subject["range_m"] = rng.choice([0.3, 2.5, 5.0])  # too near, in the zone, far
+        subject["bearing"] = rng.choice([0.0, 0.6, -1.2])
+        pose = (rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-3, 3))
+        inputs["state/odometry"] = {**inputs["state/odometry"], "x": pose[0], "y": pose[1]}
+        inputs["state/odometry"]["yaw"] = pose[2]
+        free = []
+        for step in range(4):
+            grid = hostile_grid(rng, pose)
+            msg = codec.encode("mapper.grid", grid, **HDR)
+            inputs["mapper/grid"] = codec.decode(msg, "mapper.grid")
+            out = logic.step(inputs, 1.0 + 0.1 * step)
+            assert checked_outputs("statemachine", out) == [], (k, step, grid)
+            free.append(out["cmd/drive"])
+        # the same tick without a grid moves at least as fast: the grid only takes speed away
+        bare = make("statemachine")
+        for step in range(4):
+            without = bare.step({**inputs, "mapper/grid": None}, 1.0 + 0.1 * step)["cmd/drive"]
+            assert abs(free[step]["v"]) <= abs(without["v"]) + 1e-12, (k, step)
 
 
 def test_a_silent_input_gives_stop_commands_within_the_stale_limit():
@@ -399,7 +638,14 @@ def test_a_silent_input_gives_stop_commands_within_the_stale_limit():
             "cell": 256.0,
         },
         "decider/verdict": valid_body("decider.verdict"),
-        "ultrasonic/ranges": FULL_SIZE["ultrasonic/ranges"],
+        "mapper/grid": vectors.grid_sample(),
+        "ultrasonic/ranges": {
+            "ranges_m": np.array([1.2, np.nan, 4.0, 0.5, 3.5, 0.8, np.nan, 0.5]),
+            "bearings": np.deg2rad(np.arange(8) * 45.0),
+            "head_angle": 0.25,
+            "perimeter_m": np.full(512, 1.2),
+            "repulsion": np.full(512, -0.01),
+        },
         "state/turntable": {"angle": 0.0, "rate": 0.0},
         "state/odometry": {"x": 0.0, "y": 0.0, "yaw": 0.0, "v": 0.0, "w": 0.0},
     }

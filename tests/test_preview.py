@@ -127,3 +127,13 @@ def test_bench_monitor_counts_the_previews_for_a_default_monitor_and_frames_for_
     assert {"airmt/frame", "kinect/depth"} <= set(raw["per_key_bytes_per_s"])
     assert raw["bytes_per_s"] > out["monitor_default"]["bytes_per_s"] > 0
     assert out["record_default_keys"]["messages"] > 0 and out["frames_published"] == 30
+
+
+def test_an_empty_frame_gives_no_preview_and_is_counted():
+    """The fuzz's cv2.error: OpenCV's encoders refuse a 0 x 0 image."""
+    logic = Logic()
+    empty = {"airmt/frame": {"image": np.zeros((0, 0), np.uint8)}, "kinect/depth": None}
+    assert logic.step(empty, 0.0) == {}
+    assert logic.counters == {"empty_frame": 1}
+    frame = {"airmt/frame": {"image": np.zeros((4, 4), np.uint8)}, "kinect/depth": None}
+    assert logic.step(frame, 0.0)["preview/ir"]["width"] == 4  # still due: none went out

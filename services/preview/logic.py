@@ -59,11 +59,23 @@ class Logic(ParamLogic):
 
     name = "preview"
 
+    def __init__(self, params: dict | None = None):
+        # the service's life: empty frames (0 pixels), which no encoder takes
+        self.counters = {"empty_frame": 0}
+        super().__init__(params)
+
     def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
         p = self.trial_params(overrides)
         if p["depth_format"] not in FORMATS:
             raise ValueError(f"preview: depth_format {p['depth_format']!r} not one of {FORMATS}")
         self.last_t: dict[str, float | None] = {"preview/ir": None, "preview/depth": None}
+
+    def snapshot(self):
+        """What a step may change, to put back when it raised (see ServiceShell)."""
+        return dict(self.last_t)
+
+    def restore(self, saved) -> None:
+        self.last_t = saved
 
     def ir_preview(self, image: np.ndarray) -> dict:
         return preview(image, "jpeg", "mono8", encode_jpeg(image, self.p["ir_quality"]))
@@ -85,6 +97,10 @@ class Logic(ParamLogic):
             frame = inputs.get(source)
             if frame is None or not due(t, self.last_t[topic], self.p["rate_hz"]):
                 continue
-            out[topic] = make(np.asarray(frame["image"]))
+            image = np.asarray(frame["image"])
+            if image.size == 0:  # OpenCV's encoders raise on it: nothing to show
+                self.counters["empty_frame"] += 1
+                continue
+            out[topic] = make(image)
             self.last_t[topic] = t
         return out
