@@ -4,6 +4,11 @@ The schema files (a JSON Schema subset) are the source of truth. They are compil
 into small checking closures, because a generic validator walking every message would cost
 more than the services' own work. Arrays travel as `{"shape", "dtype", "data": bin}` and
 come out of `decode` as numpy arrays.
+
+Numbers are finite: a "number" field, and every element of a float array, that is NaN or
+infinite is refused naming the field (and the element), unless its schema says
+`"x-allow-nan": true` (NaN means something there, e.g. "no echo"; infinities stay refused).
+`minimum` and `maximum` bound numbers as in JSON Schema.
 """
 
 import json
@@ -66,12 +71,12 @@ def _compile(s: dict, path: str = ""):
     checks = []
     if "type" in s:
         checks.append(_check_type(s["type"], path))
+        if "number" in ([s["type"]] if isinstance(s["type"], str) else s["type"]):
+            checks.append(_check_finite(path, s.get("x-allow-nan", False)))
     if "enum" in s:
         checks.append(_check_enum(s["enum"], path))
     if "minimum" in s or "maximum" in s:
         checks.append(_check_range(s.get("minimum"), s.get("maximum"), path))
-    if s.get("x-finite"):
-        checks.append(_check_finite(path))
     if s.get("x-msgpack") == "bin":
         checks.append(_check_bin(path))
     if "properties" in s or "required" in s:
@@ -105,6 +110,18 @@ def _check_type(types, path: str):
     return check
 
 
+def _check_finite(path: str, nan_ok: bool):
+    isfinite, isnan = math.isfinite, math.isnan
+
+    def check(value):
+        # ints are finite; a float that is not refuses here, before any bound compares it
+        if isinstance(value, float) and not isfinite(value) and not (nan_ok and isnan(value)):
+            raise MessageError(path, f"{value} is not finite")
+        return value
+
+    return check
+
+
 def _check_enum(allowed, path: str):
     def check(value):
         if value not in allowed:
@@ -118,17 +135,6 @@ def _check_range(lo, hi, path: str):
     def check(value):
         if (lo is not None and value < lo) or (hi is not None and value > hi):
             raise MessageError(path, f"{value} outside [{lo}, {hi}]")
-        return value
-
-    return check
-
-
-def _check_finite(path: str):
-    """x-finite: a number that is neither nan nor infinite (a position, a size)."""
-
-    def check(value):
-        if not math.isfinite(value):
-            raise MessageError(path, f"{value} is not finite")
         return value
 
     return check
@@ -227,6 +233,7 @@ def _little_endian(dtype: str) -> np.dtype:
 def _compile_ndarray(s, path: str):
     dtypes = set(_load("ndarray.schema.json")["properties"]["dtype"]["enum"])
     want_dtype, want_shape, want_ndim = s.get("x-dtype"), s.get("x-shape"), s.get("x-ndim")
+    nan_ok = s.get("x-allow-nan", False)
 
     def check(value):
         if isinstance(value, np.ndarray):
@@ -248,9 +255,21 @@ def _compile_ndarray(s, path: str):
         expected = math.prod(shape) * dt.itemsize
         if len(data) != expected:
             raise MessageError(f"{path}.data", f"{len(data)} bytes where {expected} expected")
-        return np.frombuffer(data, dtype=dt).reshape(shape)
+        array = np.frombuffer(data, dtype=dt).reshape(shape)
+        if dt.kind in "fc":
+            _refuse_non_finite(array, path, nan_ok)
+        return array
 
     return check
+
+
+def _refuse_non_finite(array: np.ndarray, path: str, nan_ok: bool) -> None:
+    """MessageError naming the first element that is infinite (or NaN unless nan_ok)."""
+    bad = np.isinf(array) if nan_ok else ~np.isfinite(array)
+    if bad.any():
+        where = np.unravel_index(int(np.argmax(bad)), array.shape)
+        index = "".join(f"[{i}]" for i in where)
+        raise MessageError(f"{path}{index}", f"{array[where]} is not finite")
 
 
 @cache
