@@ -325,12 +325,42 @@ HEAD_CASES = [
         "locked",
     ),
     (
-        "scan-searched-enough",
+        "scan-searched-enough-explores",  # both searches spent, 12 s more of scanning
         "scan",
         {"search": {"last_place": (4.0, 0.0), "scan_t0": T - 12.0, "count": 2}},
         {"locked": False},
+        "explore",
+    ),
+    (
+        "scan-searched-enough-scans-on",  # both searches spent, 11 s of scanning
+        "scan",
+        {"search": {"last_place": (4.0, 0.0), "scan_t0": T - 11.0, "count": 2}},
+        {"locked": False},
         "scan",
     ),
+    (
+        "scan-never-seen-explores",  # unseen 2 s since the trial began
+        "scan",
+        {"last_seen_t": None, "explore": {"first_t": T - 2.0}},
+        {"locked": False},
+        "explore",
+    ),
+    (
+        "scan-never-seen-sweeps-first",
+        "scan",
+        {"last_seen_t": None, "explore": {"first_t": T - 1.5}},
+        {"locked": False},
+        "scan",
+    ),
+    ("explore-finds", "explore", {"explore": {"phase": "look"}}, {}, "locked"),
+    (
+        "explore-glimpses",
+        "explore",
+        {"explore": {"phase": "look"}},
+        {"locked": False, "marker": True},
+        "scan",
+    ),
+    ("explore-goes-on", "explore", {"explore": {"phase": "look"}}, {"locked": False}, "explore"),
     ("glimpse-lost", "locked", {"last_seen_t": T - 6.5}, {"locked": False, "marker": True}, "scan"),
     (
         "glimpse-holds",
@@ -350,6 +380,12 @@ def test_head_row(head, memory, overrides, expected):
     out = logic.step(inputs(**overrides), T)
     assert out["statemachine/state"]["head"] == expected
     assert len({(r.state, r.event, r.next) for r in HEAD_TABLE}) == len(HEAD_TABLE)
+
+
+def test_every_head_row_has_a_case():
+    covered = {(c[1], c[4]) for c in HEAD_CASES}
+    for row in HEAD_TABLE:
+        assert (row.state, row.next) in covered, row
 
 
 @pytest.mark.parametrize(

@@ -28,6 +28,7 @@ class Ctx:
     base: str = "halted"  # loop 2's state as this tick begins
     subject: dict | None = None
     verdict: dict | None = None
+    grid: dict | None = None  # mapper/grid of this tick
     ranges: np.ndarray = field(default_factory=lambda: np.full(8, np.nan))
     bearings: np.ndarray = field(default_factory=lambda: np.arange(8) * (np.pi / 4))
     head: float = 0.0

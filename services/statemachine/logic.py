@@ -119,6 +119,7 @@ class Logic:
         m = self.mem
         ctx = Ctx(t=t, p=self.p, mem=m, subject=inputs.get("locker/subject"))
         ctx.verdict = inputs.get("decider/verdict")
+        ctx.grid = inputs.get("mapper/grid")
         self.read_ranges(ctx, inputs.get("ultrasonic/ranges"))
         turntable = inputs.get("state/turntable")
         ctx.head = float(turntable["angle"]) if turntable else m.head_target
@@ -198,6 +199,8 @@ class Logic:
             m.round_t = ctx.t
         if ctx.pose is not None:
             m.last_pose = ctx.pose
+        if ctx.seen and m.subject_xy is not None:
+            m.search.sighted(m.subject_xy, ctx.t, self.p["velocity_gap_s"])
 
     @staticmethod
     def record(loop: str, fired, ctx: Ctx) -> dict:

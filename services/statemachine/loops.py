@@ -10,7 +10,17 @@ and the memory that outlives a tick (`ctx.mem`). Exactly one row fires per loop 
 so every tick has commands.
 """
 
-from .behaviours import approach, escape, head, maneuver, pathfinding, peek, retreat, search
+from .behaviours import (
+    approach,
+    escape,
+    explore,
+    head,
+    maneuver,
+    pathfinding,
+    peek,
+    retreat,
+    search,
+)
 from .tables import Transition
 
 # ---------------------------------------------------------------- loop 1
@@ -19,7 +29,11 @@ HEAD_TABLE = (
     Transition("scan", "seen", "locked", None, head.track),
     Transition("scan", "glimpsed", "scan", None, head.creep),
     Transition("scan", "unseen", "locked", search.search_due, search.start_search),
+    Transition("scan", "unseen", "explore", explore.explore_due, explore.start_explore),
     Transition("scan", "unseen", "scan", None, head.sweep),
+    Transition("explore", "seen", "locked", None, explore.explore_found),
+    Transition("explore", "glimpsed", "scan", None, head.creep),
+    Transition("explore", "unseen", "explore", None, explore.explore_step),
     Transition("locked", "seen", "locked", None, head.track),
     Transition("locked", "glimpsed", "scan", head.lost_too_long, head.start_scan),
     Transition("locked", "glimpsed", "locked", None, head.hold_estimate),

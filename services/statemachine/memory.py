@@ -4,6 +4,7 @@ pose and commands, the committed side) and each behaviour's own memory."""
 from dataclasses import dataclass, field
 
 from .behaviours.escape import EscapeMemory
+from .behaviours.explore import ExploreMemory
 from .behaviours.head import ScanMemory
 from .behaviours.maneuver import ManeuverMemory
 from .behaviours.pathfinding import PathfindingMemory
@@ -35,6 +36,7 @@ class Memory:
     pathfinding: PathfindingMemory = field(default_factory=PathfindingMemory)
     maneuver: ManeuverMemory = field(default_factory=ManeuverMemory)
     escape: EscapeMemory = field(default_factory=EscapeMemory)
+    explore: ExploreMemory = field(default_factory=ExploreMemory)
 
     def end_encounter(self) -> None:
         """Halted or arrived: no side is committed, and what went round it, peeked or

@@ -14,11 +14,24 @@ class SearchMemory:
     scan_t0: float | None = None  # when the last scan began
     count: int = 0  # searches since she was last seen
     started_t: float | None = None  # when the current search began
+    velocity: tuple[float, float] | None = None  # m/s, odom frame: hers, from her sightings
+    sample: tuple[float, float, float] | None = None  # (x, y, t) of the sighting it is from
 
     def scan_began(self, subject_xy, t: float) -> None:
         """A scan begins: keep her last place (unless none is known now) and the time."""
         self.last_place = subject_xy or self.last_place
         self.scan_t0 = t
+
+    def sighted(self, xy, t: float, gap_s: float) -> None:
+        """She is seen at xy: her velocity from the sighting at least gap_s before (the
+        depth camera's noise over one tick would be most of a walking speed)."""
+        if self.sample is None:
+            self.sample = (xy[0], xy[1], t)
+            return
+        dt = t - self.sample[2]
+        if dt >= gap_s:
+            self.velocity = ((xy[0] - self.sample[0]) / dt, (xy[1] - self.sample[1]) / dt)
+            self.sample = (xy[0], xy[1], t)
 
     def found(self) -> None:
         """She is seen: no search is on, and the count starts again."""

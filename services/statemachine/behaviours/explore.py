@@ -1,0 +1,231 @@
+"""Exploring: she was never seen, or the searches of her last place are spent. Look round
+through a full circle (head and body), then drive on the map to the best viewpoint not yet
+scanned from (a frontier of seen space, the far side of something that could hide her, her
+last place or where she was heading), look round there, and so on until she is seen.
+
+Loop 1 runs it (the head state `explore`); loop 2 stays `halted` and carries its drive out
+(`ctx.scan_v`, `ctx.scan_w`), under the ring's and the map's stops as every command.
+The grid work is in `gridplan.py` (docs/search.md)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .. import control, gridplan, sensing
+from ..context import LEFT, Ctx, front_range
+from .head import sweep, track
+
+
+@dataclass
+class ExploreMemory:
+    phase: str = ""  # "" (not exploring), "look" or "travel"
+    direction: int = LEFT  # the way a look turns the gaze
+    turned: float = 0.0  # rad, gaze turned so far in this look
+    last_gaze: float | None = None  # rad, odom frame: body yaw + head angle last tick
+    goal: tuple[float, float] | None = None  # odom frame, the viewpoint driven to
+    kind: str = ""  # what the goal is: frontier, far side, lead
+    path: list = field(default_factory=list)  # odom points from where it planned to the goal
+    visited: list = field(default_factory=list)  # viewpoints scanned from (or unreachable)
+    checked_t: float = -math.inf  # when the path was last checked against the map
+    best_m: float = math.inf  # m, nearest it came to the goal
+    best_t: float = 0.0  # when it last came nearer by explore_progress_m
+    travel_t: float = 0.0  # when the travel began
+    head_dir: int = LEFT  # the way the head sweeps while travelling
+    first_t: float | None = None  # the first tick a guard of this module saw
+
+    def stop(self) -> None:
+        """She is seen: the exploration ends; what was scanned from is forgotten."""
+        self.phase, self.goal, self.path, self.visited = "", None, [], []
+
+
+# ---------------------------------------------------------------- guards
+
+
+def explore_due(ctx: Ctx) -> bool:
+    """Exploring is on (`explore_v` > 0), the pose is known, and either she has never been
+    seen for `explore_first_s` since the trial began, or the searches of her last place
+    are spent (`search_max`) and a scan since has lasted `search_after_s`. Scanning in place
+    never shows her behind a wardrobe or in the next room."""
+    m, p = ctx.mem, ctx.p
+    if m.explore.first_t is None:
+        m.explore.first_t = ctx.t  # bookkeeping: when the trial began, for the first case
+    if p["explore_v"] <= 0 or ctx.pose is None:
+        return False
+    if m.last_seen_t is None:
+        return ctx.t - m.explore.first_t >= p["explore_first_s"]
+    s = m.search
+    spent = s.count >= p["search_max"] and s.scan_t0 is not None
+    return spent and ctx.t - s.scan_t0 >= p["search_after_s"]
+
+
+# ---------------------------------------------------------------- actions
+
+
+def start_explore(ctx: Ctx) -> None:
+    """Begin with a look round from where it stands (the head's sweep alone does not see
+    behind the body)."""
+    e = ctx.mem.explore
+    e.direction = ctx.mem.scan.direction
+    begin_look(e)
+    ctx.note = "explore: look round"
+    explore_step(ctx)
+
+
+def explore_found(ctx: Ctx) -> None:
+    """She is seen: the exploration ends, the head tracks her."""
+    ctx.mem.explore.stop()
+    track(ctx)
+
+
+def explore_step(ctx: Ctx) -> None:
+    """One tick of the exploration: look round, or travel to the viewpoint."""
+    e = ctx.mem.explore
+    if ctx.pose is None:
+        sweep(ctx)
+        return
+    if e.phase == "travel":
+        travel(ctx)
+    else:
+        look(ctx)
+
+
+# ---------------------------------------------------------------- look round
+
+
+def begin_look(e: ExploreMemory) -> None:
+    e.phase, e.turned, e.last_gaze = "look", 0.0, None
+
+
+def gaze_turned(e: ExploreMemory, gaze: float) -> float:
+    """Gaze turned (rad) the look's way since last tick; never negative."""
+    if e.last_gaze is None:
+        return 0.0
+    return max(0.0, sensing.wrap(gaze - e.last_gaze) * e.direction)
+
+
+def look(ctx: Ctx) -> None:
+    """Turn head and body the same way until the gaze has turned `explore_look_rad`; then
+    the place is scanned from and the next viewpoint is chosen."""
+    e, p = ctx.mem.explore, ctx.p
+    gaze = ctx.pose[2] + ctx.head
+    e.turned += gaze_turned(e, gaze)
+    e.last_gaze = gaze
+    if e.turned >= p["explore_look_rad"]:
+        e.visited.append(ctx.pose[:2])
+        e.direction = -e.direction  # the head sits at its limit: come back the other way
+        if choose_next(ctx):
+            travel(ctx)
+            return
+        begin_look(e)
+    ctx.head_target, ctx.head_rate = e.direction * p["head_limit_rad"], p["scan_rate"]
+    ctx.scan_v, ctx.scan_w = 0.0, e.direction * p["scan_body_w"]
+
+
+# ---------------------------------------------------------------- travel
+
+
+def leads(ctx: Ctx) -> list:
+    """Her last place and where she was heading (her last velocity carried on for the time
+    since, at most `explore_lead_max_m`), when she was ever seen."""
+    s, m, p = ctx.mem.search, ctx.mem, ctx.p
+    if s.last_place is None:
+        return []
+    out = [s.last_place]
+    if s.velocity is not None and m.last_seen_t is not None:
+        dt = ctx.t - m.last_seen_t
+        dx, dy = s.velocity[0] * dt, s.velocity[1] * dt
+        reach = math.hypot(dx, dy)
+        if reach > 1e-6:
+            k = min(1.0, p["explore_lead_max_m"] / reach)
+            out.append((s.last_place[0] + k * dx, s.last_place[1] + k * dy))
+    return out
+
+
+def coarse(ctx: Ctx):
+    grid = ctx.grid
+    if grid is None:
+        return None
+    return gridplan.coarse_grid(grid, ctx.p["explore_coarsen"], ctx.p["explore_radius_m"])
+
+
+def choose_next(ctx: Ctx) -> bool:
+    """Plan to the best viewpoint on the map; True when one is reachable (then travel)."""
+    e, g = ctx.mem.explore, coarse(ctx)
+    if g is None:
+        return False
+    goal, path, kind, unreachable = gridplan.plan(g, ctx.pose[:2], leads(ctx), e.visited, ctx.p)
+    e.visited.extend(unreachable)
+    if goal is None:
+        ctx.note = "explore: no viewpoint left, look again"
+        return False
+    e.phase, e.goal, e.path, e.kind = "travel", goal, path, kind
+    e.best_m, e.best_t, e.travel_t, e.checked_t = math.inf, ctx.t, ctx.t, ctx.t
+    ctx.note = f"explore: to a {kind} viewpoint at ({goal[0]:.2f}, {goal[1]:.2f})"
+    return True
+
+
+def give_up_goal(ctx: Ctx, why: str) -> None:
+    """The goal cannot be reached now: never try it again, look round here."""
+    e = ctx.mem.explore
+    e.visited.append(e.goal)
+    ctx.note = f"explore: viewpoint given up ({why})"
+    begin_look(e)
+    look(ctx)
+
+
+def travel(ctx: Ctx) -> None:
+    """Drive along the path to the goal; a goal reached starts a look, one the map now
+    shows blocked is planned to again, one not come nearer to for `explore_stuck_s` (or
+    after `explore_travel_s`) is given up."""
+    e, p, xy = ctx.mem.explore, ctx.p, ctx.pose[:2]
+    dist = math.dist(xy, e.goal)
+    if dist <= p["explore_goal_tol_m"]:
+        begin_look(e)
+        look(ctx)
+        return
+    if dist < e.best_m - p["explore_progress_m"]:
+        e.best_m, e.best_t = dist, ctx.t
+    if ctx.t - e.best_t > p["explore_stuck_s"] or ctx.t - e.travel_t > p["explore_travel_s"]:
+        give_up_goal(ctx, "no progress")
+        return
+    if ctx.t - e.checked_t >= p["explore_check_s"] and not recheck_path(ctx):
+        give_up_goal(ctx, "blocked on the map")
+        return
+    drive_path(ctx)
+
+
+def recheck_path(ctx: Ctx) -> bool:
+    """The path still clear on this tick's map, or planned again round what was seen on it;
+    False when the goal is no longer reachable (or now blocked itself)."""
+    e, g = ctx.mem.explore, coarse(ctx)
+    e.checked_t = ctx.t
+    if g is None or not gridplan.path_blocked(g, e.path):
+        return True
+    start = g.cell_of(ctx.pose[:2])
+    if not g.inside(start):
+        return False
+    blocked = g.blocked.copy()
+    blocked[start[1], start[0]] = False
+    penalty = (g.unknown * ctx.p["explore_unknown_cost"]).astype(float)
+    path = gridplan.astar(blocked, start, g.cell_of(e.goal), penalty)
+    if path is None:
+        return False
+    e.path = [g.centre(c) for c in path]
+    return True
+
+
+def drive_path(ctx: Ctx) -> None:
+    """Steer at a point `explore_lookahead_m` along the path: turn first, then drive at most
+    `explore_v`, slowed near a front echo; the head sweeps +-`explore_head_rad`."""
+    e, p = ctx.mem.explore, ctx.p
+    aim = gridplan.carrot(e.path, ctx.pose[:2], p["explore_lookahead_m"])
+    dist, bearing = sensing.polar_from(ctx.pose, aim)
+    v = min(p["explore_v"], dist) * control.alignment_factor(bearing, p)
+    ctx.scan_v = min(v, control.obstacle_speed_cap(front_range(ctx), p))
+    ctx.scan_w = control.turn_rate(bearing, p)
+    limit = e.head_dir * p["explore_head_rad"]
+    if abs(ctx.head - limit) <= p["scan_limit_tol"]:
+        e.head_dir = -e.head_dir
+        limit = -limit
+    ctx.head_target, ctx.head_rate = limit, p["scan_rate"]

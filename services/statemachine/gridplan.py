@@ -1,0 +1,274 @@
+"""Grid planning for the search: the mapper's grid coarsened, inflated by the body, an A* on
+it, and the viewpoints worth driving to (plain functions of arrays, no state, no I/O).
+
+Cells are indexed (i, j) = (column along x, row along y), as the mapper's grid; arrays are
+indexed [j, i]. A coarse grid is a `Coarse`: per cell `lethal` (something the body can hit
+was seen there), `unknown` (nothing was ever seen there) and `blocked` (within the body's
+radius of a lethal cell: the body's centre may not go there).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+LETHAL, UNKNOWN = 254, 255
+NEIGHBOURS = tuple((di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0))
+
+
+@dataclass(frozen=True)
+class Coarse:
+    origin: tuple[float, float]  # odom frame, the corner of cell (0, 0)
+    res: float  # m, a cell's side
+    lethal: np.ndarray  # bool [rows, cols]
+    unknown: np.ndarray  # bool [rows, cols]
+    blocked: np.ndarray  # bool [rows, cols]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.lethal.shape
+
+    def cell_of(self, xy) -> tuple[int, int]:
+        return (
+            int(math.floor((xy[0] - self.origin[0]) / self.res)),
+            int(math.floor((xy[1] - self.origin[1]) / self.res)),
+        )
+
+    def centre(self, cell) -> tuple[float, float]:
+        return (
+            self.origin[0] + (cell[0] + 0.5) * self.res,
+            self.origin[1] + (cell[1] + 0.5) * self.res,
+        )
+
+    def inside(self, cell) -> bool:
+        rows, cols = self.shape
+        return 0 <= cell[0] < cols and 0 <= cell[1] < rows
+
+
+def coarsen(cells: np.ndarray, factor: int) -> tuple[np.ndarray, np.ndarray]:
+    """(lethal, unknown) of blocks of factor x factor cells: a block is lethal when any of
+    its cells is, unknown when all of them are (a partial last row or column is dropped)."""
+    c = np.asarray(cells)
+    rows, cols = c.shape[0] // factor, c.shape[1] // factor
+    blocks = c[: rows * factor, : cols * factor].reshape(rows, factor, cols, factor)
+    return (blocks == LETHAL).any(axis=(1, 3)), (blocks == UNKNOWN).all(axis=(1, 3))
+
+
+def disc_offsets(radius_cells: float) -> list[tuple[int, int]]:
+    """(di, dj) of every cell whose centre lies within radius_cells of the centre cell's."""
+    r = int(math.ceil(radius_cells))
+    return [
+        (di, dj)
+        for di in range(-r, r + 1)
+        for dj in range(-r, r + 1)
+        if di * di + dj * dj <= radius_cells * radius_cells
+    ]
+
+
+def inflate(mask: np.ndarray, radius_cells: float) -> np.ndarray:
+    """Cells within radius_cells (centre to centre) of a True cell of mask."""
+    out = np.zeros_like(mask, dtype=bool)
+    rows, cols = mask.shape
+    for di, dj in disc_offsets(radius_cells):
+        src = mask[max(0, -dj) : rows - max(0, dj), max(0, -di) : cols - max(0, di)]
+        out[max(0, dj) : rows - max(0, -dj), max(0, di) : cols - max(0, -di)] |= src
+    return out
+
+
+def coarse_grid(grid: dict, factor: int, radius_m: float) -> Coarse:
+    """The mapper/grid message coarsened by `factor`, lethal cells inflated by radius_m."""
+    lethal, unknown = coarsen(grid["cells"], factor)
+    res = float(grid["resolution"]) * factor
+    origin = (float(grid["origin"][0]), float(grid["origin"][1]))
+    return Coarse(origin, res, lethal, unknown, inflate(lethal, radius_m / res))
+
+
+def astar(blocked: np.ndarray, start, goal, penalty: np.ndarray | None = None):
+    """Shortest 8-connected path of cells (i, j) from start to goal over cells not blocked
+    (the start itself may be), each step costing its length (1 or sqrt 2, in cells) times
+    1 + penalty of the cell entered; None when the goal cannot be reached. Diagonal steps
+    may not cut a blocked corner."""
+    rows, cols = blocked.shape
+    if not (0 <= goal[0] < cols and 0 <= goal[1] < rows) or blocked[goal[1], goal[0]]:
+        return None
+    start, goal = tuple(start), tuple(goal)
+    best = {start: 0.0}
+    came: dict = {}
+    frontier = [(_octile(start, goal), 0.0, start)]
+    while frontier:
+        _, g, cell = heapq.heappop(frontier)
+        if cell == goal:
+            return _walk_back(came, cell)
+        if g > best.get(cell, math.inf):
+            continue
+        for di, dj in NEIGHBOURS:
+            nxt = (cell[0] + di, cell[1] + dj)
+            if not (0 <= nxt[0] < cols and 0 <= nxt[1] < rows) or blocked[nxt[1], nxt[0]]:
+                continue
+            if di and dj and (blocked[cell[1], nxt[0]] or blocked[nxt[1], cell[0]]):
+                continue
+            step = math.sqrt(2.0) if di and dj else 1.0
+            cost = g + step * (1.0 + (float(penalty[nxt[1], nxt[0]]) if penalty is not None else 0))
+            if cost < best.get(nxt, math.inf):
+                best[nxt], came[nxt] = cost, cell
+                heapq.heappush(frontier, (cost + _octile(nxt, goal), cost, nxt))
+    return None
+
+
+def _octile(a, b) -> float:
+    """The 8-connected distance on an empty grid: an admissible A* heuristic."""
+    dx, dy = abs(a[0] - b[0]), abs(a[1] - b[1])
+    return max(dx, dy) + (math.sqrt(2.0) - 1.0) * min(dx, dy)
+
+
+def _walk_back(came: dict, cell) -> list:
+    path = [cell]
+    while cell in came:
+        cell = came[cell]
+        path.append(cell)
+    return path[::-1]
+
+
+def path_length(path) -> float:
+    """Length of a cell path in cells."""
+    return sum(math.dist(a, b) for a, b in zip(path, path[1:], strict=False))
+
+
+def frontier_cells(g: Coarse) -> list[tuple[int, int]]:
+    """Known cells the body may stand on with an unknown 4-neighbour: the edge of what was
+    seen, from where more of the home shows."""
+    free = ~g.unknown & ~g.blocked
+    near_unknown = np.zeros_like(free)
+    near_unknown[1:, :] |= g.unknown[:-1, :]
+    near_unknown[:-1, :] |= g.unknown[1:, :]
+    near_unknown[:, 1:] |= g.unknown[:, :-1]
+    near_unknown[:, :-1] |= g.unknown[:, 1:]
+    j, i = np.nonzero(free & near_unknown)
+    return list(zip(i.tolist(), j.tolist(), strict=True))
+
+
+def far_side_points(g: Coarse, robot_xy, beside_m: float, beyond_m: float) -> list:
+    """Points (odom) beside and past each lethal cell that has an unknown 4-neighbour (the
+    unseen far side of something that could hide her): `beside_m` across the line of
+    sight from the robot to the cell, either way, and `beyond_m` along it."""
+    unknown_next = np.zeros_like(g.lethal)
+    unknown_next[1:, :] |= g.unknown[:-1, :]
+    unknown_next[:-1, :] |= g.unknown[1:, :]
+    unknown_next[:, 1:] |= g.unknown[:, :-1]
+    unknown_next[:, :-1] |= g.unknown[:, 1:]
+    j, i = np.nonzero(g.lethal & unknown_next)
+    out = []
+    for cell in zip(i.tolist(), j.tolist(), strict=True):
+        cx, cy = g.centre(cell)
+        d = math.hypot(cx - robot_xy[0], cy - robot_xy[1])
+        if d < 1e-9:
+            continue
+        ux, uy = (cx - robot_xy[0]) / d, (cy - robot_xy[1]) / d
+        for side in (1.0, -1.0):
+            out.append(
+                (
+                    cx + beyond_m * ux - side * beside_m * uy,
+                    cy + beyond_m * uy + side * beside_m * ux,
+                )
+            )
+    return out
+
+
+def unknown_area(g: Coarse, cell, radius_m: float) -> float:
+    """Unknown area (m^2) in the square of half-side radius_m round a cell."""
+    r = int(round(radius_m / g.res))
+    rows, cols = g.shape
+    i0, i1 = max(0, cell[0] - r), min(cols, cell[0] + r + 1)
+    j0, j1 = max(0, cell[1] - r), min(rows, cell[1] + r + 1)
+    return float(g.unknown[j0:j1, i0:i1].sum()) * g.res * g.res
+
+
+def thin(cells, lattice: int) -> list[tuple[int, int]]:
+    """One cell per lattice x lattice block (the first given), in order."""
+    kept: dict = {}
+    for cell in cells:
+        kept.setdefault((cell[0] // lattice, cell[1] // lattice), tuple(cell))
+    return list(kept.values())
+
+
+def near_any(xy, points, radius_m: float) -> bool:
+    return any(math.dist(xy, q) <= radius_m for q in points)
+
+
+def score(info_m2: float, distance_m: float, lead: bool, p: dict) -> float:
+    """A viewpoint's worth (m): unknown area near it, less the way there, and a bonus for
+    her own lead (her last place, where she was heading)."""
+    bonus = p["explore_lead_bonus_m"] if lead else 0.0
+    return p["explore_info_weight"] * info_m2 - distance_m + bonus
+
+
+def standable(g: Coarse, xy) -> tuple[int, int] | None:
+    """The coarse cell of xy when the body may stand there, else None."""
+    cell = g.cell_of(xy)
+    if not g.inside(cell) or g.blocked[cell[1], cell[0]]:
+        return None
+    return cell
+
+
+def candidates(g: Coarse, robot_xy, leads, visited, p: dict) -> list:
+    """Viewpoints [(score, cell, kind)], best first: frontier cells, far sides of what could
+    hide her, and her leads; none within `explore_visit_radius_m` of a visited viewpoint
+    nor nearer the robot than that."""
+    lattice = max(1, int(round(p["explore_lattice_m"] / g.res)))
+    raw = [(c, "frontier") for c in thin(frontier_cells(g), lattice)]
+    beside = far_side_points(g, robot_xy, p["explore_beside_m"], p["explore_beyond_m"])
+    far = thin([c for c in (standable(g, xy) for xy in beside) if c is not None], lattice)
+    raw += [(c, "far side") for c in far]
+    raw += [(c, "lead") for c in (standable(g, xy) for xy in leads) if c is not None]
+    radius = p["explore_visit_radius_m"]
+    out = []
+    for cell, kind in raw:
+        xy = g.centre(cell)
+        if near_any(xy, visited, radius) or math.dist(xy, robot_xy) <= radius:
+            continue
+        info = unknown_area(g, cell, p["explore_info_radius_m"])
+        worth = score(info, math.dist(xy, robot_xy), kind == "lead", p)
+        out.append((worth, cell, kind))
+    out.sort(key=lambda c: -c[0])
+    return out
+
+
+def plan(g: Coarse, robot_xy, leads, visited, p: dict):
+    """The best viewpoint reachable on the grid: (goal xy, path of odom points, kind,
+    the viewpoints found unreachable on the way [xy]); goal None when none is."""
+    start = g.cell_of(robot_xy)
+    if not g.inside(start):
+        return None, [], None, []
+    blocked = g.blocked.copy()
+    blocked[start[1], start[0]] = False
+    penalty = np.where(g.unknown, p["explore_unknown_cost"], 0.0)
+    unreachable = []
+    for _, cell, kind in candidates(g, robot_xy, leads, visited, p)[: p["explore_tries"]]:
+        path = astar(blocked, start, cell, penalty)
+        if path is not None:
+            return g.centre(cell), [g.centre(c) for c in path], kind, unreachable
+        unreachable.append(g.centre(cell))
+    return None, [], None, unreachable
+
+
+def path_blocked(g: Coarse, path) -> bool:
+    """A point of the path (the first, where the robot stood, left out) now in a blocked
+    cell: the map has seen something on the way."""
+    for xy in path[1:]:
+        cell = g.cell_of(xy)
+        if g.inside(cell) and g.blocked[cell[1], cell[0]]:
+            return True
+    return False
+
+
+def carrot(path, robot_xy, lookahead_m: float):
+    """The point to steer at: the first path point at least lookahead_m ahead of the path
+    point nearest the robot (the last point when none is)."""
+    nearest = min(range(len(path)), key=lambda k: math.dist(path[k], robot_xy))
+    for xy in path[nearest:]:
+        if math.dist(xy, robot_xy) >= lookahead_m:
+            return xy
+    return path[-1]
