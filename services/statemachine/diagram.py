@@ -30,8 +30,9 @@ without a guard is the default of its group. An event a state has no row for rai
 
 Loop 1 (the head) gets `seen` when the locker holds the subject this tick, `glimpsed`
 when only her marker is in view (no body locked: creep toward it), else
-`unseen`. Loop 2 (the base) gets `lost` while loop 1 scans and `sense` while it is
-locked. Safety is outside the tables and applies after them in every state: zero
+`unseen`. Loop 2 (the base) gets `lost` while loop 1 scans or explores (halted, it then
+carries out the scan's turn, the creep or the exploration's drive: docs/search.md) and
+`sense` while it is locked. Safety is outside the tables and applies after them in every state: zero
 velocity while an input the state needs is stale (`safety` = `stale: <keys>`), and zero
 linear speed when an echo in the direction of motion (front three sensors when v > 0,
 back three when v < 0) is nearer than `stop_m` (turning in place stays allowed: the
