@@ -176,6 +176,7 @@ def subject(locked=False):
 def tick_inputs(pose, head, grid=None):
     return {
         "locker/subject": subject(),
+        "decider/verdict": {"left": -100.0, "right": -120.0, "verdict": None},
         "ultrasonic/ranges": {
             "ranges_m": np.full(8, np.nan),
             "bearings": np.arange(8) * (np.pi / 4),

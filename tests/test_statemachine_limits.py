@@ -67,6 +67,17 @@ def test_head_clamped_and_a_non_finite_target_holds_where_it_is():
     assert limits.head_command(0.5, math.nan, 0.7, P) == (0.5, 0.0, ["rate"])
 
 
+FREE_GRID = {  # nothing mapped in the way, 10 x 10 m round the start
+    "origin": [-5.0, -5.0],
+    "resolution": 0.05,
+    "frame": "odom",
+    "width": 200,
+    "height": 200,
+    "robot": [0.0, 0.0, 0.0],
+    "cells": np.zeros((200, 200), np.uint8),
+}
+
+
 def inputs(bearing=0.0, range_m=5.0):
     return {
         "locker/subject": {
@@ -82,6 +93,7 @@ def inputs(bearing=0.0, range_m=5.0):
         },
         "state/turntable": {"angle": 0.0, "rate": 0.0},
         "state/odometry": {"x": 0.0, "y": 0.0, "yaw": 0.0, "v": 0.0, "w": 0.0},
+        "mapper/grid": FREE_GRID,
     }
 
 
@@ -168,10 +180,12 @@ def test_an_implausible_grid_is_dropped_like_a_missing_one():
     near = {**grid, "origin": [0.2, -0.025]}  # two lethal cells 0.2-0.3 m ahead
     assert plausible.grid_problem({**near, "resolution": 50.0}, p).startswith("resolution 50")
     assert plausible.grid_problem(near, p) is None
-    for g, stops in ((grid, False), (near, True)):
+    # refused, the grid is missing, and without a grid the base does not move; a plausible
+    # one with two lethal cells ahead stops it by the map
+    for g, reason in ((grid, "refused mapper/grid"), (near, "map: occupied")):
         logic = Logic()
         got = [logic.step({**inputs(), "mapper/grid": g}, 10.0 + 0.1 * k) for k in range(3)]
-        safety = got[-1]["statemachine/state"]["safety"]
-        assert (safety or "").startswith("map: occupied") == stops, safety
-        assert got[-1]["cmd/drive"]["v"] == (0.0 if stops else pytest.approx(0.15))
-        assert logic.counters["refused_input"] == (0 if stops else 3)
+        safety = got[-1]["statemachine/state"]["safety"] or ""
+        assert reason in safety, safety
+        assert got[-1]["cmd/drive"]["v"] == 0.0
+        assert logic.counters["refused_input"] == (3 if g is grid else 0)

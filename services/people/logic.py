@@ -524,5 +524,10 @@ class Logic(ParamLogic):
         if frame is None:
             return {}
         image = np.asarray(frame["image"])
+        if image.shape != (self.p["height"], self.p["width"]):
+            # its ray tables are for the configured camera: another size is refused, whole
+            raise ValueError(
+                f"depth image {image.shape} where {self.p['height']} x {self.p['width']}"
+            )
         odo, head = inputs.get("state/odometry"), inputs.get("state/turntable")
         return {"kinect/bodies": self.bodies(image, odo, head, t)}
