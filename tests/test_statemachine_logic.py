@@ -28,6 +28,8 @@ def inputs(
     locked=True,
     verdict="left",
     marker=False,
+    mode="paper",
+    path=None,
 ):
     return {
         "locker/subject": {
@@ -36,7 +38,14 @@ def inputs(
             "bearing": bearing if locked else None,
             "range_m": range_m if locked else None,
         },
-        "decider/verdict": {"left": -100.0, "right": -120.0, "verdict": verdict},
+        "decider/verdict": {
+            "left": -100.0,
+            "right": -120.0,
+            "verdict": verdict,
+            "mode": mode,
+            "path": np.zeros((0, 2)) if path is None else np.asarray(path, dtype=float),
+            "plan": None if mode != "map" else {"chosen": verdict, "left_m": 3.1, "right_m": None},
+        },
         "ultrasonic/ranges": {
             "ranges_m": np.array(ranges, dtype=float),
             "bearings": np.arange(8) * (np.pi / 4),
@@ -61,6 +70,11 @@ def front(r):
     ranges[0] = r
     return ranges
 
+
+# a plan round to the left toward her 5 m ahead, from the robot at the origin facing +x
+PLAN = [[0.0, 0.0], [0.5, 0.3], [1.0, 0.6], [1.5, 0.6], [2.0, 0.3]]
+MAP = {"mode": "map", "path": PLAN}
+FOLLOWING = {"side": 1, "path": np.array(PLAN), "path_t": T - 0.1, "path_t0": T - 1.0}
 
 # (case id, primed base state, memory, input overrides, expected guard name, expected next)
 BASE_CASES = [
@@ -116,6 +130,53 @@ BASE_CASES = [
     ),
     ("pathfinding-go", "pathfinding", {"side": 1}, {}, "side_chosen", "maneuver"),
     ("pathfinding-wait", "pathfinding", {}, {"verdict": None}, "", "pathfinding"),
+    ("pathfinding-plan", "pathfinding", {"side": 1}, MAP, "path_ready", "follow_path"),
+    # map mode without a plan (the paper's verdict): the paper's maneuver
+    ("pathfinding-no-plan", "pathfinding", {"side": 1}, {"mode": "map"}, "side_chosen", "maneuver"),
+    # a path outside map mode is not followed
+    ("pathfinding-paper", "pathfinding", {"side": 1}, {"path": PLAN}, "side_chosen", "maneuver"),
+    (
+        "maneuver-plan-again",
+        "maneuver",
+        {"side": 1, "phase": "step", "maneuver_t0": T},
+        MAP,
+        "path_ready",
+        "follow_path",
+    ),
+    ("follow-arrives", "follow_path", FOLLOWING, {**MAP, "range_m": 2.5}, "in_zone", "idle"),
+    (
+        "follow-plan-gone",  # no path for 1.5 s > path_hold_s: the paper's maneuver
+        "follow_path",
+        {**FOLLOWING, "path_t": T - 1.5},
+        {"mode": "map"},
+        "path_gone",
+        "maneuver",
+    ),
+    (
+        "follow-plan-held",  # no path for 0.5 s: the last one is followed on
+        "follow_path",
+        {**FOLLOWING, "path_t": T - 0.5},
+        {"mode": "map"},
+        "",
+        "follow_path",
+    ),
+    (
+        "follow-path-end",  # the newest path ends 0.15 m ahead
+        "follow_path",
+        FOLLOWING,
+        {"mode": "map", "path": [[0.0, 0.0], [0.15, 0.0]]},
+        "path_done",
+        "approach",
+    ),
+    ("follow-drives", "follow_path", FOLLOWING, MAP, "", "follow_path"),
+    (
+        "follow-no-reset-at-150-deg",  # she is 150 deg off the body: no reset on a path
+        "follow_path",
+        FOLLOWING,
+        {**MAP, "head": math.radians(150)},
+        "",
+        "follow_path",
+    ),
     (
         "maneuver-second-abort",
         "maneuver",
@@ -685,3 +746,34 @@ def test_a_step_heads_back_inside_the_swept_corridor(side):
     logic.step(inputs(head=math.radians(-side * 60)), T)
     assert logic.mem.phase == "step"
     assert logic.mem.heading_ref == pytest.approx(-side * logic.p["step_back_rad"])
+
+
+def test_following_the_plan_steers_on_the_pursuit_arc_with_the_head_on_her():
+    logic = prime("follow_path", **FOLLOWING)
+    out = logic.step(inputs(bearing=0.1, head=math.radians(-30), **MAP), T)
+    # lookahead 0.5 m from the origin on PLAN's first segment (0.5, 0.3) (0.583 m long):
+    # the point is (0.4287, 0.2572); k = 2 * 0.2572 / 0.25 = 2.058 (radius 0.486 < 0.6 m):
+    # v = 0.3 * 0.486 / 0.6 = 0.243, w = v * k = 0.5
+    u = 0.5 / math.hypot(0.5, 0.3)
+    k = 2 * 0.3 * u / 0.25
+    assert out["cmd/drive"]["v"] == pytest.approx(0.3 / k / 0.6)
+    assert out["cmd/drive"]["w"] == pytest.approx(0.5)
+    # loop 1 is unchanged: the head turns on toward her
+    assert out["cmd/turntable"]["angle"] == pytest.approx(math.radians(-30) + 0.1)
+    assert out["statemachine/state"]["base"] == "follow_path"
+
+
+def test_a_followed_path_needs_the_verdict_and_odometry():
+    assert needed_inputs("follow_path", True)[-2:] == ("state/odometry", "decider/verdict")
+    logic = prime("follow_path", **FOLLOWING)
+    feed = inputs(**MAP)
+    del feed["decider/verdict"]
+    out = logic.step(feed, T)
+    assert out["cmd/drive"] == {"v": 0.0, "w": 0.0}
+    assert out["statemachine/state"]["safety"].startswith("stale: decider/verdict")
+
+
+def test_arriving_forgets_the_path():
+    logic = prime("follow_path", **FOLLOWING)
+    logic.step(inputs(range_m=2.5, **MAP), T)
+    assert (logic.mem.path, logic.mem.path_t, logic.mem.side) == (None, None, None)

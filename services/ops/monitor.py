@@ -48,7 +48,7 @@ ARROW_M = 0.5  # length of heading arrows in the room view
 VERDICT_CODE = {"left": 1.0, "right": -1.0, None: 0.0}  # + = left, as bearings
 HEAD_STATES = ("scan", "locked")
 ARRAYS = ("depth", "perimeter", "target", "total")  # decider tendency arrays and T
-BASE_STATES = ("halted", "idle", "approach", "pathfinding", "maneuver", "reset")
+BASE_STATES = ("halted", "idle", "approach", "pathfinding", "maneuver", "reset", "follow_path")
 
 
 # ---------------------------------------------------------------- pure conversions

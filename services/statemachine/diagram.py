@@ -125,6 +125,25 @@ BEYOND = """\
 """
 
 
+FOLLOW_PATH = """\
+## Following the planned path (decider mode `map`)
+
+In the decider's `map` mode the verdict carries a path planned on the mapper's grid round
+what blocks the way to the follow zone (docs/path-following.md). There `pathfinding` and
+`maneuver` hand over to `follow_path` (`path_ready`: a side committed, a non-empty path this
+tick, the pose known): pure pursuit along the newest path (`path_lookahead_m`; speed
+`path_v`, lowered below `path_min_radius_m` and near a front echo; a lookahead point beyond
+`path_rotate_rad` turned to in place), never on an arc that sweeps the body's disc into a
+lethal cell of the grid. It ends in `idle` (`in_zone`), in `approach` at the path's end
+(`path_done`, within `path_goal_tol_m`), or in the paper's `maneuver` on the committed side
+when no path came for `path_hold_s` (`path_gone`: the decider has no plan and gave the
+paper's verdict). The 120 deg reset rule is not applied while following a path (the head
+stays on her, the path may lead the body far from her line); the abort and the escape are
+not needed (a new plan goes round what blocked the old one). In every other mode, and in
+map mode without a path, `follow_path` is never entered.
+"""
+
+
 def parameters_table() -> str:
     """Every parameter with its default and its comment from config.toml."""
     defaults = load_params("statemachine")
@@ -148,6 +167,7 @@ def render_markdown() -> str:
         "```mermaid\n" + mermaid(BASE_TABLE, "halted") + "```\n",
         f"States reported in `statemachine/state.base`: {', '.join(loops.BASE_STATES)}.\n",
         MANEUVER,
+        FOLLOW_PATH,
         BEYOND,
         "## Parameters (`services/statemachine/config.toml`)\n",
         parameters_table(),

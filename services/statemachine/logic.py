@@ -16,9 +16,9 @@ ALWAYS_NEEDED = ("locker/subject", "ultrasonic/ranges", "state/turntable")
 def needed_inputs(base: str, seen: bool) -> tuple[str, ...]:
     """Inputs without which the base must not move in this state."""
     needed = ALWAYS_NEEDED
-    if base in ("maneuver", "reset") or not seen:
+    if base in ("maneuver", "follow_path", "reset") or not seen:
         needed += ("state/odometry",)
-    if base == "pathfinding":
+    if base in ("pathfinding", "follow_path"):
         needed += ("decider/verdict",)
     return needed
 
@@ -107,6 +107,7 @@ class Logic:
         m = self.mem
         ctx = Ctx(t=t, p=self.p, mem=m, subject=inputs.get("locker/subject"))
         ctx.verdict = inputs.get("decider/verdict")
+        ctx.grid = inputs.get("mapper/grid")
         self.read_ranges(ctx, inputs.get("ultrasonic/ranges"))
         turntable = inputs.get("state/turntable")
         ctx.head = float(turntable["angle"]) if turntable else m.head_target

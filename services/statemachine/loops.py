@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import control, sensing
+from . import control, follow_path, sensing
+from .follow_path import drive_path, path_done, path_gone, path_ready, start_path
 from .tables import Transition
 
 LEFT, RIGHT = 1, -1
@@ -64,6 +65,10 @@ class Memory:
     scan_t0: float | None = None
     searches: int = 0  # since she was last seen
     search_t: float | None = None  # when the current search began
+    # following the planned path (map mode)
+    path: np.ndarray | None = None  # the newest non-empty path, odometry frame
+    path_t: float | None = None  # the last tick that brought one
+    path_t0: float = 0.0  # when the path following began
 
 
 @dataclass
@@ -80,6 +85,7 @@ class Ctx:
     bearings: np.ndarray = field(default_factory=lambda: np.arange(8) * (np.pi / 4))
     head: float = 0.0
     pose: tuple[float, float, float] | None = None
+    grid: dict | None = None  # mapper/grid, for the path follower's own sweep check
     seen: bool = False
     theta: float | None = None  # subject direction, body frame (seen or dead-reckoned)
     range_m: float | None = None
@@ -98,7 +104,7 @@ class Ctx:
 # ---------------------------------------------------------------- loop 1 guards and actions
 
 
-GOING_ROUND = ("pathfinding", "maneuver", "reset")
+GOING_ROUND = ("pathfinding", "maneuver", "follow_path", "reset")
 
 
 def lost_too_long(ctx: Ctx) -> bool:
@@ -442,6 +448,7 @@ def halt(ctx: Ctx) -> None:
     m = ctx.mem
     m.side, m.phase, m.extended, m.returning = None, "", False, False
     m.peeking, m.peek_points, m.retreat_side = False, [], None
+    follow_path.forget_path(m)
     ctx.v, ctx.w = ctx.scan_v, ctx.scan_w
 
 
@@ -456,6 +463,7 @@ def arrive(ctx: Ctx) -> None:
     m = ctx.mem
     m.side, m.phase, m.extended, m.aborts, m.waypoint = None, "", False, 0, None
     m.peeking, m.peek_points, m.retreat_side = False, [], None
+    follow_path.forget_path(m)
     hold_still(ctx)
 
 
@@ -634,6 +642,12 @@ def end_maneuver(ctx: Ctx) -> None:
     drive_approach(ctx)
 
 
+def end_path(ctx: Ctx) -> None:
+    """The planned path's end reached: the approach takes over, the side still committed."""
+    follow_path.forget_path(ctx.mem)
+    end_maneuver(ctx)
+
+
 def abort(ctx: Ctx) -> None:
     """First abort: remember where this pathfinding began, then realign and try again."""
     m = ctx.mem
@@ -779,7 +793,7 @@ PHASES = {
 
 # ---------------------------------------------------------------- loop 2 table
 
-BASE_STATES = ("halted", "idle", "approach", "pathfinding", "maneuver", "reset")
+BASE_STATES = ("halted", "idle", "approach", "pathfinding", "maneuver", "reset", "follow_path")
 
 BASE_TABLE = tuple(Transition(s, "lost", "halted", None, halt) for s in BASE_STATES) + (
     Transition("halted", "sense", "idle", in_zone, arrive),
@@ -793,14 +807,20 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, halt) for s in BASE_STA
     Transition("approach", "sense", "approach", peek_due, peek),
     Transition("approach", "sense", "pathfinding", blocked_ahead, decide),
     Transition("approach", "sense", "approach", None, drive_approach),
+    Transition("pathfinding", "sense", "follow_path", path_ready, start_path),
     Transition("pathfinding", "sense", "maneuver", side_chosen, start_maneuver),
     Transition("pathfinding", "sense", "pathfinding", None, decide),
+    Transition("maneuver", "sense", "follow_path", path_ready, start_path),
     Transition("maneuver", "sense", "reset", escape_due, start_return),
     Transition("maneuver", "sense", "reset", abort_needed, abort),
     Transition("maneuver", "sense", "reset", extended_spent, give_up),
     Transition("maneuver", "sense", "reset", wall_gone, give_up),
     Transition("maneuver", "sense", "approach", way_clear, end_maneuver),
     Transition("maneuver", "sense", "maneuver", None, wander),
+    Transition("follow_path", "sense", "idle", in_zone, arrive),
+    Transition("follow_path", "sense", "maneuver", path_gone, start_maneuver),
+    Transition("follow_path", "sense", "approach", path_done, end_path),
+    Transition("follow_path", "sense", "follow_path", None, drive_path),
     Transition("reset", "sense", "pathfinding", back_at_waypoint, decide_escape),
     Transition("reset", "sense", "reset", returning, drive_to_waypoint),
     Transition("reset", "sense", "approach", aligned, drive_approach),

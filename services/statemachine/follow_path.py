@@ -1,0 +1,87 @@
+"""Loop 2's `follow_path` state: going round along the decider's plan in map mode.
+
+In decider mode `map` the verdict carries a planned path round what blocks the way to the
+follow zone round her (docs/path-following.md). Where the paper's robot steps from
+standpoint to standpoint (the `maneuver`, the Wandering Standpoint Algorithm), the robot in
+map mode follows that path with pure pursuit (pursuit.py), always the newest: the decider
+replans every tick as the map changes, so a path that something new blocks is replaced by one
+round it, and the escape from a local minimum is not needed. Loop 1 is unchanged: the head
+stays on her while the base drives the path, so the body may turn far from her; the 120 deg
+reset rule (`diverged`) is not applied in this state (the plan may lead away from her round a
+long obstruction), only when the approach takes over again.
+
+Every mode other than `map`, and map mode without a path (no plan: the decider fell back to
+the paper's verdict), never enters this state: the guards below read `mode == "map"` and a
+non-empty path, so the paper's trajectories are unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import pursuit, sensing
+
+
+def map_path(ctx) -> np.ndarray:
+    """This tick's planned path, (k, 2) odometry frame; (0, 2) outside map mode or without one."""
+    v = ctx.verdict
+    if not v or v.get("mode") != "map":
+        return np.zeros((0, 2))
+    return pursuit.as_path(v.get("path"))
+
+
+def path_ready(ctx) -> bool:
+    """Map mode, a side committed, this tick's verdict has a path and the pose is known."""
+    return ctx.mem.side is not None and ctx.pose is not None and len(map_path(ctx)) > 0
+
+
+def current_path(ctx) -> np.ndarray:
+    """The newest path: this tick's, else the last one held (a tick may come without)."""
+    path = map_path(ctx)
+    return path if len(path) else ctx.mem.path
+
+
+def path_gone(ctx) -> bool:
+    """No path for longer than `path_hold_s` (or no pose): the decider has no plan any more
+    (its verdict is the paper's), so the paper's maneuver goes round on the committed side."""
+    m = ctx.mem
+    if ctx.pose is None or m.path is None:
+        return True
+    return len(map_path(ctx)) == 0 and ctx.t - m.path_t > ctx.p["path_hold_s"]
+
+
+def path_done(ctx) -> bool:
+    """Within `path_goal_tol_m` of the newest path's end: the approach takes over (she is
+    not in the inner zone yet, or `in_zone` would have fired: e.g. hidden, or the goal is at
+    the zone's edge)."""
+    path = current_path(ctx)
+    return pursuit.path_end_distance(ctx.pose, path) <= ctx.p["path_goal_tol_m"]
+
+
+def start_path(ctx) -> None:
+    """Entering the state: the plan's length and side in the note, then the first tick."""
+    plan = (ctx.verdict or {}).get("plan") or {}
+    chosen, length = plan.get("chosen"), None
+    if chosen in ("left", "right"):
+        length = plan.get(f"{chosen}_m")
+    ctx.mem.path_t0 = ctx.t
+    ctx.note = f"plan {chosen or '?'}" + (f" {length:.2f} m" if length is not None else "")
+    drive_path(ctx)
+
+
+def drive_path(ctx) -> None:
+    """One tick of pure pursuit along the newest path, the head left to loop 1."""
+    m = ctx.mem
+    path = map_path(ctx)
+    if len(path):
+        m.path, m.path_t = path, ctx.t
+    path = m.path
+    front = sensing.echo(ctx.ranges, sensing.FRONT)
+    cmd = pursuit.follow(ctx.pose, path, front, ctx.grid, ctx.p)
+    ctx.v, ctx.w = cmd.v, cmd.w
+    if cmd.note and not ctx.note:
+        ctx.note = cmd.note
+
+
+def forget_path(m) -> None:
+    m.path, m.path_t = None, None
