@@ -170,6 +170,22 @@ BASE_CASES = [
     ),
     ("follow-drives", "follow_path", FOLLOWING, MAP, "", "follow_path"),
     (
+        "follow-hidden-holds",  # she is hidden (no plan without her) 5 s: the last path on
+        "follow_path",
+        {**FOLLOWING, "path_t": T - 5.0},
+        {"mode": "map", "locked": False},
+        "",
+        "follow_path",
+    ),
+    (
+        "follow-hidden-too-long",  # ... 11 s > path_hidden_hold_s
+        "follow_path",
+        {**FOLLOWING, "path_t": T - 11.0},
+        {"mode": "map", "locked": False},
+        "path_gone",
+        "maneuver",
+    ),
+    (
         "follow-no-reset-at-150-deg",  # she is 150 deg off the body: no reset on a path
         "follow_path",
         FOLLOWING,

@@ -42,12 +42,20 @@ def current_path(ctx) -> np.ndarray:
 
 
 def path_gone(ctx) -> bool:
-    """No path for longer than `path_hold_s` (or no pose): the decider has no plan any more
-    (its verdict is the paper's), so the paper's maneuver goes round on the committed side."""
-    m = ctx.mem
+    """The decider has no plan any more, so the paper's maneuver goes round on the committed
+    side: no path for longer than `path_hold_s` while she is seen (the decider had her and
+    found no way), or, while she is hidden (the decider plans only with her locked), for
+    longer than `path_hidden_hold_s` or once the held path is shut by a lethal cell; at once
+    without a pose or a path."""
+    m, p = ctx.mem, ctx.p
     if ctx.pose is None or m.path is None:
         return True
-    return len(map_path(ctx)) == 0 and ctx.t - m.path_t > ctx.p["path_hold_s"]
+    if len(map_path(ctx)):
+        return False
+    age = ctx.t - m.path_t
+    if ctx.seen:
+        return age > p["path_hold_s"]
+    return age > p["path_hidden_hold_s"] or m.path_shut
 
 
 def path_done(ctx) -> bool:
@@ -75,13 +83,14 @@ def drive_path(ctx) -> None:
     path = map_path(ctx)
     if len(path):
         m.path, m.path_t = path, ctx.t
-    path = m.path
     front = sensing.echo(ctx.ranges, sensing.FRONT)
-    cmd = pursuit.follow(ctx.pose, path, front, ctx.grid, ctx.p)
+    cmd = pursuit.follow(ctx.pose, m.path, front, ctx.grid, ctx.p)
+    # a held path (no new one this tick) that meets a lethal cell is not replanned round it
+    m.path_shut = not len(path) and cmd.v == 0.0 and cmd.note.startswith("turn in place")
     ctx.v, ctx.w = cmd.v, cmd.w
     if cmd.note and not ctx.note:
         ctx.note = cmd.note
 
 
 def forget_path(m) -> None:
-    m.path, m.path_t = None, None
+    m.path, m.path_t, m.path_shut = None, None, False

@@ -69,6 +69,7 @@ class Memory:
     path: np.ndarray | None = None  # the newest non-empty path, odometry frame
     path_t: float | None = None  # the last tick that brought one
     path_t0: float = 0.0  # when the path following began
+    path_shut: bool = False  # the held path (none came this tick) met a lethal cell
 
 
 @dataclass
