@@ -4,12 +4,15 @@ Each case primes the machine in a state, feeds one tick of hand-made inputs and 
 the row that fired (by its guard and target) and the commands it gave.
 """
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from services.statemachine import loops
+from services.statemachine import context, loops
+from services.statemachine.behaviours import approach, peek, retreat
+from services.statemachine.context import LEFT, RIGHT
 from services.statemachine.logic import Logic, motion_stop_reason, needed_inputs
 from services.statemachine.loops import BASE_TABLE, HEAD_TABLE
 from services.statemachine.tables import InvalidEvent
@@ -17,6 +20,9 @@ from services.statemachine.tables import InvalidEvent
 NAN = math.nan
 CLEAR = [NAN] * 8  # no echo anywhere
 T = 10.0  # s, the tick time of every case
+# The cases check the loops' own commands in one tick; the acceleration stage after them
+# (limits.py, tested in test_statemachine_limits.py) would ramp each from rest.
+UNRAMPED = {"limit_accel_mps2": 1e6, "limit_turn_accel_radps2": 1e6}
 
 
 def inputs(
@@ -56,12 +62,20 @@ def inputs(
 
 
 def prime(base="halted", head="locked", **memory):
-    logic = Logic()
+    """A machine in (head, base) with memory set: a shared field by its name, a behaviour's
+    own fields by a dict under the behaviour's name (search={"count": 2})."""
+    logic = Logic(UNRAMPED)
     logic.head.state, logic.base.state = head, base
     logic.mem.last_seen_t = T - 0.1
     logic.mem.last_pose = (0.0, 0.0, 0.0)
     for key, value in memory.items():
-        setattr(logic.mem, key, value)
+        owner = getattr(logic.mem, key)
+        if dataclasses.is_dataclass(owner):
+            for field, v in value.items():
+                assert hasattr(owner, field), (key, field)  # a typo must not pass silently
+                setattr(owner, field, v)
+        else:
+            setattr(logic.mem, key, value)
     return logic
 
 
@@ -74,7 +88,14 @@ def front(r):
 # a plan round to the left toward her 5 m ahead, from the robot at the origin facing +x
 PLAN = [[0.0, 0.0], [0.5, 0.3], [1.0, 0.6], [1.5, 0.6], [2.0, 0.3]]
 MAP = {"mode": "map", "path": PLAN}
-FOLLOWING = {"side": 1, "path": np.array(PLAN), "path_t": T - 0.1, "path_t0": T - 1.0}
+
+
+def following(age=0.1):
+    """Memory of a path following begun 1 s ago, its newest path `age` s old."""
+    return {"side": 1, "follow_path": {"path": np.array(PLAN), "t": T - age, "t0": T - 1.0}}
+
+
+FOLLOWING = following()
 
 # (case id, primed base state, memory, input overrides, expected guard name, expected next)
 BASE_CASES = [
@@ -138,7 +159,7 @@ BASE_CASES = [
     (
         "maneuver-plan-again",
         "maneuver",
-        {"side": 1, "phase": "step", "maneuver_t0": T},
+        {"side": 1, "maneuver": {"phase": "step", "t0": T}},
         MAP,
         "path_ready",
         "follow_path",
@@ -147,7 +168,7 @@ BASE_CASES = [
     (
         "follow-plan-gone",  # no path for 1.5 s > path_hold_s: the paper's maneuver
         "follow_path",
-        {**FOLLOWING, "path_t": T - 1.5},
+        following(1.5),
         {"mode": "map"},
         "path_gone",
         "maneuver",
@@ -155,7 +176,7 @@ BASE_CASES = [
     (
         "follow-plan-held",  # no path for 0.5 s: the last one is followed on
         "follow_path",
-        {**FOLLOWING, "path_t": T - 0.5},
+        following(0.5),
         {"mode": "map"},
         "",
         "follow_path",
@@ -172,7 +193,7 @@ BASE_CASES = [
     (
         "follow-hidden-holds",  # she is hidden (no plan without her) 5 s: the last path on
         "follow_path",
-        {**FOLLOWING, "path_t": T - 5.0},
+        following(5.0),
         {"mode": "map", "locked": False},
         "",
         "follow_path",
@@ -180,7 +201,7 @@ BASE_CASES = [
     (
         "follow-hidden-too-long",  # ... 11 s > path_hidden_hold_s
         "follow_path",
-        {**FOLLOWING, "path_t": T - 11.0},
+        following(11.0),
         {"mode": "map", "locked": False},
         "path_gone",
         "maneuver",
@@ -196,7 +217,7 @@ BASE_CASES = [
     (
         "maneuver-second-abort",
         "maneuver",
-        {"side": 1, "phase": "step", "maneuver_t0": T, "waypoint": (1.0, 0.0)},
+        {"side": 1, "maneuver": {"phase": "step", "t0": T}, "escape": {"waypoint": (1.0, 0.0)}},
         {"head": math.radians(-130)},
         "escape_due",
         "reset",
@@ -204,7 +225,11 @@ BASE_CASES = [
     (
         "maneuver-first-abort",
         "maneuver",
-        {"side": 1, "phase": "step", "maneuver_t0": T, "pathfinding_pose": (-1.0, 0.5)},
+        {
+            "side": 1,
+            "maneuver": {"phase": "step", "t0": T},
+            "pathfinding": {"start_xy": (-1.0, 0.5)},
+        },
         {"head": math.radians(-130)},
         "abort_needed",
         "reset",
@@ -212,7 +237,7 @@ BASE_CASES = [
     (
         "maneuver-budget",
         "maneuver",
-        {"side": 1, "phase": "step", "maneuver_t0": T - 61.0},
+        {"side": 1, "maneuver": {"phase": "step", "t0": T - 61.0}},
         {},
         "abort_needed",
         "reset",
@@ -220,7 +245,7 @@ BASE_CASES = [
     (
         "maneuver-extended-spent",
         "maneuver",
-        {"side": 1, "phase": "wall", "maneuver_t0": T - 181.0, "extended": True},
+        {"side": 1, "maneuver": {"phase": "wall", "t0": T - 181.0, "extended": True}},
         {"head": math.radians(-130)},
         "extended_spent",
         "reset",
@@ -228,7 +253,10 @@ BASE_CASES = [
     (
         "maneuver-wall-gone",
         "maneuver",
-        {"side": 1, "phase": "wall", "maneuver_t0": T, "extended": True, "wall_lost_turn": 6.3},
+        {
+            "side": 1,
+            "maneuver": {"phase": "wall", "t0": T, "extended": True, "wall_lost_turn": 6.3},
+        },
         {"head": math.radians(-130)},
         "wall_gone",
         "reset",
@@ -236,7 +264,7 @@ BASE_CASES = [
     (
         "maneuver-clear",
         "maneuver",
-        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"side": 1, "maneuver": {"phase": "evaluate", "t0": T}},
         {"head": math.radians(-40)},
         "way_clear",
         "approach",
@@ -244,7 +272,7 @@ BASE_CASES = [
     (
         "maneuver-goes-on",
         "maneuver",
-        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"side": 1, "maneuver": {"phase": "evaluate", "t0": T}},
         {"head": math.radians(-40), "ranges": [NAN, NAN, NAN, NAN, NAN, NAN, NAN, 0.8]},
         "",
         "maneuver",
@@ -253,7 +281,7 @@ BASE_CASES = [
         "maneuver-corner-beside",  # the window toward her (-54 deg) reads clear, but the
         # block's side 0.24 m off the right sensor lies 0.29 m beside the line to her
         "maneuver",
-        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"side": 1, "maneuver": {"phase": "evaluate", "t0": T}},
         {"head": math.radians(-54), "ranges": [NAN, NAN, NAN, NAN, NAN, NAN, 0.24, NAN]},
         "",
         "maneuver",
@@ -262,7 +290,7 @@ BASE_CASES = [
         "maneuver-clear-from-the-zone",  # the same echo, but she is in the zone: the
         # approach only turns toward her, so nothing beside the line is in its way
         "maneuver",
-        {"side": 1, "phase": "evaluate", "maneuver_t0": T},
+        {"side": 1, "maneuver": {"phase": "evaluate", "t0": T}},
         {
             "head": math.radians(-54),
             "range_m": 2.6,
@@ -274,7 +302,14 @@ BASE_CASES = [
     (
         "reset-at-waypoint",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (0.1, 0.1), "last_aborted_side": 1},
+        {
+            "escape": {
+                "returning": True,
+                "return_t0": T,
+                "waypoint": (0.1, 0.1),
+                "last_aborted_side": 1,
+            }
+        },
         {},
         "back_at_waypoint",
         "pathfinding",
@@ -282,7 +317,7 @@ BASE_CASES = [
     (
         "reset-returning",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0)},
+        {"escape": {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0)}},
         {},
         "returning",
         "reset",
@@ -290,7 +325,14 @@ BASE_CASES = [
     (
         "reset-return-shut-ahead",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0), "last_aborted_side": 1},
+        {
+            "escape": {
+                "returning": True,
+                "return_t0": T,
+                "waypoint": (2.0, 0.0),
+                "last_aborted_side": 1,
+            }
+        },
         {"ranges": [0.2, NAN, NAN, NAN, NAN, NAN, NAN, NAN]},
         "back_at_waypoint",
         "pathfinding",
@@ -298,7 +340,14 @@ BASE_CASES = [
     (
         "reset-return-shut-diagonal",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0), "last_aborted_side": 1},
+        {
+            "escape": {
+                "returning": True,
+                "return_t0": T,
+                "waypoint": (2.0, 0.0),
+                "last_aborted_side": 1,
+            }
+        },
         {"ranges": [NAN, NAN, NAN, NAN, NAN, NAN, NAN, 0.12]},
         "back_at_waypoint",
         "pathfinding",
@@ -306,7 +355,7 @@ BASE_CASES = [
     (
         "reset-return-turning-from-an-echo",
         "reset",
-        {"returning": True, "return_t0": T, "waypoint": (-2.0, 0.0)},
+        {"escape": {"returning": True, "return_t0": T, "waypoint": (-2.0, 0.0)}},
         {"ranges": [0.2, NAN, NAN, NAN, NAN, NAN, NAN, NAN]},
         "returning",
         "reset",
@@ -355,14 +404,14 @@ HEAD_CASES = [
     (
         "scan-searches-her-last-place",  # a 12 s scan found no one; she was last held at 4 m
         "scan",
-        {"last_place": (4.0, 0.0), "scan_t0": T - 12.0},
+        {"search": {"last_place": (4.0, 0.0), "scan_t0": T - 12.0}},
         {"locked": False},
         "locked",
     ),
     (
         "scan-searched-enough",
         "scan",
-        {"last_place": (4.0, 0.0), "scan_t0": T - 12.0, "searches": 2},
+        {"search": {"last_place": (4.0, 0.0), "scan_t0": T - 12.0, "count": 2}},
         {"locked": False},
         "scan",
     ),
@@ -394,7 +443,8 @@ def test_head_row(head, memory, overrides, expected):
 def test_going_round_an_obstruction_waits_longer_for_her(base, side, expected):
     # unseen 30 s: beyond lost_s (6 s), within occluded_lost_s (40 s); a committed side
     # means the encounter is not over even in approach
-    logic = prime(base, last_seen_t=T - 30.0, side=side, phase="turn", maneuver_t0=T)
+    turning = {"phase": "turn", "t0": T}
+    logic = prime(base, last_seen_t=T - 30.0, side=side, maneuver=turning)
     out = logic.step(inputs(locked=False), T)
     assert out["statemachine/state"]["head"] == expected
 
@@ -416,7 +466,7 @@ def test_head_tracks_proportionally_with_the_rate_limit():
 def test_glimpsed_marker_creeps_ahead_with_the_view_held():
     # marker seen, no body: the body turns toward the head (0.2 rad -> 1.5 * 0.2 = 0.3 rad/s),
     # the head comes back at that same rate; creep 0.15 m/s * cos(0.2)
-    logic = Logic()
+    logic = Logic(UNRAMPED)
     out = logic.step(inputs(locked=False, marker=True, head=0.2), 0.0)
     assert out["cmd/drive"]["w"] == pytest.approx(0.3)
     assert out["cmd/drive"]["v"] == pytest.approx(0.15 * math.cos(0.2))
@@ -429,7 +479,7 @@ def test_glimpsed_marker_creeps_ahead_with_the_view_held():
 
 
 def test_scan_sweeps_the_head_then_turns_the_body_at_the_limit():
-    logic = Logic()
+    logic = Logic(UNRAMPED)
     out = logic.step(inputs(locked=False, head=0.0), 0.0)
     assert out["cmd/turntable"]["angle"] == pytest.approx(math.radians(170), abs=1e-4)
     assert out["cmd/drive"] == {"v": 0.0, "w": 0.0}
@@ -471,7 +521,7 @@ def test_pathfinding_records_the_decision_and_commits():
 
 @pytest.mark.parametrize("forced,said", [("left", "right"), ("right", "left")])
 def test_forced_first_verdict_takes_the_other_side_once(forced, said):
-    logic = Logic()
+    logic = Logic(UNRAMPED)
     logic.reset(seed=3, overrides={"force_first_verdict": forced})
     logic.head.state, logic.base.state, logic.mem.last_seen_t = "locked", "approach", T
     out = logic.step(inputs(ranges=front(0.5), verdict=said), T)
@@ -485,24 +535,23 @@ def test_forced_first_verdict_takes_the_other_side_once(forced, said):
 
 
 def test_reset_refuses_a_bad_forced_verdict_and_unknown_parameters():
-    logic = Logic()
+    logic = Logic(UNRAMPED)
     with pytest.raises(ValueError, match="force_first_verdict"):
         logic.reset(overrides={"force_first_verdict": "up"})
     with pytest.raises(KeyError, match="no_such"):
         logic.reset(overrides={"no_such": 1})
     logic.reset(overrides={"force_first_verdict": None, "v_max": 0.2})
-    assert logic.p["v_max"] == 0.2 and logic.mem.force_first is None
+    assert logic.p["v_max"] == 0.2 and logic.mem.pathfinding.force_first is None
 
 
 def test_escape_takes_the_other_side_of_the_last_abort():
-    logic = prime(
-        "reset", returning=True, return_t0=T, waypoint=(0.0, 0.0), last_aborted_side=loops.LEFT
-    )
+    trap = {"returning": True, "return_t0": T, "waypoint": (0.0, 0.0), "last_aborted_side": LEFT}
+    logic = prime("reset", escape=trap)
     out = logic.step(inputs(), T)
     state = out["statemachine/state"]
     assert state["base"] == "pathfinding" and state["side"] == "right"
-    assert state["decision"]["why"] == "escape" and logic.mem.extended
-    assert logic.mem.waypoint is None and logic.mem.aborts == 0
+    assert state["decision"]["why"] == "escape" and logic.mem.maneuver.extended
+    assert logic.mem.escape.waypoint is None and logic.mem.escape.aborts == 0
 
 
 @pytest.mark.parametrize(
@@ -514,9 +563,8 @@ def test_escape_takes_the_other_side_of_the_last_abort():
     ],
 )
 def test_a_shut_return_escapes_round_what_shut_it(ranges, side):
-    logic = prime(
-        "reset", returning=True, return_t0=T, waypoint=(2.0, 0.0), last_aborted_side=loops.LEFT
-    )
+    trap = {"returning": True, "return_t0": T, "waypoint": (2.0, 0.0), "last_aborted_side": LEFT}
+    logic = prime("reset", escape=trap)
     out = logic.step(inputs(ranges=ranges), T)
     state = out["statemachine/state"]
     assert state["base"] == "pathfinding" and state["side"] == side
@@ -530,7 +578,7 @@ def test_first_abort_remembers_where_pathfinding_began():
     logic.step(inputs(pose=(1.0, 2.0, 0.0)), T + 0.1)  # -> maneuver
     out = logic.step(inputs(head=math.radians(-125), pose=(1.2, 2.3, 1.0)), T + 0.2)
     assert out["statemachine/state"]["base"] == "reset"
-    assert logic.mem.waypoint == (1.0, 2.0) and logic.mem.aborts == 1
+    assert logic.mem.escape.waypoint == (1.0, 2.0) and logic.mem.escape.aborts == 1
 
 
 # ---------------------------------------------------------------- safety
@@ -562,22 +610,22 @@ def test_front_stop_whatever_the_state():
     out = logic.step(inputs(ranges=ranges, bearing=0.0, head=0.0), T)
     assert out["cmd/drive"]["v"] == 0.0
     # in a maneuver step: v > 0 asked, front within stop_m
-    logic = prime("maneuver", side=1, phase="wall", maneuver_t0=T, extended=True)
+    logic = prime("maneuver", side=1, maneuver={"phase": "wall", "t0": T, "extended": True})
     out = logic.step(inputs(ranges=[0.1, NAN, 0.35, NAN, NAN, NAN, 0.35, NAN]), T)
     assert out["cmd/drive"]["v"] == 0.0
 
 
 def test_the_escape_wall_follow_counts_its_turn_only_while_the_wall_is_lost():
     # wall kept on the right (side left); the robot turned 0.1 rad since the last tick
-    logic = prime("maneuver", side=1, phase="wall", maneuver_t0=T, extended=True)
+    logic = prime("maneuver", side=1, maneuver={"phase": "wall", "t0": T, "extended": True})
     logic.mem.last_pose = (0.0, 0.0, -0.1)
-    logic.mem.wall_lost_turn = 1.0
+    logic.mem.maneuver.wall_lost_turn = 1.0
     logic.step(inputs(head=math.radians(-40)), T)  # no echo anywhere: lost
-    assert logic.mem.wall_lost_turn == pytest.approx(1.1)
+    assert logic.mem.maneuver.wall_lost_turn == pytest.approx(1.1)
     logic.mem.last_pose = (0.0, 0.0, -0.1)
     wall = [NAN, NAN, NAN, NAN, NAN, NAN, 0.4, NAN]  # right side 0.4 m: the wall is there
     logic.step(inputs(head=math.radians(-40), ranges=wall), T + 0.1)
-    assert logic.mem.wall_lost_turn == 0.0
+    assert logic.mem.maneuver.wall_lost_turn == 0.0
 
 
 def test_back_stop_when_reversing():
@@ -607,7 +655,7 @@ WALL_BEHIND = [
 def test_too_near_with_a_wall_behind_turns_away_from_the_nearer_side_and_drives():
     logic = prime("approach")
     out = logic.step(inputs(range_m=1.5, ranges=WALL_BEHIND), T)
-    assert (logic.fired[1].row.guard_name, logic.mem.retreat_side) == ("retreat_due", loops.LEFT)
+    assert (logic.fired[1].row.guard_name, logic.mem.retreat.side) == ("retreat_due", LEFT)
     # she is dead ahead and must end 110 deg to the right: turn left at the rate limit,
     # no forward speed until within drive_align_rad of that heading
     assert out["cmd/drive"] == {"v": 0.0, "w": pytest.approx(logic.p["w_max"])}
@@ -617,20 +665,20 @@ def test_too_near_with_a_wall_behind_turns_away_from_the_nearer_side_and_drives(
     assert out["cmd/drive"]["v"] == pytest.approx(logic.p["retreat_v"])
     assert out["cmd/drive"]["w"] == pytest.approx(0.0, abs=1e-6)
     out = logic.step(inputs(range_m=2.3, ranges=CLEAR, head=math.radians(-110)), T + 0.3)
-    assert (out["statemachine/state"]["base"], logic.mem.retreat_side) == ("idle", None)
+    assert (out["statemachine/state"]["base"], logic.mem.retreat.side) == ("idle", None)
 
 
 def test_roomier_side_reads_the_side_sensors():
-    assert loops.roomier_side(np.array(WALL_BEHIND)) == loops.LEFT
-    assert loops.roomier_side(np.array([NAN, NAN, 0.3, 0.1, NAN, 0.1, 1.0, NAN])) == loops.RIGHT
-    assert loops.roomier_side(np.array(CLEAR)) == loops.LEFT  # a tie goes left
+    assert retreat.roomier_side(np.array(WALL_BEHIND)) == LEFT
+    assert retreat.roomier_side(np.array([NAN, NAN, 0.3, 0.1, NAN, 0.1, 1.0, NAN])) == RIGHT
+    assert retreat.roomier_side(np.array(CLEAR)) == LEFT  # a tie goes left
 
 
 def test_a_wall_behind_on_the_retreat_side_makes_it_drive_along_the_wall():
-    p = Logic().p
-    assert loops.retreat_heading(np.array(WALL_BEHIND), loops.LEFT, p) == p["retreat_angle_rad"]
+    p = Logic(UNRAMPED).p
+    assert retreat.retreat_heading(np.array(WALL_BEHIND), LEFT, p) == p["retreat_angle_rad"]
     along = [NAN, NAN, NAN, 0.4, 0.2, 0.25, 0.5, NAN]  # back-left diagonal 0.4 < obstacle_m
-    assert loops.retreat_heading(np.array(along), loops.LEFT, p) == pytest.approx(math.pi / 2)
+    assert retreat.retreat_heading(np.array(along), LEFT, p) == pytest.approx(math.pi / 2)
 
 
 def test_motion_stop_reason_reads_only_the_direction_of_motion():
@@ -641,7 +689,7 @@ def test_motion_stop_reason_reads_only_the_direction_of_motion():
 
 
 def test_invalid_event_raises():
-    logic = Logic()
+    logic = Logic(UNRAMPED)
     with pytest.raises(InvalidEvent, match="'sense' is not valid in state 'scan'"):
         logic.head.fire("sense", None)
 
@@ -694,17 +742,17 @@ def test_hidden_in_the_zone_still_closes_in_slowly():
     ],
 )
 def test_hidden_subject_on_the_zone_edge_gives_no_rocking(seen, range_m, expected):
-    logic = Logic()
-    ctx = loops.Ctx(t=T, p=logic.p, mem=logic.mem, seen=seen, range_m=range_m, theta=0.0)
-    v = loops.approach_target_speed(ctx)
+    logic = Logic(UNRAMPED)
+    ctx = context.Ctx(t=T, p=logic.p, mem=logic.mem, seen=seen, range_m=range_m, theta=0.0)
+    v = approach.approach_target_speed(ctx)
     assert {"ahead": v > 0, "still": v == 0, "back": v < 0}[expected], v
 
 
 def test_peek_points_step_across_her_line_one_side_the_other_then_farther():
     # robot at the origin, she is 2 m along +x: her line's left is +y
-    points = loops.peek_points((0.0, 0.0, 0.0), (2.0, 0.0), loops.LEFT, 0.5)
+    points = peek.peek_points((0.0, 0.0, 0.0), (2.0, 0.0), LEFT, 0.5)
     assert np.allclose(points, [(0.0, 0.5), (0.0, -0.5), (0.0, 1.0)])
-    right_first = loops.peek_points((1.0, 1.0, 0.0), (1.0, 3.0), loops.RIGHT, 0.5)
+    right_first = peek.peek_points((1.0, 1.0, 0.0), (1.0, 3.0), RIGHT, 0.5)
     assert np.allclose(right_first, [(1.5, 1.0), (0.5, 1.0), (2.0, 1.0)])  # left of +y is -x
 
 
@@ -712,7 +760,7 @@ def test_a_peek_turns_toward_its_first_point():
     logic = prime("approach", last_seen_t=T - 2.0, subject_xy=(2.5, 0.0))
     out = logic.step(inputs(locked=False), T)
     assert logic.fired[1].row.guard_name == "peek_due"
-    assert logic.mem.peeking and len(logic.mem.peek_points) == 3
+    assert logic.mem.peek.active and len(logic.mem.peek.points) == 3
     assert out["cmd/drive"]["w"] > 0.0  # the first point lies 90 deg to the left
 
 
@@ -730,7 +778,7 @@ def test_hidden_time_counts_from_the_end_of_the_last_encounter():
 def test_a_lost_subject_is_searched_for_where_she_was_last_held():
     logic = prime("approach", last_seen_t=T - 6.5, subject_xy=(4.0, 1.0))
     logic.step(inputs(locked=False), T)  # lost: the scan begins and keeps her last place
-    assert (logic.head.state, logic.mem.last_place, logic.mem.subject_xy) == (
+    assert (logic.head.state, logic.mem.search.last_place, logic.mem.subject_xy) == (
         "scan",
         (4.0, 1.0),
         None,
@@ -739,7 +787,7 @@ def test_a_lost_subject_is_searched_for_where_she_was_last_held():
     assert logic.head.state == "scan"  # not yet a whole search_after_s of scanning
     out = logic.step(inputs(locked=False), T + 12.0)
     assert (logic.head.state, out["statemachine/state"]["base"]) == ("locked", "approach")
-    assert (logic.mem.subject_xy, logic.mem.searches) == ((4.0, 1.0), 1)
+    assert (logic.mem.subject_xy, logic.mem.search.count) == ((4.0, 1.0), 1)
     assert out["cmd/drive"]["w"] > 0.0  # she was last held ahead-left: the body turns there
     # the search holds her place for lost_s from its start, not from her last sighting
     logic.step(inputs(locked=False), T + 17.9)
@@ -749,19 +797,55 @@ def test_a_lost_subject_is_searched_for_where_she_was_last_held():
 
 
 def test_seeing_her_again_resets_the_search_count():
-    logic = prime("halted", head="scan", last_place=(4.0, 0.0), scan_t0=T - 20.0, searches=2)
+    searched = {"last_place": (4.0, 0.0), "scan_t0": T - 20.0, "count": 2}
+    logic = prime("halted", head="scan", search=searched)
     logic.step(inputs(), T)
-    assert (logic.head.state, logic.mem.searches, logic.mem.search_t) == ("locked", 0, None)
+    assert (logic.head.state, logic.mem.search.count, logic.mem.search.started_t) == (
+        "locked",
+        0,
+        None,
+    )
 
 
-@pytest.mark.parametrize("side", [loops.LEFT, loops.RIGHT])
+@pytest.mark.parametrize("side", [LEFT, RIGHT])
 def test_a_step_heads_back_inside_the_swept_corridor(side):
     # the front has read clear over 40 deg of turn but for the last 0.01 rad
-    logic = prime("maneuver", side=side, phase="turn", sweep=0.69, maneuver_t0=T)
+    logic = prime("maneuver", side=side, maneuver={"phase": "turn", "sweep": 0.69, "t0": T})
     logic.mem.last_pose = (0.0, 0.0, -side * 0.02)  # turned 0.02 rad toward `side` this tick
     logic.step(inputs(head=math.radians(-side * 60)), T)
-    assert logic.mem.phase == "step"
-    assert logic.mem.heading_ref == pytest.approx(-side * logic.p["step_back_rad"])
+    assert logic.mem.maneuver.phase == "step"
+    assert logic.mem.maneuver.heading_ref == pytest.approx(-side * logic.p["step_back_rad"])
+
+
+def test_every_behaviour_memory_is_held_by_memory_once():
+    import importlib
+    import pkgutil
+
+    from services.statemachine import behaviours
+    from services.statemachine.memory import Memory
+
+    held = [f.type for f in dataclasses.fields(Memory)]
+    for info in pkgutil.iter_modules(behaviours.__path__):
+        module = importlib.import_module(f"services.statemachine.behaviours.{info.name}")
+        for name, value in vars(module).items():
+            if name.endswith("Memory") and value.__module__ == module.__name__:
+                assert held.count(value) == 1, (info.name, name)
+
+
+def test_the_end_of_an_encounter_clears_what_went_round_but_not_the_trap():
+    logic = prime(
+        "maneuver",
+        side=LEFT,
+        maneuver={"phase": "wall", "extended": True},
+        peek={"active": True, "points": [(1.0, 0.0)]},
+        retreat={"side": RIGHT},
+        escape={"aborts": 1, "waypoint": (1.0, 2.0)},
+    )
+    logic.mem.end_encounter()
+    m = logic.mem
+    assert (m.side, m.maneuver.phase, m.maneuver.extended) == (None, "", False)
+    assert (m.peek.active, m.peek.points, m.retreat.side) == (False, [], None)
+    assert (m.escape.aborts, m.escape.waypoint) == (1, (1.0, 2.0))
 
 
 def test_following_the_plan_steers_on_the_pursuit_arc_with_the_head_on_her():
@@ -792,4 +876,8 @@ def test_a_followed_path_needs_the_verdict_and_odometry():
 def test_arriving_forgets_the_path():
     logic = prime("follow_path", **FOLLOWING)
     logic.step(inputs(range_m=2.5, **MAP), T)
-    assert (logic.mem.path, logic.mem.path_t, logic.mem.side) == (None, None, None)
+    assert (logic.mem.follow_path.path, logic.mem.follow_path.t, logic.mem.side) == (
+        None,
+        None,
+        None,
+    )

@@ -17,12 +17,27 @@ non-empty path, so the paper's trajectories are unchanged.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from . import pursuit, sensing
+from .. import pursuit
+from ..context import Ctx, front_range
+from .maneuver import end_maneuver
 
 
-def map_path(ctx) -> np.ndarray:
+@dataclass
+class FollowPathMemory:
+    path: np.ndarray | None = None  # the newest non-empty path, odometry frame
+    t: float | None = None  # the last tick that brought one
+    t0: float = 0.0  # when the path following began
+    shut: bool = False  # the held path (none came this tick) met a lethal cell
+
+    def stop(self) -> None:
+        self.path, self.t, self.shut = None, None, False
+
+
+def map_path(ctx: Ctx) -> np.ndarray:
     """This tick's planned path, (k, 2) odometry frame; (0, 2) outside map mode or without one."""
     v = ctx.verdict
     if not v or v.get("mode") != "map":
@@ -30,35 +45,35 @@ def map_path(ctx) -> np.ndarray:
     return pursuit.as_path(v.get("path"))
 
 
-def path_ready(ctx) -> bool:
+def path_ready(ctx: Ctx) -> bool:
     """Map mode, a side committed, this tick's verdict has a path and the pose is known."""
     return ctx.mem.side is not None and ctx.pose is not None and len(map_path(ctx)) > 0
 
 
-def current_path(ctx) -> np.ndarray:
+def current_path(ctx: Ctx) -> np.ndarray:
     """The newest path: this tick's, else the last one held (a tick may come without)."""
     path = map_path(ctx)
-    return path if len(path) else ctx.mem.path
+    return path if len(path) else ctx.mem.follow_path.path
 
 
-def path_gone(ctx) -> bool:
+def path_gone(ctx: Ctx) -> bool:
     """The decider has no plan any more, so the paper's maneuver goes round on the committed
     side: no path for longer than `path_hold_s` while she is seen (the decider had her and
     found no way), or, while she is hidden (the decider plans only with her locked), for
     longer than `path_hidden_hold_s` or once the held path is shut by a lethal cell; at once
     without a pose or a path."""
-    m, p = ctx.mem, ctx.p
+    m, p = ctx.mem.follow_path, ctx.p
     if ctx.pose is None or m.path is None:
         return True
     if len(map_path(ctx)):
         return False
-    age = ctx.t - m.path_t
+    age = ctx.t - m.t
     if ctx.seen:
         return age > p["path_hold_s"]
-    return age > p["path_hidden_hold_s"] or m.path_shut
+    return age > p["path_hidden_hold_s"] or m.shut
 
 
-def path_done(ctx) -> bool:
+def path_done(ctx: Ctx) -> bool:
     """Within `path_goal_tol_m` of the newest path's end: the approach takes over (she is
     not in the inner zone yet, or `in_zone` would have fired: e.g. hidden, or the goal is at
     the zone's edge)."""
@@ -66,31 +81,32 @@ def path_done(ctx) -> bool:
     return pursuit.path_end_distance(ctx.pose, path) <= ctx.p["path_goal_tol_m"]
 
 
-def start_path(ctx) -> None:
+def start_path(ctx: Ctx) -> None:
     """Entering the state: the plan's length and side in the note, then the first tick."""
     plan = (ctx.verdict or {}).get("plan") or {}
     chosen, length = plan.get("chosen"), None
     if chosen in ("left", "right"):
         length = plan.get(f"{chosen}_m")
-    ctx.mem.path_t0 = ctx.t
+    ctx.mem.follow_path.t0 = ctx.t
     ctx.note = f"plan {chosen or '?'}" + (f" {length:.2f} m" if length is not None else "")
     drive_path(ctx)
 
 
-def drive_path(ctx) -> None:
+def drive_path(ctx: Ctx) -> None:
     """One tick of pure pursuit along the newest path, the head left to loop 1."""
-    m = ctx.mem
+    m = ctx.mem.follow_path
     path = map_path(ctx)
     if len(path):
-        m.path, m.path_t = path, ctx.t
-    front = sensing.echo(ctx.ranges, sensing.FRONT)
-    cmd = pursuit.follow(ctx.pose, m.path, front, ctx.grid, ctx.p)
+        m.path, m.t = path, ctx.t
+    cmd = pursuit.follow(ctx.pose, m.path, front_range(ctx), ctx.grid, ctx.p)
     # a held path (no new one this tick) that meets a lethal cell is not replanned round it
-    m.path_shut = not len(path) and cmd.v == 0.0 and cmd.note.startswith("turn in place")
+    m.shut = not len(path) and cmd.v == 0.0 and cmd.note.startswith("turn in place")
     ctx.v, ctx.w = cmd.v, cmd.w
     if cmd.note and not ctx.note:
         ctx.note = cmd.note
 
 
-def forget_path(m) -> None:
-    m.path, m.path_t, m.path_shut = None, None, False
+def end_path(ctx: Ctx) -> None:
+    """The planned path's end reached: the approach takes over, the side still committed."""
+    ctx.mem.follow_path.stop()
+    end_maneuver(ctx)
