@@ -881,3 +881,16 @@ def test_arriving_forgets_the_path():
         None,
         None,
     )
+
+
+def test_a_plan_on_the_other_side_is_taken_only_when_it_persists():
+    # committed left; this tick's plan goes right (a tie flipping with the paper's verdict)
+    logic = prime("follow_path", **following(0.5))
+    out = logic.step(inputs(verdict="right", mode="map", path=[[0.0, 0.0], [0.5, -0.3]]), T)
+    assert logic.mem.side == LEFT and out["cmd/drive"]["w"] > 0.0  # on along PLAN, to the left
+    assert logic.mem.follow_path.t == T - 0.5  # the left path held, not replaced
+    # right for longer than path_hold_s (1 s): the side switches
+    logic = prime("follow_path", **following(1.5))
+    out = logic.step(inputs(verdict="right", mode="map", path=[[0.0, 0.0], [0.5, -0.3]]), T)
+    assert (logic.mem.side, logic.mem.follow_path.t) == (RIGHT, T)
+    assert out["cmd/drive"]["w"] < 0.0

@@ -137,3 +137,13 @@ def test_follow_commands_never_sweep_into_a_known_lethal_cell():
 def test_path_end_distance():
     assert pursuit.path_end_distance((1.0, 1.0, 0.0), STRAIGHT) == pytest.approx(math.sqrt(2))
     assert pursuit.path_end_distance((0.0, 0.0, 0.0), np.zeros((0, 2))) == math.inf
+
+
+def test_a_turn_in_place_keeps_its_direction_while_the_point_is_behind():
+    behind_left = math.pi - 0.1  # 174 deg: within 45 deg of straight behind
+    assert pursuit.rotate_rate(behind_left, 0, P) == P["w_max"]  # the short way: left
+    assert pursuit.rotate_rate(behind_left, -1, P) == -P["w_max"]  # on to the right
+    # 115 deg left is not behind: the short way whatever the last turn
+    assert pursuit.rotate_rate(2.0, -1, P) == P["w_max"]
+    v, w = pursuit.arc_command((0.0, 0.0, 0.0), (-1.0, 0.05), math.inf, P, turn_dir=-1)
+    assert (v, w) == (0.0, -P["w_max"])

@@ -113,12 +113,23 @@ def regulated_speed(curvature: float, front_m: float, p: dict) -> float:
     return min(v, control.obstacle_speed_cap(front_m, p))
 
 
-def arc_command(pose, point, front_m: float, p: dict) -> tuple[float, float]:
-    """(v, w) of pure pursuit toward point: in place while it is beyond `path_rotate_rad`;
-    else on the arc, the speed lowered so the turn rate stays within `w_max`."""
+def rotate_rate(bearing: float, turn_dir: int, p: dict) -> float:
+    """Turn rate in place toward a point at `bearing`: the short way, but on in `turn_dir`
+    (+1 left, -1 right, 0 none) while the point lies within `path_rotate_rad` of straight
+    behind, where the short way flips with every small change of heading or path (in the
+    local-minimum room the robot rocked +-0.03 rad for good, two plans either side)."""
+    if turn_dir and abs(bearing) > math.pi - p["path_rotate_rad"]:
+        return turn_dir * abs(control.turn_rate(abs(bearing), p))
+    return control.turn_rate(bearing, p)
+
+
+def arc_command(pose, point, front_m: float, p: dict, turn_dir: int = 0) -> tuple[float, float]:
+    """(v, w) of pure pursuit toward point: in place while it is beyond `path_rotate_rad`
+    (see rotate_rate); else on the arc, the speed lowered so the turn rate stays within
+    `w_max`."""
     _, bearing = polar_from(pose, point)
     if abs(bearing) > p["path_rotate_rad"]:
-        return 0.0, control.turn_rate(bearing, p)
+        return 0.0, rotate_rate(bearing, turn_dir, p)
     k = curvature_to(pose, point)
     v = regulated_speed(k, front_m, p)
     if abs(v * k) > p["w_max"]:
@@ -134,15 +145,16 @@ def sweep_hits(grid, pose, v: float, w: float, p: dict) -> bool:
     return hits.size > 0
 
 
-def follow(pose, path: np.ndarray, front_m: float, grid, p: dict) -> PathCommand:
+def follow(pose, path: np.ndarray, front_m: float, grid, p: dict, turn_dir: int = 0) -> PathCommand:
     """One tick of the follower on a non-empty path: the lookahead arc, else the half
-    lookahead's, else a turn in place toward the nearer point (no arc into a lethal cell)."""
+    lookahead's, else a turn in place toward the nearer point (no arc into a lethal cell);
+    `turn_dir` is the last tick's turn in place (rotate_rate)."""
     xy = np.asarray(pose[:2], dtype=float)
     lookahead = p["path_lookahead_m"]
     nearer = None
     for reach in (lookahead, lookahead / 2.0):
         point = lookahead_point(path, xy, reach)
-        v, w = arc_command(pose, point, front_m, p)
+        v, w = arc_command(pose, point, front_m, p, turn_dir)
         if not sweep_hits(grid, pose, v, w, p):
             note = "" if reach == lookahead else "half lookahead: the arc met a lethal cell"
             return PathCommand(v, w, (float(point[0]), float(point[1])), note)
@@ -150,7 +162,7 @@ def follow(pose, path: np.ndarray, front_m: float, grid, p: dict) -> PathCommand
     _, bearing = polar_from(pose, nearer)
     return PathCommand(
         0.0,
-        control.turn_rate(bearing, p),
+        rotate_rate(bearing, turn_dir, p),
         (float(nearer[0]), float(nearer[1])),
         "turn in place: both arcs met a lethal cell",
     )

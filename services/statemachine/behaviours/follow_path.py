@@ -17,12 +17,13 @@ non-empty path, so the paper's trajectories are unchanged.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import pursuit
-from ..context import Ctx, front_range
+from ..context import SIDE_NAME, SIDE_OF, Ctx, front_range
 from .maneuver import end_maneuver
 
 
@@ -32,9 +33,10 @@ class FollowPathMemory:
     t: float | None = None  # the last tick that brought one
     t0: float = 0.0  # when the path following began
     shut: bool = False  # the held path (none came this tick) met a lethal cell
+    turn_dir: int = 0  # last tick's turn in place (+1 left, -1 right, 0 none)
 
     def stop(self) -> None:
-        self.path, self.t, self.shut = None, None, False
+        self.path, self.t, self.shut, self.turn_dir = None, None, False, 0
 
 
 def map_path(ctx: Ctx) -> np.ndarray:
@@ -95,15 +97,34 @@ def start_path(ctx: Ctx) -> None:
 def drive_path(ctx: Ctx) -> None:
     """One tick of pure pursuit along the newest path, the head left to loop 1."""
     m = ctx.mem.follow_path
-    path = map_path(ctx)
+    path = map_path(ctx) if takes_newest(ctx) else np.zeros((0, 2))
     if len(path):
         m.path, m.t = path, ctx.t
-    cmd = pursuit.follow(ctx.pose, m.path, front_range(ctx), ctx.grid, ctx.p)
+    cmd = pursuit.follow(ctx.pose, m.path, front_range(ctx), ctx.grid, ctx.p, m.turn_dir)
     # a held path (no new one this tick) that meets a lethal cell is not replanned round it
     m.shut = not len(path) and cmd.v == 0.0 and cmd.note.startswith("turn in place")
+    m.turn_dir = int(math.copysign(1, cmd.w)) if cmd.v == 0.0 and cmd.w != 0.0 else 0
     ctx.v, ctx.w = cmd.v, cmd.w
     if cmd.note and not ctx.note:
         ctx.note = cmd.note
+
+
+def takes_newest(ctx: Ctx) -> bool:
+    """This tick's path is followed: it goes round on the committed side (or says no side),
+    or the paths have been on the other side for `path_hold_s` (the side is switched then).
+    Two plans of about the same length flip from tick to tick (a tie goes to the paper's
+    verdict, which flips with the sensor noise); without this hysteresis the robot turned
+    one way and the other in the local-minimum room and never left it."""
+    m = ctx.mem
+    chosen = ((ctx.verdict or {}).get("plan") or {}).get("chosen")
+    if chosen not in SIDE_OF or m.side is None or chosen == SIDE_NAME[m.side]:
+        return True
+    fp = m.follow_path
+    if fp.path is not None and ctx.t - fp.t <= ctx.p["path_hold_s"]:
+        return False
+    m.side = SIDE_OF[chosen]
+    ctx.note = ctx.note or f"plan switched to {chosen}"
+    return True
 
 
 def end_path(ctx: Ctx) -> None:
