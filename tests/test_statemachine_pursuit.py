@@ -101,14 +101,15 @@ def test_follow_drives_the_arc_when_nothing_lethal_is_in_its_sweep():
 
 
 def test_follow_never_drives_into_a_lethal_cell_on_the_path():
-    # a lethal cell 0.375 m ahead on the path: 0.3 m/s for 0.5 s sweeps the 0.25 m disc to
-    # 0.40 m; the half lookahead is the same straight line: turn in place (toward it: 0)
-    cmd = pursuit.follow((0.0, 0.0, 0.0), STRAIGHT, math.inf, grid_with((0.375, 0.0)), P)
+    # a lethal cell 0.275 m ahead on the path: 0.3 m/s (or 0.15 m/s) for 0.5 s sweeps the
+    # 0.25 m disc to 0.40 (0.325) m; the nearer points are on the same straight line: turn in
+    # place onto the path's direction (0: none)
+    cmd = pursuit.follow((0.0, 0.0, 0.0), STRAIGHT, math.inf, grid_with((0.275, 0.0)), P)
     assert (cmd.v, cmd.w) == (0.0, 0.0)
-    assert cmd.note == "turn in place: both arcs met a lethal cell"
+    assert cmd.note == "turn in place: every arc met a lethal cell"
 
 
-def test_follow_falls_back_to_the_half_lookahead():
+def test_follow_falls_back_to_a_slower_arc():
     # 0.3 m right of the path: lookahead 0.5 -> (0.4, 0), k = 2 * 0.3 / 0.25 = 2.4, radius
     # 0.417 m: v = 0.3 * 0.417 / 0.6 = 0.208, w = 0.5; its sweep ends near (0.10, -0.29),
     # 0.22 m from the cell centred at (0.325, -0.275), which is 0.33 m from the body now
@@ -116,10 +117,11 @@ def test_follow_falls_back_to_the_half_lookahead():
     v, w = pursuit.arc_command(pose, (0.4, 0.0), math.inf, P)
     assert (v, w) == pytest.approx((0.3 * (1 / 2.4) / 0.6, 0.5))
     assert pursuit.sweep_hits(grid, pose, v, w, P)
-    # half lookahead 0.25 < 0.3 off the path: the nearest point (0, 0), 90 deg left: in place
+    # the same arc at half the speed sweeps 0.052 m: it ends near (0.052, -0.3), 0.274 m
+    # from that cell centre, beyond the 0.25 m disc
     cmd = pursuit.follow(pose, STRAIGHT, math.inf, grid, P)
-    assert (cmd.v, cmd.w, cmd.point) == (0.0, P["w_max"], (0.0, 0.0))
-    assert cmd.note.startswith("half lookahead")
+    assert (cmd.v, cmd.w, *cmd.point) == pytest.approx((v / 2, w / 2, 0.4, 0.0))
+    assert cmd.note == "a nearer or slower arc"
 
 
 def test_follow_commands_never_sweep_into_a_known_lethal_cell():
@@ -132,6 +134,16 @@ def test_follow_commands_never_sweep_into_a_known_lethal_cell():
         cmd = pursuit.follow(pose, path, math.inf, grid, P)
         assert not pursuit.sweep_hits(grid, pose, cmd.v, cmd.w, P)
         assert math.isfinite(cmd.v) and abs(cmd.w) <= P["w_max"] and 0.0 <= cmd.v <= P["path_v"]
+
+
+def test_a_refused_arc_turns_onto_the_path_not_toward_the_block():
+    # heading 0.3 rad toward a block on the right of a path that runs along +x; every arc
+    # would sweep into it: turn in place to the path's direction (0.3 rad right)
+    pose, grid = (0.0, 0.0, 0.3), grid_with((0.225, 0.125))
+    cmd = pursuit.follow(pose, STRAIGHT + [0.0, 0.0], math.inf, grid, P)
+    assert pursuit.tangent_bearing(pose, STRAIGHT) == pytest.approx(-0.3)
+    assert (cmd.v, cmd.w) == (0.0, pytest.approx(-0.45))  # 1.5 * 0.3
+    assert cmd.note == "turn in place: every arc met a lethal cell"
 
 
 def test_path_end_distance():

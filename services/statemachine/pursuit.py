@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import control, footprint
-from .sensing import polar_from
+from .sensing import polar_from, wrap
 
 
 @dataclass(frozen=True)
@@ -145,26 +145,41 @@ def sweep_hits(grid, pose, v: float, w: float, p: dict) -> bool:
     return hits.size > 0
 
 
+def tangent_bearing(pose, path: np.ndarray) -> float:
+    """Body bearing of the path's direction at its point nearest to the robot (of the line
+    to the only waypoint for a one-point path)."""
+    k, _ = closest_point(path, pose[:2])
+    if len(path) < 2:
+        return polar_from(pose, path[0])[1]
+    d = path[k + 1] - path[k]
+    return wrap(math.atan2(d[1], d[0]) - pose[2])
+
+
 def follow(pose, path: np.ndarray, front_m: float, grid, p: dict, turn_dir: int = 0) -> PathCommand:
-    """One tick of the follower on a non-empty path: the lookahead arc, else the half
-    lookahead's, else a turn in place toward the nearer point (no arc into a lethal cell);
+    """One tick of the follower on a non-empty path: the lookahead arc, else the arc to the
+    point at half or a quarter of the lookahead (they hug the path where the full one cuts a
+    corner), each at full and at half its speed (a slower sweep reaches less far), else a
+    turn in place onto the path's own direction where the robot is: not toward a point of
+    an arc that was refused, which kept the robot facing the block it had stopped at (the
+    nonuniform-scatter-right room). No command sweeps the body into a known lethal cell;
     `turn_dir` is the last tick's turn in place (rotate_rate)."""
     xy = np.asarray(pose[:2], dtype=float)
     lookahead = p["path_lookahead_m"]
-    nearer = None
-    for reach in (lookahead, lookahead / 2.0):
+    for reach in (lookahead, lookahead / 2.0, lookahead / 4.0):
         point = lookahead_point(path, xy, reach)
         v, w = arc_command(pose, point, front_m, p, turn_dir)
-        if not sweep_hits(grid, pose, v, w, p):
-            note = "" if reach == lookahead else "half lookahead: the arc met a lethal cell"
-            return PathCommand(v, w, (float(point[0]), float(point[1])), note)
-        nearer = point
-    _, bearing = polar_from(pose, nearer)
+        for share in (1.0, 0.5):
+            if not sweep_hits(grid, pose, v * share, w * share, p):
+                note = "" if reach == lookahead and share == 1.0 else "a nearer or slower arc"
+                return PathCommand(v * share, w * share, (float(point[0]), float(point[1])), note)
+            if v == 0.0:
+                break
+    here = point_at(path, *closest_point(path, xy))
     return PathCommand(
         0.0,
-        rotate_rate(bearing, turn_dir, p),
-        (float(nearer[0]), float(nearer[1])),
-        "turn in place: both arcs met a lethal cell",
+        rotate_rate(tangent_bearing(pose, path), turn_dir, p),
+        (float(here[0]), float(here[1])),
+        "turn in place: every arc met a lethal cell",
     )
 
 
