@@ -92,7 +92,8 @@ MAP = {"mode": "map", "path": PLAN}
 
 def following(age=0.1):
     """Memory of a path following begun 1 s ago, its newest path `age` s old."""
-    return {"side": 1, "follow_path": {"path": np.array(PLAN), "t": T - age, "t0": T - 1.0}}
+    path = {"path": np.array(PLAN), "t": T - age, "t0": T - 1.0, "moving_t": T - 0.1}
+    return {"side": 1, "follow_path": path}
 
 
 FOLLOWING = following()
@@ -159,9 +160,9 @@ BASE_CASES = [
     (
         "maneuver-plan-again",
         "maneuver",
-        {"side": 1, "maneuver": {"phase": "step", "t0": T}},
+        {"side": 1, "maneuver": {"phase": "evaluate", "t0": T}},
         MAP,
-        "path_ready",
+        "plan_at_standpoint",
         "follow_path",
     ),
     ("follow-arrives", "follow_path", FOLLOWING, {**MAP, "range_m": 2.5}, "in_zone", "idle"),
@@ -190,6 +191,22 @@ BASE_CASES = [
         "approach",
     ),
     ("follow-drives", "follow_path", FOLLOWING, MAP, "", "follow_path"),
+    (
+        "follow-stuck",  # neither moved nor turned for 3.5 s > path_stuck_s
+        "follow_path",
+        {"side": 1, "follow_path": {**following()["follow_path"], "moving_t": T - 3.5}},
+        MAP,
+        "path_stuck",
+        "maneuver",
+    ),
+    (
+        "maneuver-mid-step-keeps-on",  # a plan, but not at a standpoint: the step goes on
+        "maneuver",
+        {"side": 1, "maneuver": {"phase": "step", "t0": T, "step_start": (0.0, 0.0)}},
+        MAP,
+        "",
+        "maneuver",
+    ),
     (
         "follow-hidden-holds",  # she is hidden (no plan without her) 5 s: the last path on
         "follow_path",

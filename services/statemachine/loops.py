@@ -61,7 +61,9 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, approach.halt) for s in
         "pathfinding", "sense", "maneuver", pathfinding.side_chosen, maneuver.start_maneuver
     ),
     Transition("pathfinding", "sense", "pathfinding", None, pathfinding.decide),
-    Transition("maneuver", "sense", "follow_path", follow_path.path_ready, follow_path.start_path),
+    Transition(
+        "maneuver", "sense", "follow_path", follow_path.plan_at_standpoint, follow_path.start_path
+    ),
     Transition("maneuver", "sense", "reset", escape.escape_due, escape.start_return),
     Transition("maneuver", "sense", "reset", escape.abort_needed, escape.abort),
     Transition("maneuver", "sense", "reset", escape.extended_spent, escape.give_up),
@@ -70,6 +72,7 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, approach.halt) for s in
     Transition("maneuver", "sense", "maneuver", None, maneuver.wander),
     Transition("follow_path", "sense", "idle", approach.in_zone, approach.arrive),
     Transition("follow_path", "sense", "maneuver", follow_path.path_gone, maneuver.start_maneuver),
+    Transition("follow_path", "sense", "maneuver", follow_path.path_stuck, maneuver.start_maneuver),
     Transition("follow_path", "sense", "approach", follow_path.path_done, follow_path.end_path),
     Transition("follow_path", "sense", "follow_path", None, follow_path.drive_path),
     Transition("reset", "sense", "pathfinding", escape.back_at_waypoint, escape.decide_escape),

@@ -26,6 +26,8 @@ from .. import pursuit
 from ..context import SIDE_NAME, SIDE_OF, Ctx, front_range
 from .maneuver import end_maneuver
 
+MOVED_M, TURNED_RAD = 0.005, 0.005  # per tick: less is standing still (0.05 m/s, rad/s at 10 Hz)
+
 
 @dataclass
 class FollowPathMemory:
@@ -34,6 +36,7 @@ class FollowPathMemory:
     t0: float = 0.0  # when the path following began
     shut: bool = False  # the held path (none came this tick) met a lethal cell
     turn_dir: int = 0  # last tick's turn in place (+1 left, -1 right, 0 none)
+    moving_t: float = 0.0  # the last tick the body moved or turned
 
     def stop(self) -> None:
         self.path, self.t, self.shut, self.turn_dir = None, None, False, 0
@@ -75,6 +78,19 @@ def path_gone(ctx: Ctx) -> bool:
     return age > p["path_hidden_hold_s"] or m.shut
 
 
+def path_stuck(ctx: Ctx) -> bool:
+    """The body has neither moved nor turned for `path_stuck_s`: a safety stop holds it (the
+    ring's stop in nonuniform-scatter-right, 0.07 m beside a block the plan hugged) while the
+    path still leads on. The paper's maneuver, which reads the ring, takes over; a plan comes
+    back at its next standpoint (`plan_at_standpoint`)."""
+    return ctx.t - ctx.mem.follow_path.moving_t > ctx.p["path_stuck_s"]
+
+
+def plan_at_standpoint(ctx: Ctx) -> bool:
+    """In the paper's maneuver (no plan, or stuck on one), at a standpoint, a plan is ready."""
+    return ctx.mem.maneuver.phase == "evaluate" and path_ready(ctx)
+
+
 def path_done(ctx: Ctx) -> bool:
     """Within `path_goal_tol_m` of the newest path's end: the approach takes over (she is
     not in the inner zone yet, or `in_zone` would have fired: e.g. hidden, or the goal is at
@@ -89,7 +105,7 @@ def start_path(ctx: Ctx) -> None:
     chosen, length = plan.get("chosen"), None
     if chosen in ("left", "right"):
         length = plan.get(f"{chosen}_m")
-    ctx.mem.follow_path.t0 = ctx.t
+    ctx.mem.follow_path.t0 = ctx.mem.follow_path.moving_t = ctx.t
     ctx.note = f"plan {chosen or '?'}" + (f" {length:.2f} m" if length is not None else "")
     drive_path(ctx)
 
@@ -97,6 +113,8 @@ def start_path(ctx: Ctx) -> None:
 def drive_path(ctx: Ctx) -> None:
     """One tick of pure pursuit along the newest path, the head left to loop 1."""
     m = ctx.mem.follow_path
+    if ctx.moved > MOVED_M or abs(ctx.turned) > TURNED_RAD:
+        m.moving_t = ctx.t
     path = map_path(ctx) if takes_newest(ctx) else np.zeros((0, 2))
     if len(path):
         m.path, m.t = path, ctx.t
