@@ -149,6 +149,8 @@ def verdict(tick: int) -> dict:
         "verdict": "left",
         "target_cell": 1,
         "mode": "paper",
+        "plan": None,
+        "path": np.zeros((0, 2)),
     }
 
 

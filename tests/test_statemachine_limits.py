@@ -189,3 +189,13 @@ def test_an_implausible_grid_is_dropped_like_a_missing_one():
         assert reason in safety, safety
         assert got[-1]["cmd/drive"]["v"] == 0.0
         assert logic.counters["refused_input"] == (3 if g is grid else 0)
+
+
+def test_a_planned_path_beyond_any_pose_is_refused_not_followed():
+    from services.statemachine import plausible
+
+    p = Logic().p
+    far = {"path": np.array([[0.0, 0.0], [1e300, 0.5]])}
+    assert plausible.path_problem(far, p).startswith("path 1e+300 outside")
+    assert plausible.path_problem({"path": np.zeros((0, 2))}, p) is None
+    assert plausible.path_problem({"path": np.array([[0.0, 0.0], [2.0, 0.5]])}, p) is None

@@ -33,6 +33,7 @@ class Ctx:
     bearings: np.ndarray = field(default_factory=lambda: np.arange(8) * (np.pi / 4))
     head: float = 0.0
     pose: tuple[float, float, float] | None = None
+    grid: dict | None = None  # mapper/grid, for the path follower's own sweep check
     seen: bool = False
     theta: float | None = None  # subject direction, body frame (seen or dead-reckoned)
     range_m: float | None = None

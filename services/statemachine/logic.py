@@ -33,9 +33,9 @@ LOG_EVERY = 100  # a non-finite command is logged the first time, then once per 
 def needed_inputs(base: str, seen: bool) -> tuple[str, ...]:
     """Inputs without which the base must not move in this state."""
     needed = ALWAYS_NEEDED
-    if base in ("maneuver", "reset") or not seen:
+    if base in ("maneuver", "follow_path", "reset") or not seen:
         needed += ("state/odometry",)
-    if base == "pathfinding":
+    if base in ("pathfinding", "follow_path"):
         needed += ("decider/verdict",)
     return needed
 

@@ -14,6 +14,7 @@ from .behaviours import (
     approach,
     escape,
     explore,
+    follow_path,
     head,
     maneuver,
     pathfinding,
@@ -44,7 +45,7 @@ HEAD_TABLE = (
 
 # ---------------------------------------------------------------- loop 2 table
 
-BASE_STATES = ("halted", "idle", "approach", "pathfinding", "maneuver", "reset")
+BASE_STATES = ("halted", "idle", "approach", "pathfinding", "maneuver", "reset", "follow_path")
 
 BASE_TABLE = tuple(Transition(s, "lost", "halted", None, approach.halt) for s in BASE_STATES) + (
     Transition("halted", "sense", "idle", approach.in_zone, approach.arrive),
@@ -59,15 +60,26 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, approach.halt) for s in
     Transition("approach", "sense", "pathfinding", approach.blocked_ahead, pathfinding.decide),
     Transition("approach", "sense", "approach", None, approach.drive_approach),
     Transition(
+        "pathfinding", "sense", "follow_path", follow_path.path_ready, follow_path.start_path
+    ),
+    Transition(
         "pathfinding", "sense", "maneuver", pathfinding.side_chosen, maneuver.start_maneuver
     ),
     Transition("pathfinding", "sense", "pathfinding", None, pathfinding.decide),
+    Transition(
+        "maneuver", "sense", "follow_path", follow_path.plan_at_standpoint, follow_path.start_path
+    ),
     Transition("maneuver", "sense", "reset", escape.escape_due, escape.start_return),
     Transition("maneuver", "sense", "reset", escape.abort_needed, escape.abort),
     Transition("maneuver", "sense", "reset", escape.extended_spent, escape.give_up),
     Transition("maneuver", "sense", "reset", escape.wall_gone, escape.give_up),
     Transition("maneuver", "sense", "approach", maneuver.way_clear, maneuver.end_maneuver),
     Transition("maneuver", "sense", "maneuver", None, maneuver.wander),
+    Transition("follow_path", "sense", "idle", approach.in_zone, approach.arrive),
+    Transition("follow_path", "sense", "maneuver", follow_path.path_gone, maneuver.start_maneuver),
+    Transition("follow_path", "sense", "maneuver", follow_path.path_stuck, maneuver.start_maneuver),
+    Transition("follow_path", "sense", "approach", follow_path.path_done, follow_path.end_path),
+    Transition("follow_path", "sense", "follow_path", None, follow_path.drive_path),
     Transition("reset", "sense", "pathfinding", escape.back_at_waypoint, escape.decide_escape),
     Transition("reset", "sense", "reset", escape.returning, escape.drive_to_waypoint),
     Transition("reset", "sense", "approach", approach.aligned, approach.drive_approach),

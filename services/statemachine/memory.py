@@ -5,6 +5,7 @@ from dataclasses import dataclass, field
 
 from .behaviours.escape import EscapeMemory
 from .behaviours.explore import ExploreMemory
+from .behaviours.follow_path import FollowPathMemory
 from .behaviours.head import ScanMemory
 from .behaviours.maneuver import ManeuverMemory
 from .behaviours.pathfinding import PathfindingMemory
@@ -37,6 +38,7 @@ class Memory:
     maneuver: ManeuverMemory = field(default_factory=ManeuverMemory)
     escape: EscapeMemory = field(default_factory=EscapeMemory)
     explore: ExploreMemory = field(default_factory=ExploreMemory)
+    follow_path: FollowPathMemory = field(default_factory=FollowPathMemory)
 
     def end_encounter(self) -> None:
         """Halted or arrived: no side is committed, and what went round it, peeked or
@@ -45,3 +47,4 @@ class Memory:
         self.maneuver.stop()
         self.peek.stop()
         self.retreat.stop()
+        self.follow_path.stop()

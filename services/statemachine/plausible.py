@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 # topic -> field -> the parameter bounding |field|; "range_m" is also refused below 0
 BOUNDS = {
     "state/turntable": {"angle": "input_head_max_rad"},
@@ -52,10 +54,22 @@ def grid_problem(grid: dict, p: dict) -> str | None:
     return next(filter(None, (field_problem(*c) for c in checks)), None)
 
 
+def path_problem(verdict: dict, p: dict) -> str | None:
+    """Why a verdict's planned path cannot lie round the robot (a waypoint beyond the poses
+    odometry can report), or None; the path follower squares these coordinates."""
+    path = verdict.get("path")
+    if path is None or len(path) == 0:
+        return None
+    worst = float(np.max(np.abs(np.asarray(path, dtype=float))))
+    return field_problem("path", worst, p["input_pose_max_m"])
+
+
 def message_problem(topic: str, msg: dict, p: dict) -> str | None:
     """The first field of `msg` (on `topic`) no sensor can have measured, or None."""
     if topic == "mapper/grid":
         return grid_problem(msg, p)
+    if topic == "decider/verdict":
+        return path_problem(msg, p)
     for name, param in BOUNDS.get(topic, {}).items():
         problem = field_problem(name, msg.get(name), p[param])
         if problem:

@@ -14,7 +14,7 @@ from ..context import LEFT, RIGHT, Ctx, diagonal_range, front_range
 if TYPE_CHECKING:
     from ..memory import Memory
 
-GOING_ROUND = ("pathfinding", "maneuver", "reset")
+GOING_ROUND = ("pathfinding", "maneuver", "follow_path", "reset")
 
 
 @dataclass
