@@ -227,12 +227,13 @@ def plan(args, names: list[str]) -> list[tuple[str, str]]:
 def chaos_command(args) -> int:
     from services.common.launch import sched_arg
     from services.ops import systemd
+    from services.ops.stack import stack_services
     from services.referee.realtime import RealtimeCrew
     from services.referee.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(Path(args.scenario))
-        names = systemd.robot_services(systemd.load_topology())
+        names = stack_services(systemd.load_topology(), sources=False)  # what the stack runs
         pairs = plan(args, names)
         sched = sched_arg(args.sched) if args.sched else None
     except (ScenarioError, OSError, ValueError) as e:
