@@ -268,3 +268,81 @@ def test_the_statemachine_drops_and_counts_a_malformed_grid():
     finally:
         test.close()
         svc.close()
+
+
+# ---------------------------------------------------------------- fast paths = definitions
+
+
+def sampled_ranges(zmm, t):
+    """Per-pixel forward depth (m) and horizontal range of sampled raw depths (the definition)."""
+    z = M.mm_to_m(zmm)
+    return z, z * t.range_per_z[None, :]
+
+
+def test_band_bounds_are_in_band_at_every_raw_depth():
+    t = M.depth_tables(P)
+    shape = (t.rows.size, t.cols.size)
+    for mm in range(0, 4700):  # 4.5 m marks at most: 4.5 m ahead, or 3.67 m at the image edge
+        zmm = np.full(shape, mm, np.uint16)
+        z, ranges = sampled_ranges(zmm, t)
+        heights = M.point_heights(z, t, P["mount_height_m"])
+        assert np.array_equal(M.band_of(zmm, t), M.in_band(z, heights, ranges, P)), mm
+
+
+def free_range_by_pixel(zmm, t, p):
+    """column_free_range from the range of every pixel (the definition)."""
+    z, ranges = sampled_ranges(zmm, t)
+    band = M.in_band(z, M.point_heights(z, t, p["mount_height_m"]), ranges, p)
+    nearest = np.where(band, ranges, np.inf).min(axis=0) - p["resolution_m"]
+    farthest = np.where(z > 0, ranges, 0.0).max(axis=0)
+    free = np.minimum(np.minimum(nearest, farthest), p["clear_max_m"])
+    dropout = ((z == 0) & t.must_return[:, None]).any(axis=0)
+    return np.where(dropout, 0.0, free)
+
+
+def test_column_free_range_is_the_nearest_band_point_by_pixel():
+    t = M.depth_tables(P)
+    rng = np.random.default_rng(7)
+    walls = [wall_image(z) for z in (1.0, 2.2, 3.0, 4.0, 6.0)]
+    for image in walls + [rng.integers(0, 6000, (H, W)).astype(np.uint16) for _ in range(5)]:
+        noisy = image.copy()
+        noisy[rng.random(image.shape) < 0.002] = 0  # dropouts
+        zmm = M.sample_mm(noisy, t)
+        got = M.column_free_range(zmm, M.band_of(zmm, t), t, P)
+        assert np.array_equal(got, free_range_by_pixel(zmm, t, P))
+
+
+def test_prefix_samples_are_the_samples_short_of_each_reach():
+    samples = np.arange(0.0, 4.0, 0.025)
+    reach = np.array([0.0, -1.0, 0.0125, 0.025, 1.3, 3.99, 4.0, 9.0])
+    ray, k = M.prefix_samples(samples, reach)
+    want = np.nonzero(samples[None, :] < reach[:, None])
+    assert np.array_equal(ray, want[0]) and np.array_equal(k, want[1])
+    assert np.bincount(ray, minlength=reach.size).tolist() == [0, 0, 1, 1, 52, 160, 160, 160]
+
+
+def test_points_index_is_flat_index_of_cell_of():
+    rng = np.random.default_rng(3)
+    x, y = rng.uniform(-7.0, 7.0, 5000), rng.uniform(-7.0, 7.0, 5000)
+    x[:3], y[:3] = -5.0, 4.999999  # the first cell's edge, the last row's
+    i, j = M.cell_of(x, y, (-5.0, -5.0), 0.05)
+    assert np.array_equal(M.points_index(x, y, (-5.0, -5.0), 0.05, N), M.flat_index(i, j, N))
+
+
+def test_a_frame_adds_its_evidence_once_per_cell_and_a_hit_wins():
+    layer = np.zeros((2, 2), np.float32)
+    free = M.free_not_hit(4, np.array([0, 0, 1, 2]), np.array([2, 2, 3]))
+    assert sorted(set(free.tolist())) == [0, 1]
+    M.add_once(layer, free, np.float32(-0.4))
+    M.add_once(layer, np.array([2, 2, 3]), np.float32(0.85))
+    assert layer.ravel().tolist() == pytest.approx([-0.4, -0.4, 0.85, 0.85])
+
+
+def test_body_cells_are_the_cells_whose_centre_is_near_a_body():
+    people = np.array([[0.0, 0.0], [0.52, 0.1]])
+    cells = M.body_cells(people, (-5.0, -5.0), 0.05, N, 0.4)
+    j, i = np.divmod(np.arange(N * N), N)
+    xc, yc = -5.0 + (i + 0.5) * 0.05, -5.0 + (j + 0.5) * 0.05
+    near = ((xc[:, None] - people[:, 0]) ** 2 + (yc[:, None] - people[:, 1]) ** 2 <= 0.16).any(1)
+    assert set(cells.tolist()) == set(np.flatnonzero(near).tolist())
+    assert 200 < len(set(cells.tolist())) < 2 * math.pi * 64  # two overlapping discs of 201

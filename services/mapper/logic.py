@@ -33,7 +33,7 @@ constant `decay_s`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -89,12 +89,38 @@ def flat_index(i, j, n: int) -> np.ndarray:
     return (j * n + i)[inside]
 
 
-def frame_marks(n: int, free_idx: np.ndarray, hit_idx: np.ndarray) -> np.ndarray:
-    """int8 (n * n,) of one frame: 0 untouched, 1 seen free, 2 hit (a hit wins in its cell)."""
-    marks = np.zeros(n * n, dtype=np.int8)
-    marks[free_idx] = 1
-    marks[hit_idx] = 2
-    return marks
+def points_index(x: np.ndarray, y: np.ndarray, origin, res: float, n: int) -> np.ndarray:
+    """flat_index(cell_of(x, y)) of odom points, with the floors kept in floating point
+    (whole numbers: the same cells) so that no integer copies are made."""
+    i = np.floor((x - origin[0]) / res)
+    j = np.floor((y - origin[1]) / res)
+    inside = (i >= 0) & (i < n) & (j >= 0) & (j < n)
+    j *= n
+    j += i
+    return j[inside].astype(np.intp)
+
+
+def free_not_hit(n: int, free_idx: np.ndarray, hit_idx: np.ndarray) -> np.ndarray:
+    """The free cells of one frame that no hit of the frame fell in (a hit wins in its cell);
+    repeats kept: evidence is added once per cell per frame all the same."""
+    hit = np.zeros(n * n, dtype=bool)
+    hit[hit_idx] = True
+    return free_idx[~hit[free_idx]]
+
+
+def add_once(layer: np.ndarray, cells: np.ndarray, change) -> None:
+    """Add change to each listed cell of the layer once, however often it is listed (a
+    fancy-indexed += writes a repeated cell's sum once)."""
+    layer.reshape(-1)[cells] += change
+
+
+def prefix_samples(samples: np.ndarray, reach: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(ray, k) of every sample k (ascending `samples`) short of each ray's reach: the same
+    pairs, in the same order, as np.nonzero(samples[None, :] < reach[:, None])."""
+    count = np.searchsorted(samples, reach, side="left")
+    ray = np.repeat(np.arange(reach.size), count)
+    first = np.cumsum(count) - count
+    return ray, np.arange(ray.size) - np.repeat(first, count)
 
 
 def evidence_table(l_hit: float, l_free: float) -> np.ndarray:
@@ -116,6 +142,9 @@ class DepthTables:
     range_per_z: np.ndarray  # (C,) horizontal range per metre of forward depth: sqrt(1 + a^2)
     must_return: np.ndarray  # (R,) rows whose ray meets the floor within clear_max
     free_d: np.ndarray  # (K,) horizontal distances sampled along a column's plane for clearing
+    band_lo: np.ndarray  # (R, C) uint16 mm: a sampled pixel is in the band when its raw depth
+    band_hi: np.ndarray  # (R, C) uint16 mm: lies in [band_lo, band_hi] (see band_bounds)
+    col_of: np.ndarray  # (R * C,) the column of each sampled pixel in flat (row-major) order
 
 
 def full_band_m(mount_m: float, floor_m: float, top_m: float, vfov: float, min_m: float) -> float:
@@ -139,7 +168,7 @@ def depth_tables(p: dict, min_range_m: float = 0.5) -> DepthTables:
     )
     step = p["resolution_m"] / 2.0
     free_d = np.arange(near, p["clear_max_m"], step)
-    return DepthTables(
+    t = DepthTables(
         rows=rows,
         cols=cols,
         slope_up=slope_up[:, None],
@@ -147,14 +176,62 @@ def depth_tables(p: dict, min_range_m: float = 0.5) -> DepthTables:
         range_per_z=np.sqrt(1.0 + a * a),
         must_return=must,
         free_d=free_d,
+        band_lo=np.zeros((0, 0), dtype=np.uint16),
+        band_hi=np.zeros((0, 0), dtype=np.uint16),
+        col_of=np.tile(np.arange(cols.size), rows.size),
     )
+    lo, hi = band_bounds(t, p)
+    return replace(t, band_lo=lo, band_hi=hi)
 
 
-def sample_depth(depth_mm: np.ndarray, t: DepthTables) -> np.ndarray:
-    """Forward depth (m, float32) of the sampled pixels (R, C); 0 where nothing returned."""
+def mm_to_m(depth_mm) -> np.ndarray:
+    """Forward depth (m, float32) of raw depth values (mm); 0 stays 0 (no return)."""
+    return np.asarray(depth_mm).astype(np.float32) * np.float32(0.001)
+
+
+def band_bounds(t: DepthTables, p: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Per sampled pixel, the raw depths (mm, uint16) [lo, hi] that `in_band` calls obstacles.
+
+    in_band is a return (z > 0), a height in the band (a condition on the row) and a range
+    within mark_max_m (one on the column). Height and range are monotonic in depth along a
+    ray, and so are their floating-point roundings, so each condition holds on one interval of
+    raw depths; evaluating in_band's own arithmetic at every depth up to the farthest that can
+    mark finds the intervals, and comparing the raw image with their intersection is in_band,
+    bit for bit. lo > hi: the pixel never marks."""
+    top_mm = int(math.ceil(p["mark_max_m"] * 1000.0)) + 2  # range >= z: nothing farther marks
+    z = mm_to_m(np.arange(top_mm + 1, dtype=np.uint16))[None, :]
+    heights = point_heights(z, t, p["mount_height_m"])  # (R, Z): every row at every depth
+    row_lo, row_hi = true_interval(in_band(z, heights, 0.0, p))
+    ranges = z * t.range_per_z[:, None]  # (C, Z): every column at every depth
+    col_lo, col_hi = true_interval(in_band(z, p["floor_margin_m"], ranges, p))
+    if col_hi.max() >= top_mm:
+        raise ValueError("mapper: the band bounds need depths beyond mark_max_m")
+    lo = np.maximum(row_lo[:, None], col_lo[None, :])
+    hi = np.minimum(row_hi[:, None], col_hi[None, :])
+    return lo.astype(np.uint16), hi.astype(np.uint16)
+
+
+def true_interval(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of a boolean (R, Z), the first and last index where it holds (1, 0 if never);
+    ValueError if it holds on more than one interval (the monotonicity band_bounds rests on)."""
+    has = mask.any(axis=1)
+    first = np.argmax(mask, axis=1)
+    last = mask.shape[1] - 1 - np.argmax(mask[:, ::-1], axis=1)
+    if not (mask.sum(axis=1) == np.where(has, last - first + 1, 0)).all():
+        raise ValueError("mapper: the band is not one interval of depths")
+    return np.where(has, first, 1), np.where(has, last, 0)
+
+
+def sample_mm(depth_mm: np.ndarray, t: DepthTables) -> np.ndarray:
+    """Raw depth (mm, uint16) of the sampled pixels (R, C); 0 where nothing returned."""
     r0, c0 = t.rows[0], t.cols[0]
     rs, cs = t.rows[1] - r0, t.cols[1] - c0
-    return depth_mm[r0::rs, c0::cs].astype(np.float32) * np.float32(0.001)
+    return np.ascontiguousarray(depth_mm[r0::rs, c0::cs], dtype=np.uint16)
+
+
+def band_of(zmm: np.ndarray, t: DepthTables) -> np.ndarray:
+    """in_band of the sampled raw depths (R, C), through the precomputed bounds."""
+    return (zmm >= t.band_lo) & (zmm <= t.band_hi)
 
 
 def point_heights(z: np.ndarray, t: DepthTables, mount_m: float) -> np.ndarray:
@@ -177,14 +254,23 @@ def in_band(z, height, ranges, p: dict) -> np.ndarray:
     )
 
 
-def column_free_range(z, ranges, band, t: DepthTables, p: dict) -> np.ndarray:
+NO_BAND_MM = np.iinfo(np.uint16).max  # above every band bound (mark_max_m < 65 m)
+
+
+def column_free_range(zmm, band, t: DepthTables, p: dict) -> np.ndarray:
     """Per column, the horizontal range (m) up to which it saw through the band: the nearest
     band point less one cell, or without one the farthest return (at most clear_max_m);
-    0 for a column with a zero pixel on a row that must return."""
-    nearest = np.where(band, ranges, np.inf).min(axis=0) - p["resolution_m"]
-    farthest = np.where(z > 0, ranges, 0.0).max(axis=0)
+    0 for a column with a zero pixel on a row that must return. The range grows with the raw
+    depth along a column, so the nearest and farthest are those of the least and greatest
+    raw depth (the same numbers as taking the ranges of every pixel)."""
+    nearest_mm = np.where(band, zmm, NO_BAND_MM).min(axis=0)
+    nearest = (
+        np.where(nearest_mm == NO_BAND_MM, np.inf, mm_to_m(nearest_mm) * t.range_per_z)
+        - p["resolution_m"]
+    )
+    farthest = mm_to_m(zmm.max(axis=0)) * t.range_per_z
     free = np.minimum(np.minimum(nearest, farthest), p["clear_max_m"])
-    dropout = ((z == 0) & t.must_return[:, None]).any(axis=0)
+    dropout = (zmm[t.must_return] == 0).any(axis=0)
     return np.where(dropout, 0.0, free)
 
 
@@ -247,20 +333,25 @@ def near_bodies(x, y, people: np.ndarray, radius: float) -> np.ndarray:
     return near
 
 
-def body_cells(people: np.ndarray, origin, res: float, n: int, radius: float) -> np.ndarray:
-    """Boolean (n * n,) of the cells whose centre lies within radius of any body."""
-    out = np.zeros(n * n, dtype=bool)
+def disc_offsets(radius: float, res: float) -> tuple[np.ndarray, np.ndarray]:
+    """(di, dj) cell offsets (flat) of a square that holds every cell a disc of radius about
+    its centre's cell can reach."""
     k = int(math.ceil(radius / res)) + 1
     di, dj = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1))
-    for bx, by in people:
-        ci, cj = cell_of(bx, by, origin, res)
-        i, j = ci + di.ravel(), cj + dj.ravel()
-        xc = origin[0] + (i + 0.5) * res
-        yc = origin[1] + (j + 0.5) * res
-        inside = (xc - bx) ** 2 + (yc - by) ** 2 <= radius * radius
-        idx = flat_index(i[inside], j[inside], n)
-        out[idx] = True
-    return out
+    return di.ravel(), dj.ravel()
+
+
+def body_cells(people: np.ndarray, origin, res: float, n: int, radius: float, offsets=None):
+    """Flat indices of the cells whose centre lies within radius of any body (a cell may
+    repeat when bodies are close)."""
+    di, dj = disc_offsets(radius, res) if offsets is None else offsets
+    bx, by = people[:, :1], people[:, 1:2]  # (M, 1): every body against its square's cells
+    ci, cj = cell_of(bx, by, origin, res)
+    i, j = ci + di, cj + dj
+    xc = origin[0] + (i + 0.5) * res
+    yc = origin[1] + (j + 0.5) * res
+    inside = (xc - bx) ** 2 + (yc - by) ** 2 <= radius * radius
+    return flat_index(i[inside], j[inside], n)
 
 
 # ---------------------------------------------------------------- evidence
@@ -271,10 +362,13 @@ def decay_factor(dt: float, decay_s: float) -> float:
     return math.exp(-max(dt, 0.0) / decay_s) if decay_s > 0 else 1.0
 
 
-def combined(depth: np.ndarray, ring: np.ndarray) -> np.ndarray:
-    """One log-odds per cell: the occupied evidence of either layer wins, else the surer free."""
-    hi = np.maximum(depth, ring)
-    return np.where(hi > 0, hi, np.minimum(depth, ring))
+def combined(depth: np.ndarray, ring: np.ndarray, out=None, scratch=None) -> np.ndarray:
+    """One log-odds per cell: the occupied evidence of either layer wins, else the surer free.
+    `out` and `scratch` (float32 like the layers) spare the allocations each tick."""
+    hi = np.maximum(depth, ring, out=scratch)
+    lo = np.minimum(depth, ring, out=out)
+    np.copyto(lo, hi, where=hi > 0)
+    return lo
 
 
 def cost_of(logodds, p: dict):
@@ -300,10 +394,13 @@ def cost_table(p: dict) -> np.ndarray:
     return cost_of(p["l_min"] + np.arange(steps) / COST_STEPS_PER_UNIT, p)
 
 
-def costs(logodds: np.ndarray, table: np.ndarray, l_min: float) -> np.ndarray:
-    """Cost of every cell (log-odds clamped to [l_min, l_max]) through the table."""
-    k = np.rint((logodds - np.float32(l_min)) * np.float32(COST_STEPS_PER_UNIT)).astype(np.int32)
-    return table[np.clip(k, 0, table.size - 1)]
+def costs(logodds: np.ndarray, table: np.ndarray, l_min: float, in_place=False) -> np.ndarray:
+    """Cost of every cell (log-odds clamped to [l_min, l_max]) through the table; with
+    in_place the float32 logodds is used as scratch (it is overwritten)."""
+    k = np.subtract(logodds, np.float32(l_min), out=logodds if in_place else None)
+    np.multiply(k, np.float32(COST_STEPS_PER_UNIT), out=k)
+    np.rint(k, out=k)
+    return np.take(table, k.astype(np.int32), mode="clip")
 
 
 # ---------------------------------------------------------------- the map
@@ -321,11 +418,14 @@ class Grid:
         self.ring = np.zeros((self.n, self.n), dtype=np.float32)
         self.tables = depth_tables(p)
         self.spread, self.ring_d = ring_samples(p)
+        self.disc = disc_offsets(p["body_clear_m"], self.res)
         self.cost_lut = cost_table(p)
         self.ring_change = evidence_table(p["l_hit_ring"], p["l_free_ring"])
         self.depth_change = evidence_table(p["l_hit_depth"], p["l_free_depth"])
         # what the depth camera's frame does to the ring layer: it saw the beam height too
         self.depth_on_ring = np.array([0.0, -p["l_free_depth"], 0.0], dtype=np.float32)
+        # the cost image's scratch, kept so that a tick allocates no full-grid floats
+        self.scratch = (np.empty_like(self.depth), np.empty_like(self.depth))
 
     def follow(self, x: float, y: float) -> None:
         """Place the grid round the robot at first, and recentre it when it has gone far."""
@@ -348,8 +448,7 @@ class Grid:
 
     def index(self, x, y) -> np.ndarray:
         """Flat indices of the cells that odom points (x, y) fall in (off-grid points dropped)."""
-        i, j = cell_of(np.ravel(x), np.ravel(y), self.origin, self.res)
-        return flat_index(i, j, self.n)
+        return points_index(np.ravel(x), np.ravel(y), self.origin, self.res, self.n)
 
     def add_ring(self, pose, ranges_m, bearings, people) -> None:
         """Free up to each echo across its cone (to ring_max_m without one), occupied at it."""
@@ -358,41 +457,45 @@ class Grid:
         ox, oy, ang = ring_rays(pose, bearings, p["ring_radius_m"], self.spread)
         rays = ang.shape[1]
         reach = np.repeat(np.minimum(echo, p["ring_max_m"]) - self.res / 2.0, rays)
-        ray, k = np.nonzero(self.ring_d[None, :] < reach[:, None])
+        ray, k = prefix_samples(self.ring_d, reach)
         d = self.ring_d[k]
-        a = ang.reshape(-1)[ray]
-        fx = np.repeat(ox[:, 0], rays)[ray] + d * np.cos(a)
-        fy = np.repeat(oy[:, 0], rays)[ray] + d * np.sin(a)
+        a = ang.reshape(-1)
+        fx = np.repeat(ox[:, 0], rays)[ray] + d * np.cos(a)[ray]
+        fy = np.repeat(oy[:, 0], rays)[ray] + d * np.sin(a)[ray]
         seen = np.isfinite(echo)
         hx, hy = polar_points(ox[seen], oy[seen], ang[seen], echo[seen][:, None])
         keep = ~near_bodies(hx, hy, people, p["body_clear_m"])
-        marks = frame_marks(self.n, self.index(fx, fy), self.index(hx[keep], hy[keep]))
-        self.ring += self.ring_change[marks].reshape(self.ring.shape)
+        hits = self.index(hx[keep], hy[keep])
+        add_once(self.ring, free_not_hit(self.n, self.index(fx, fy), hits), self.ring_change[1])
+        add_once(self.ring, hits, self.ring_change[2])
 
     def add_depth(self, pose, head: float, depth_mm: np.ndarray, people) -> None:
         """Band points mark their cells; each column clears its plane where it saw the band."""
         p, t = self.p, self.tables
-        z = sample_depth(depth_mm, t)
-        heights = point_heights(z, t, p["mount_height_m"])
-        ranges = point_ranges(z, t)
-        band = in_band(z, heights, ranges, p)
+        zmm = sample_mm(depth_mm, t)
+        band = band_of(zmm, t)
         cx, cy, yaw = camera_xy(pose, head, p["mount_forward_m"])
         angle = yaw + t.bearing
         cos_a, sin_a = np.cos(angle), np.sin(angle)
-        rows, cols = np.nonzero(band)
-        r = ranges[rows, cols]
+        pixels = np.flatnonzero(band)
+        cols = t.col_of[pixels]
+        r = mm_to_m(zmm.reshape(-1)[pixels]) * t.range_per_z[cols]
         hx, hy = cx + r * cos_a[cols], cy + r * sin_a[cols]
         keep = ~near_bodies(hx, hy, people, p["body_clear_m"])
-        reach = column_free_range(z, ranges, band, t, p)
-        c, k = np.nonzero(t.free_d[None, :] < reach[:, None])
+        reach = column_free_range(zmm, band, t, p)
+        c, k = prefix_samples(t.free_d, reach)
         d = t.free_d[k]
         fx, fy = cx + d * cos_a[c], cy + d * sin_a[c]
-        marks = frame_marks(self.n, self.index(fx, fy), self.index(hx[keep], hy[keep]))
-        self.depth += self.depth_change[marks].reshape(self.depth.shape)
-        self.ring += self.depth_on_ring[marks].reshape(self.ring.shape)
+        hits = self.index(hx[keep], hy[keep])
+        free = free_not_hit(self.n, self.index(fx, fy), hits)
+        add_once(self.depth, free, self.depth_change[1])
+        add_once(self.depth, hits, self.depth_change[2])
+        add_once(self.ring, free, self.depth_on_ring[1])
 
     def clear_people(self, people) -> None:
-        cells = body_cells(people, self.origin, self.res, self.n, self.p["body_clear_m"])
+        if len(people) == 0:
+            return
+        cells = body_cells(people, self.origin, self.res, self.n, self.p["body_clear_m"], self.disc)
         for layer in (self.depth, self.ring):
             flat = layer.reshape(-1)
             flat[cells] = np.minimum(flat[cells], 0.0)
@@ -402,7 +505,8 @@ class Grid:
             np.clip(layer, self.p["l_min"], self.p["l_max"], out=layer)
 
     def cost_image(self) -> np.ndarray:
-        return costs(combined(self.depth, self.ring), self.cost_lut, self.p["l_min"])
+        logodds = combined(self.depth, self.ring, *self.scratch)
+        return costs(logodds, self.cost_lut, self.p["l_min"], in_place=True)
 
 
 def finite_pose(odom: dict | None):
