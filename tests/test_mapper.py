@@ -326,7 +326,8 @@ def test_points_index_is_flat_index_of_cell_of():
     x, y = rng.uniform(-7.0, 7.0, 5000), rng.uniform(-7.0, 7.0, 5000)
     x[:3], y[:3] = -5.0, 4.999999  # the first cell's edge, the last row's
     i, j = M.cell_of(x, y, (-5.0, -5.0), 0.05)
-    assert np.array_equal(M.points_index(x, y, (-5.0, -5.0), 0.05, N), M.flat_index(i, j, N))
+    got = M.points_index(x, y, (-5.0, -5.0), 0.05, N)
+    assert np.array_equal(got, M.flat_index(i, j, N))
 
 
 def test_a_frame_adds_its_evidence_once_per_cell_and_a_hit_wins():

@@ -280,9 +280,9 @@ def camera_xy(pose, head: float, forward_m: float) -> tuple[float, float, float]
     return pose[0] + forward_m * math.cos(yaw), pose[1] + forward_m * math.sin(yaw), yaw
 
 
-def polar_points(cx: float, cy: float, angle, dist):
-    """Odom (x, y) of points at bearings `angle` (odom) and distances `dist` from (cx, cy)."""
-    return cx + dist * np.cos(angle), cy + dist * np.sin(angle)
+def along(x0, y0, dist, cos_a, sin_a):
+    """Odom (x, y) of the points dist from (x0, y0) along bearings of the given cos and sin."""
+    return x0 + dist * cos_a, y0 + dist * sin_a
 
 
 # ---------------------------------------------------------------- ultrasonic tables
@@ -296,11 +296,13 @@ def ring_samples(p: dict) -> tuple[np.ndarray, np.ndarray]:
 
 
 def ring_rays(pose, bearings, ring_radius_m: float, spread):
-    """Origins (N, 1) x, y and odom angles (N, S) of every ray of every sensor's cone."""
+    """Origins x, y (N * S,) and odom angles (N * S,) of every ray of every sensor's cone, the
+    rays of a sensor next to each other."""
     yaw = pose[2] + np.asarray(bearings, dtype=float)
     ox = pose[0] + ring_radius_m * np.cos(yaw)
     oy = pose[1] + ring_radius_m * np.sin(yaw)
-    return ox[:, None], oy[:, None], yaw[:, None] + spread[None, :]
+    rays = spread.size
+    return np.repeat(ox, rays), np.repeat(oy, rays), (yaw[:, None] + spread[None, :]).ravel()
 
 
 def echo_ranges(ranges_m, ring_max_m: float) -> np.ndarray:
@@ -326,11 +328,10 @@ def bodies_xy(bodies, pose, head: float, forward_m: float) -> np.ndarray:
 
 
 def near_bodies(x, y, people: np.ndarray, radius: float) -> np.ndarray:
-    """Points (x, y) within radius of any body."""
-    near = np.zeros(np.shape(x), dtype=bool)
-    for bx, by in people:
-        near |= (x - bx) ** 2 + (y - by) ** 2 <= radius * radius
-    return near
+    """Points (x, y) within radius of any body (people (M, 2))."""
+    dx = x[None, :] - people[:, :1]  # (M, N): every body against every point
+    dy = y[None, :] - people[:, 1:2]
+    return (dx**2 + dy**2 <= radius * radius).any(axis=0)
 
 
 def disc_offsets(radius: float, res: float) -> tuple[np.ndarray, np.ndarray]:
@@ -448,25 +449,24 @@ class Grid:
 
     def index(self, x, y) -> np.ndarray:
         """Flat indices of the cells that odom points (x, y) fall in (off-grid points dropped)."""
-        return points_index(np.ravel(x), np.ravel(y), self.origin, self.res, self.n)
+        return points_index(x, y, self.origin, self.res, self.n)
+
+    def hit_index(self, x, y, people) -> np.ndarray:
+        """index() of the hits that are not a person's."""
+        keep = ~near_bodies(x, y, people, self.p["body_clear_m"])
+        return self.index(x[keep], y[keep])
 
     def add_ring(self, pose, ranges_m, bearings, people) -> None:
         """Free up to each echo across its cone (to ring_max_m without one), occupied at it."""
         p = self.p
-        echo = echo_ranges(ranges_m, p["ring_max_m"])
-        ox, oy, ang = ring_rays(pose, bearings, p["ring_radius_m"], self.spread)
-        rays = ang.shape[1]
-        reach = np.repeat(np.minimum(echo, p["ring_max_m"]) - self.res / 2.0, rays)
-        ray, k = prefix_samples(self.ring_d, reach)
-        d = self.ring_d[k]
-        a = ang.reshape(-1)
-        fx = np.repeat(ox[:, 0], rays)[ray] + d * np.cos(a)[ray]
-        fy = np.repeat(oy[:, 0], rays)[ray] + d * np.sin(a)[ray]
-        seen = np.isfinite(echo)
-        hx, hy = polar_points(ox[seen], oy[seen], ang[seen], echo[seen][:, None])
-        keep = ~near_bodies(hx, hy, people, p["body_clear_m"])
-        hits = self.index(hx[keep], hy[keep])
-        add_once(self.ring, free_not_hit(self.n, self.index(fx, fy), hits), self.ring_change[1])
+        ox, oy, angle = ring_rays(pose, bearings, p["ring_radius_m"], self.spread)
+        echo = np.repeat(echo_ranges(ranges_m, p["ring_max_m"]), self.spread.size)  # per ray
+        cos_a, sin_a = np.cos(angle), np.sin(angle)
+        ray, k = prefix_samples(self.ring_d, np.minimum(echo, p["ring_max_m"]) - self.res / 2)
+        free = along(ox[ray], oy[ray], self.ring_d[k], cos_a[ray], sin_a[ray])
+        s = np.isfinite(echo)
+        hits = self.hit_index(*along(ox[s], oy[s], echo[s], cos_a[s], sin_a[s]), people)
+        add_once(self.ring, free_not_hit(self.n, self.index(*free), hits), self.ring_change[1])
         add_once(self.ring, hits, self.ring_change[2])
 
     def add_depth(self, pose, head: float, depth_mm: np.ndarray, people) -> None:
@@ -480,14 +480,10 @@ class Grid:
         pixels = np.flatnonzero(band)
         cols = t.col_of[pixels]
         r = mm_to_m(zmm.reshape(-1)[pixels]) * t.range_per_z[cols]
-        hx, hy = cx + r * cos_a[cols], cy + r * sin_a[cols]
-        keep = ~near_bodies(hx, hy, people, p["body_clear_m"])
-        reach = column_free_range(zmm, band, t, p)
-        c, k = prefix_samples(t.free_d, reach)
-        d = t.free_d[k]
-        fx, fy = cx + d * cos_a[c], cy + d * sin_a[c]
-        hits = self.index(hx[keep], hy[keep])
-        free = free_not_hit(self.n, self.index(fx, fy), hits)
+        hits = self.hit_index(*along(cx, cy, r, cos_a[cols], sin_a[cols]), people)
+        c, k = prefix_samples(t.free_d, column_free_range(zmm, band, t, p))
+        free = along(cx, cy, t.free_d[k], cos_a[c], sin_a[c])
+        free = free_not_hit(self.n, self.index(*free), hits)
         add_once(self.depth, free, self.depth_change[1])
         add_once(self.depth, hits, self.depth_change[2])
         add_once(self.ring, free, self.depth_on_ring[1])
