@@ -76,3 +76,17 @@ def test_the_statemachine_stops_the_base_for_a_mapped_table_and_keeps_turning():
     free = prime("approach")
     out = free.step({**inputs(bearing=0.0, head=0.0), "mapper/grid": grid_with()}, T)
     assert out["cmd/drive"]["v"] > 0.0 and out["statemachine/state"]["safety"] is None
+
+
+def test_the_window_holds_every_lethal_cell_near_the_robot_even_at_the_grid_edge():
+    rng = np.random.default_rng(11)
+    grid = grid_with()
+    grid["cells"][rng.random((200, 200)) < 0.05] = F.LETHAL
+    everything = F.lethal_cells(grid)
+    centres = F.cell_centres(everything, grid["origin"], 0.05)
+    for x, y in [(0.0, 0.0), (0.013, -0.49), (-4.9, 4.95), (5.2, 0.0), (-7.0, -7.0)]:
+        for d in (0.05, 0.3, 0.82):
+            near = np.hypot(centres[:, 0] - x, centres[:, 1] - y) <= d
+            got = F.lethal_cells(grid, (x, y, d))
+            assert {tuple(c) for c in everything[near]} <= {tuple(c) for c in got}
+            assert len(got) < len(everything) / 4  # a window, not the whole grid

@@ -42,10 +42,29 @@ def cell_centres(cells_ij: np.ndarray, origin, res: float) -> np.ndarray:
     return np.asarray(origin, dtype=float) + (cells_ij + 0.5) * res
 
 
-def lethal_cells(grid: dict) -> np.ndarray:
-    """(i, j) of every lethal cell of a mapper/grid message (M, 2)."""
-    j, i = np.nonzero(np.asarray(grid["cells"]) == LETHAL)
-    return np.stack([i, j], axis=1)
+def lethal_cells(grid: dict, near=None) -> np.ndarray:
+    """(i, j) of every lethal cell of a mapper/grid message (M, 2); with near = (x, y, d)
+    only those of a window of whole cells that holds every cell whose centre lies within d
+    of (x, y) (the state machine needs no more, and a whole 200 x 200 scan each tick cost it
+    more than the rest of the sweep)."""
+    cells = np.asarray(grid["cells"])
+    i0 = j0 = 0
+    if near is not None:
+        x, y, d = near
+        res, (ox, oy) = float(grid["resolution"]), grid["origin"]
+        i0, i1 = window(x, d, ox, res, cells.shape[1])
+        j0, j1 = window(y, d, oy, res, cells.shape[0])
+        cells = cells[j0:j1, i0:i1]
+    j, i = np.nonzero(cells == LETHAL)
+    return np.stack([i + i0, j + j0], axis=1)
+
+
+def window(c: float, d: float, origin: float, res: float, size: int) -> tuple[int, int]:
+    """[first, last + 1) cell index along one axis of the cells whose centre may lie within d
+    of c (a cell of margin each side), clipped to the grid."""
+    lo = math.floor((c - d - origin) / res) - 1
+    hi = math.ceil((c + d - origin) / res) + 1
+    return min(max(lo, 0), size), min(max(hi, 0), size)
 
 
 def swept_hits(grid: dict, pose, v: float, w: float, radius_m: float, horizon_s: float):
@@ -54,11 +73,12 @@ def swept_hits(grid: dict, pose, v: float, w: float, radius_m: float, horizon_s:
     centres = arc_poses(pose, v, w, horizon_s, res / 2.0)
     if centres.size == 0:
         return np.zeros((0, 2))
-    lethal = cell_centres(lethal_cells(grid), grid["origin"], res)
-    if lethal.size == 0:
-        return lethal
     # only the cells near the sweep are measured against every centre
     reach = radius_m + abs(v) * horizon_s
+    near = (pose[0], pose[1], reach + res)
+    lethal = cell_centres(lethal_cells(grid, near), grid["origin"], res)
+    if lethal.size == 0:
+        return lethal
     lethal = lethal[np.hypot(lethal[:, 0] - pose[0], lethal[:, 1] - pose[1]) <= reach + res]
     now = np.hypot(lethal[:, 0] - pose[0], lethal[:, 1] - pose[1]) <= radius_m
     d = np.hypot(lethal[:, None, 0] - centres[None, :, 0], lethal[:, None, 1] - centres[None, :, 1])
