@@ -110,7 +110,7 @@ def free_not_hit(n: int, free_idx: np.ndarray, hit_idx: np.ndarray) -> np.ndarra
 
 def add_once(layer: np.ndarray, cells: np.ndarray, change) -> None:
     """Add change to each listed cell of the layer once, however often it is listed (a
-    fancy-indexed += writes a repeated cell's sum once)."""
+    fancy-indexed += reads every listed cell before it writes: a repeat gets no second add)."""
     layer.reshape(-1)[cells] += change
 
 
