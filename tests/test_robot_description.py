@@ -53,3 +53,16 @@ def test_a_copied_config_file_with_references_loads_as_the_shipped_one(tmp_path)
     copy.write_text('[params]\nfollow_min_m = "robot:follow.nowhere"\n')
     with pytest.raises(FileRefused, match="follow.nowhere"):
         params_file(str(copy), "statemachine")
+
+
+def test_the_drive_limits_are_the_descriptions_everywhere():
+    import json
+
+    r = robot()
+    drive = load_profile("carmi")["drive"]
+    assert (drive["max_speed_mps"], drive["max_turn_radps"]) == (r.max_speed_mps, r.max_turn_radps)
+    p = load_params("statemachine")
+    assert (p["limit_v_mps"], p["limit_accel_mps2"]) == (r.max_speed_mps, r.max_accel_mps2)
+    schema = json.loads((REPO / "schemas" / "cmd.drive.schema.json").read_text())
+    assert schema["properties"]["v"]["maximum"] == r.max_speed_mps
+    assert schema["properties"]["w"]["maximum"] == r.max_turn_radps

@@ -1,6 +1,6 @@
 """The robot description (`robot.toml` beside this file): one source for the body's radius
-and height, the depth camera's eye height, the ring radius, the chest ratio and the follow
-zone.
+and height, the drive's limits, the depth camera's eye height, the ring radius, the chest
+ratio and the follow zone.
 
 Parameter files name a description value as `"robot:<section>.<key>"` (see `robot_value`),
 so a service's config.toml takes it from here instead of writing the number again.
@@ -45,6 +45,10 @@ class Robot:
     ring_radius_m: float
     chest_height_ratio: float
     follow_zone_m: tuple[float, float]
+    max_speed_mps: float
+    max_turn_radps: float
+    max_accel_mps2: float
+    max_turn_accel_radps2: float
 
 
 @cache
@@ -57,4 +61,5 @@ def robot() -> Robot:
         ring_radius_m=d["ultrasonic"]["ring_radius_m"],
         chest_height_ratio=d["people"]["chest_height_ratio"],
         follow_zone_m=(d["follow"]["zone_min_m"], d["follow"]["zone_max_m"]),
+        **d["drive"],
     )

@@ -17,6 +17,10 @@ FROM_DESCRIPTION = {
     ("depth", "mount_height_m"): "eye_height_m",
     ("depth", "chest_height_ratio"): "chest_height_ratio",
     ("ultrasonic", "mount_radius_m"): "ring_radius_m",
+    ("drive", "max_speed_mps"): "max_speed_mps",
+    ("drive", "max_turn_radps"): "max_turn_radps",
+    ("drive", "max_accel_mps2"): "max_accel_mps2",
+    ("drive", "max_turn_accel_radps2"): "max_turn_accel_radps2",
 }
 
 _NAME = re.compile(r"[a-z0-9-]+")
