@@ -6,7 +6,7 @@ which commit it ran, and the command that reruns it:
 
     [[run]]
     file = "paper-suite.json"
-    kind = "suite"            # suite, compare or bench
+    kind = "suite"            # suite, compare, bench or chaos
     title = "make run: the paper's scenarios, every service its own process"
     date = "2026-12-18"
     commit = "1d6f129"
@@ -24,7 +24,7 @@ from pathlib import Path
 
 from services.referee.report import PAPER
 
-KINDS = ("suite", "compare", "bench")
+KINDS = ("suite", "compare", "bench", "chaos")
 RUN_FIELDS = {"file", "kind", "title", "date", "commit", "command", "note"}
 
 
@@ -178,7 +178,37 @@ def render_bench(doc: dict) -> list[str]:
     return table(["figure", "value"], [[k, v] for k, v in flatten("", doc, {}).items()])
 
 
-RENDER = {"suite": render_suite, "compare": render_compare, "bench": render_bench}
+def render_chaos(doc: dict) -> list[str]:
+    rows = [
+        [
+            p["fault"],
+            p["service"],
+            p["rest_s"],
+            p["back_s"],
+            p["resume_s"],
+            p["outcome"],
+            p["collisions"],
+        ]
+        for p in doc["pairs"]
+    ]
+    header = [
+        "fault",
+        "service",
+        "base at rest (s)",
+        "back (s)",
+        "loop resumed (s)",
+        "outcome",
+        "collisions",
+    ]
+    return table(header, rows) + ["", *render_bench(doc["summary"])]
+
+
+RENDER = {
+    "suite": render_suite,
+    "compare": render_compare,
+    "bench": render_bench,
+    "chaos": render_chaos,
+}
 
 
 def render(folder: Path) -> str:
