@@ -104,3 +104,12 @@ def test_readings_past_the_far_limit_count_as_the_far_limit():
     means = depth_column_means(img, 0, 0, far_m=4.5)
     assert means.tolist() == pytest.approx([4.5, 4.25, 3.75])
     assert means[1] < means[0]
+
+
+def test_a_depth_image_of_another_size_is_refused_whole_naming_both():
+    from services.common.frames import configured_depth_image
+
+    p = {"height": 424, "width": 512}
+    assert configured_depth_image({"image": np.zeros((424, 512), np.uint16)}, p).shape == (424, 512)
+    with pytest.raises(ValueError, match=r"depth image \(2, 3\) where 424 x 512"):
+        configured_depth_image({"image": np.zeros((2, 3), np.uint16)}, p)

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from services.common.forces import REPULSIVE, inverse_square_force
+from services.common.frames import configured_depth_image
 from services.common.optics import focal_px
 from services.common.params import ParamLogic
 
@@ -81,10 +82,5 @@ class Logic(ParamLogic):
         frame = inputs.get("kinect/depth")
         if frame is None:
             return {}
-        image = np.asarray(frame["image"])
-        if image.shape != (self.p["height"], self.p["width"]):
-            # the trims and cells are made for this size: another would average empty cells
-            raise ValueError(
-                f"depth image {image.shape} where {self.p['height']} x {self.p['width']}"
-            )
+        image = configured_depth_image(frame, self.p)
         return {"kinect/depth_array": self.depth_array(image)}

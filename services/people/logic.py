@@ -34,6 +34,7 @@ import math
 import cv2
 import numpy as np
 
+from services.common.frames import configured_depth_image
 from services.common.optics import focal_px
 from services.common.params import ParamLogic
 
@@ -523,11 +524,6 @@ class Logic(ParamLogic):
         frame = inputs.get("kinect/depth")
         if frame is None:
             return {}
-        image = np.asarray(frame["image"])
-        if image.shape != (self.p["height"], self.p["width"]):
-            # its ray tables are for the configured camera: another size is refused, whole
-            raise ValueError(
-                f"depth image {image.shape} where {self.p['height']} x {self.p['width']}"
-            )
+        image = configured_depth_image(frame, self.p)
         odo, head = inputs.get("state/odometry"), inputs.get("state/turntable")
         return {"kinect/bodies": self.bodies(image, odo, head, t)}
