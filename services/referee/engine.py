@@ -232,9 +232,15 @@ class Engine:
             run.outcome, run.error = "error", str(e)
             log.error("referee: %s: trial %d: %s", scenario.name, trial, e)
         run.wall_s = time.perf_counter() - started
+        run.extra = self.trial_figures(run)
         ended = {"scenario": scenario.name, "trial": trial, "seed": seed, "outcome": run.outcome}
         self.event({**ended, "error": run.error, "ticks": len(run.records)})
         return run
+
+    def trial_figures(self, run: TrialRun) -> dict:
+        """Figures an engine adds to each trial's result beyond the judge's (none in lock-step;
+        the real-time engine adds its latency and frame counts)."""
+        return {}
 
     def _loop(self, scenario, profile: dict, seed: int, run: TrialRun) -> None:
         world = World(scenario, profile, seed)

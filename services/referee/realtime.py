@@ -189,20 +189,6 @@ class RealtimeEngine(Engine):
                 return
         raise TrialError("no drive command came back from the services' chain")
 
-    def run_trial(self, scenario, seed, trial=0, overrides=None, profile=None) -> TrialRun:
-        run, started = TrialRun(), time.perf_counter()
-        try:
-            self.reset_services(seed, trial, overrides or {})
-            self._loop(scenario, profile or load_profile(scenario.robot_profile), seed, run)
-        except TrialError as e:
-            run.outcome, run.error = "error", str(e)
-            log.error("referee: %s: trial %d: %s", scenario.name, trial, e)
-        run.wall_s = time.perf_counter() - started
-        run.extra = self.trial_figures(run)
-        ended = {"scenario": scenario.name, "trial": trial, "seed": seed, "outcome": run.outcome}
-        self.event({**ended, "error": run.error, "ticks": len(run.records)})
-        return run
-
     def trial_figures(self, run: TrialRun) -> dict:
         return {
             "latency_ms": {
