@@ -26,6 +26,7 @@ from services.common.bus import key
 from services.common.launch import make_logic
 from services.common.runtime import ServiceShell
 from services.common.topology import ROBOT_EXTRAS, SERVICE_ORDER, load_topology
+from tests.grids import FREE, uniform_grid
 
 TOPO = load_topology()
 # every robot node with inputs (the sources have none; the referee is the simulator)
@@ -631,15 +632,7 @@ def test_a_hostile_grid_never_gives_a_bad_command():
 
 def free_grid_at(pose) -> dict:
     """10 x 10 m of free 5 cm cells round `pose`."""
-    return {
-        "origin": [pose[0] - 5.0, pose[1] - 5.0],
-        "resolution": 0.05,
-        "frame": "odom",
-        "width": 200,
-        "height": 200,
-        "robot": list(pose),
-        "cells": np.zeros((200, 200), np.uint8),
-    }
+    return {**uniform_grid(FREE, centre=pose[:2]), "robot": list(pose)}
 
 
 def test_a_silent_input_gives_stop_commands_within_the_stale_limit():

@@ -8,6 +8,7 @@ import pytest
 from services.statemachine import limits
 from services.statemachine.limits import Sent
 from services.statemachine.logic import Logic
+from tests.grids import FREE, uniform_grid
 
 P = {
     "limit_v_mps": 0.5,
@@ -67,15 +68,7 @@ def test_head_clamped_and_a_non_finite_target_holds_where_it_is():
     assert limits.head_command(0.5, math.nan, 0.7, P) == (0.5, 0.0, ["rate"])
 
 
-FREE_GRID = {  # nothing mapped in the way, 10 x 10 m round the start
-    "origin": [-5.0, -5.0],
-    "resolution": 0.05,
-    "frame": "odom",
-    "width": 200,
-    "height": 200,
-    "robot": [0.0, 0.0, 0.0],
-    "cells": np.zeros((200, 200), np.uint8),
-}
+FREE_GRID = uniform_grid(FREE)  # nothing mapped in the way, 10 x 10 m round the start
 
 
 def inputs(bearing=0.0, range_m=5.0):

@@ -16,6 +16,7 @@ from services.statemachine.context import LEFT, RIGHT
 from services.statemachine.logic import Logic, motion_stop_reason, needed_inputs
 from services.statemachine.loops import BASE_TABLE, HEAD_TABLE
 from services.statemachine.tables import InvalidEvent
+from tests.grids import FREE, uniform_grid
 
 NAN = math.nan
 CLEAR = [NAN] * 8  # no echo anywhere
@@ -24,15 +25,7 @@ T = 10.0  # s, the tick time of every case
 # (limits.py, tested in test_statemachine_limits.py) would ramp each from rest.
 UNRAMPED = {"limit_accel_mps2": 1e6, "limit_turn_accel_radps2": 1e6}
 # the map knows nothing in the way: 10 x 10 m of free cells round the start
-FREE_GRID = {
-    "origin": [-5.0, -5.0],
-    "resolution": 0.05,
-    "frame": "odom",
-    "width": 200,
-    "height": 200,
-    "robot": [0.0, 0.0, 0.0],
-    "cells": np.zeros((200, 200), dtype=np.uint8),
-}
+FREE_GRID = uniform_grid(FREE)  # nothing mapped in the way, 10 x 10 m round the start
 
 
 def inputs(

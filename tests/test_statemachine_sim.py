@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from services.statemachine.logic import Logic
+from tests.grids import UNKNOWN, uniform_grid
 
 RADIUS = 0.25  # m, robot disc
 SUBJECT_RADIUS = 0.15  # m
@@ -25,15 +26,7 @@ CAMERA_HALF_FOV = math.radians(35.0)
 DT = 0.1
 
 
-UNKNOWN_GRID = {
-    "origin": [-10.0, -10.0],
-    "resolution": 0.05,
-    "frame": "odom",
-    "width": 400,
-    "height": 400,
-    "robot": [0.0, 0.0, 0.0],
-    "cells": np.full((400, 400), 255, dtype=np.uint8),
-}
+UNKNOWN_GRID = uniform_grid(UNKNOWN, size_m=20.0)  # nothing mapped: the ring alone
 
 
 def ray_box(ox, oy, dx, dy, box) -> float:
