@@ -76,3 +76,16 @@ def test_the_bench_runs_under_the_policy_asked_and_gives_its_caller_back_its_own
         apply_sched(Sched("other"))  # whatever happened, the rest of the suite runs as before
     assert seen == {"during": Sched("fifo", 7), "asked": Sched("fifo", 7)}
     assert after == Sched("other")
+
+
+def test_by_default_each_service_gets_its_units_tier_and_the_bench_the_default():
+    from services.common.launch import sched_args
+    from services.common.sched import Sched
+    from services.tools.bench import pipeline
+
+    tiers = pipeline.bench_sched("units")
+    assert tiers["statemachine"] == Sched("fifo", 15) and tiers["mapper"] == Sched("fifo", 5)
+    assert pipeline.bench_sched("other") == Sched("other")
+    assert sched_args(tiers, "locker") == ["--sched", "fifo:15"]
+    assert sched_args(Sched("rr", 3), "locker") == ["--sched", "rr:3"]
+    assert sched_args(None, "locker") == [] and sched_args({}, "locker") == []

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from services.common.topology import parse_topology
 from services.ops import systemd
 
 REPO = Path(__file__).resolve().parents[1]
@@ -138,11 +139,31 @@ def test_every_unit_is_well_hardened(tmp_path):
         assert done.returncode == 0, score
 
 
-def test_the_services_run_real_time_and_the_router_does_not():
-    units = systemd.render_units(systemd.load_topology())
-    for name in systemd.robot_services(systemd.load_topology()):
-        got = dict(settings(units[systemd.unit_name(name)]))
-        assert (got["CPUSchedulingPolicy"], got["CPUSchedulingPriority"]) == ("fifo", "10"), name
+def unit_sched(units: dict, unit: str) -> tuple[str, int]:
+    got = dict(settings(units[unit]))
+    return got["CPUSchedulingPolicy"], int(got.get("CPUSchedulingPriority", 0))
+
+
+def test_each_unit_runs_in_its_topology_tier_and_the_router_above_all():
+    topology = systemd.load_topology()
+    units = systemd.render_units(topology)
+    tiers = {}
+    for name in systemd.robot_services(topology):
+        tiers[name] = unit_sched(units, systemd.unit_name(name))
+        want = topology["service"][name].get("sched", "fifo:10")
+        assert ":".join(str(x) for x in tiers[name]).removesuffix(":0") == want, name
         # what the unit sets the service cannot raise itself above
-        assert got["RestrictRealtime"] == "yes", name
-    assert "CPUSchedulingPolicy" not in dict(settings(units["carmi-router.service"]))
+        assert dict(settings(units[systemd.unit_name(name)]))["RestrictRealtime"] == "yes", name
+    reflex = ("ircam", "airmt", "locker", "statemachine", "ultrasonic")
+    router = unit_sched(units, "carmi-router.service")
+    assert router == ("fifo", 20)
+    assert all(tiers[n] == ("fifo", 15) for n in reflex)
+    assert tiers["kinect"] == tiers["decider"] == ("fifo", 10)
+    assert tiers["mapper"] == ("fifo", 5) and tiers["preview"] == ("other", 0)
+
+
+def test_a_bad_sched_in_the_topology_is_refused_naming_the_service():
+    text = (REPO / "services" / "topology.toml").read_text()
+    bad = text.replace('sched = "fifo:5"', 'sched = "fifo:500"', 1)
+    with pytest.raises(ValueError, match="service mapper: .*priority 1-99"):
+        parse_topology(bad)

@@ -66,6 +66,27 @@ def test_the_stack_starts_the_services_with_their_units_exec_start():
     assert argv[-2:] == ["--parent-pid", str(os.getpid())]
 
 
+def test_without_a_sched_each_process_gets_its_units_tier():
+    stack = RobotStack.__new__(RobotStack)
+    stack.config_dir, stack.robot, stack.log_level, stack.sched = Path("/c"), "r2", None, None
+    stack.endpoint = "tcp/127.0.0.1:7447"
+    got = {}
+    for name in ("statemachine", "mapper", "preview", "kinect"):
+        argv = stack.service_argv(name)
+        got[name] = argv[argv.index("--sched") + 1]
+    assert got == {
+        "statemachine": "fifo:15",
+        "mapper": "fifo:5",
+        "preview": "other",
+        "kinect": "fifo:10",
+    }
+    router = stack.router_argv()
+    assert router[router.index("--sched") + 1] == "fifo:20"
+    stack.sched = "other"  # an explicit one is for every process, the router too
+    router = stack.router_argv()
+    assert router[router.index("--sched") + 1] == "other"
+
+
 # ---------------------------------------------------------------- supervision
 
 

@@ -198,19 +198,24 @@ def spawn_processes(
     """Each service its own process, peers on loopback in a full mesh on `ports`.
 
     `extra` goes to every service, `extra_for[name]` to that one (ultrasonic: `--port DEV`);
-    `sched` (a sched.Sched), when given, to every one as `--sched`.
+    `sched` (a sched.Sched, or a dict of one per service name), when given, as `--sched`.
     """
-    every = [*extra, *([] if sched is None else ["--sched", str(sched)])]
     procs = []
     for i, name in enumerate(names):
         listen, connect = mesh_endpoints(ports, i)
-        own = (extra_for or {}).get(name, [])
-        argv = [sys.executable, "-m", f"services.{name}", "--robot", robot, *every, *own]
+        own = [*extra, *sched_args(sched, name), *(extra_for or {}).get(name, [])]
+        argv = [sys.executable, "-m", f"services.{name}", "--robot", robot, *own]
         argv += ["--parent-pid", str(os.getpid())]
         argv += [a for ep in listen for a in ("--listen", ep)]
         argv += [a for ep in connect for a in ("--connect", ep)]
         procs.append(subprocess.Popen(argv))
     return procs
+
+
+def sched_args(sched, name: str) -> list[str]:
+    """`--sched S` for service `name` from one Sched for all or a dict by name (none: [])."""
+    chosen = sched.get(name) if isinstance(sched, dict) else sched
+    return [] if chosen is None else ["--sched", str(chosen)]
 
 
 def stop_processes(procs: list[subprocess.Popen], timeout: float = 10.0) -> list[int]:

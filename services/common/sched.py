@@ -8,6 +8,10 @@ pairs of 1000 samples, medians p50 6.57 -> 5.15 ms, p99 8.85 -> 7.03 ms (README)
 between ticks, so a real-time priority does not starve the machine; the kernel's real-time
 throttling (sched_rt_runtime_us) keeps a share for everything else regardless.
 
+Each service's unit gives it a tier from its `sched` in the topology (router fifo:20, the
+reflex chain fifo:15, other perception fifo:10, the mapper fifo:5, the preview other), so the
+frame -> drive chain never queues behind bulk work (docs/realtime.md, "Scheduling tiers").
+
 The policy is set on the process before its Zenoh session opens, so every thread Zenoh
 starts inherits it. Refused (no CAP_SYS_NICE, no RLIMIT_RTPRIO): one warning, and the
 service runs under the normal scheduler.

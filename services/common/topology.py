@@ -5,6 +5,8 @@ import tomllib
 from dataclasses import dataclass
 from functools import cache
 
+from services.common.sched import parse_sched
+
 SERVICE_ORDER = ("airmt", "kinect", "ultrasonic", "mapper", "locker", "decider", "statemachine")
 # robot nodes no lock-step run waits for (nothing the referee judges depends on them): the
 # robot and `carmi up` run them, a referee run does not start them
@@ -14,6 +16,7 @@ ALL_SERVICES = (*SERVICE_ORDER, *ROBOT_EXTRAS, "referee")
 # on the robot and never run in simulation.
 SOURCES = ("ircam", "depthcam")
 ROBOT_SERVICES = (*SOURCES, *SERVICE_ORDER, *ROBOT_EXTRAS)
+DEFAULT_SCHED = "fifo:10"  # a service without `sched` in the topology
 
 
 @dataclass(frozen=True)
@@ -34,6 +37,8 @@ class ServiceSpec:
     # an optional service: started only with this option (e.g. "--bodies depth"), never by
     # default, and left out of the default graph's picture and the robot's systemd target
     only_with: str = ""
+    # CPU scheduling of its process on the robot (its unit) and in the real-time stack
+    sched: str = DEFAULT_SCHED
 
 
 @dataclass(frozen=True)
@@ -91,8 +96,18 @@ def parse_topology(text: str) -> Topology:
             board_outputs=board_outputs,
             source=source,
             only_with=str(spec.get("only_with", "")),
+            sched=service_sched(name, spec),
         )
     return Topology(keys=keys, services=services)
+
+
+def service_sched(name: str, spec: dict) -> str:
+    """The service's `sched`, checked (other, fifo:PRIO or rr:PRIO)."""
+    text = str(spec.get("sched", DEFAULT_SCHED))
+    try:
+        return str(parse_sched(text))
+    except ValueError as e:
+        raise ValueError(f"topology: service {name}: {e}") from None
 
 
 @cache

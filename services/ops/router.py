@@ -12,6 +12,8 @@ import sys
 import zenoh
 
 from services.common import bus, sdnotify
+from services.common.launch import add_sched_arg
+from services.common.sched import apply_sched
 from services.common.stopping import SignalStop
 from services.ops.zconfig import listen_endpoints
 
@@ -46,6 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", required=True, help="router config (json5)")
     parser.add_argument("--listen", action="append", default=[], help="endpoint, replaces file's")
     parser.add_argument("--cfg", action="append", default=[], help="KEY:JSON5 override")
+    add_sched_arg(parser, "unchanged; its unit sets fifo:20")
     parser.add_argument(
         "--parent-pid",
         type=int,
@@ -56,6 +59,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "sched", None) is not None:
+        apply_sched(args.sched)  # before the session: Zenoh's threads inherit it
     config = build_config(args.config, args.listen, args.cfg)
     serve(config, SignalStop(), sdnotify.Watchdog(), getattr(args, "parent_pid", None))
     return 0

@@ -26,9 +26,11 @@ from pathlib import Path
 import zenoh
 
 from services.common import bus
-from services.common.sched import Sched
+from services.common.sched import Sched, parse_sched
 from services.common.supervise import Supervisor
+from services.common.topology import DEFAULT_SCHED, load_topology
 from services.ops import systemd
+from services.ops.systemd import ROUTER_SCHED
 from services.ops.zconfig import credentials
 
 REPO = Path(__file__).resolve().parents[2]
@@ -82,7 +84,7 @@ class RobotStack:
         sources: bool = False,
     ):
         self.robot = robot
-        self.sched = unit_sched() if sched is None else sched
+        self.sched = sched  # None: each service's unit's own (the topology's tiers)
         self.port = free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.services_pw, self.monitor_pw = secrets.token_hex(16), secrets.token_hex(16)
@@ -104,7 +106,7 @@ class RobotStack:
     def router_argv(self) -> list[str]:
         dictionary = self.config_dir / "zenoh-credentials.txt"
         argv = [sys.executable, "-m", "services.ops.router", "--config", str(ROUTER_CONFIG)]
-        argv += ["--listen", self.endpoint]
+        argv += ["--listen", self.endpoint, "--sched", str(self.sched or ROUTER_SCHED)]
         argv += ["--cfg", f"transport/auth/usrpwd/dictionary_file:{json.dumps(str(dictionary))}"]
         return [*argv, "--parent-pid", str(os.getpid())]
 
@@ -112,7 +114,8 @@ class RobotStack:
         argv = systemd.exec_argv(name, sys.executable, str(self.config_dir), self.robot, extra={})
         if self.log_level:
             argv += ["--log-level", self.log_level]
-        argv += ["--sched", str(self.sched)]  # systemd sets it from the unit on the robot
+        # systemd sets it from the unit on the robot
+        argv += ["--sched", str(self.sched or unit_sched(name))]
         return [*argv, "--parent-pid", str(os.getpid())]
 
     def session_config(self, user: str = "services") -> zenoh.Config:
@@ -130,10 +133,12 @@ class RobotStack:
         return codes
 
 
-def unit_sched() -> Sched:
-    """The services' units' scheduling (CPUSchedulingPolicy, CPUSchedulingPriority)."""
-    settings = dict(systemd.SCHEDULING)
-    return Sched(settings["CPUSchedulingPolicy"], int(settings["CPUSchedulingPriority"]))
+def unit_sched(service: str | None = None) -> Sched:
+    """A service's unit's scheduling (its `sched` in the topology); with no service, the
+    default tier (fifo:10), which the real-time referee's world runs under."""
+    if service is None:
+        return parse_sched(DEFAULT_SCHED)
+    return parse_sched(load_topology().services[service].sched)
 
 
 def wait_listening(port: int, timeout_s: float = 20.0) -> None:

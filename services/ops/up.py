@@ -42,7 +42,7 @@ def add_parser(sub) -> None:
         " services as the systemd units start them, supervised (docs/realtime.md)",
     )
     up.add_argument("--log-level", default="INFO")
-    add_sched_arg(up, "unchanged; --processes --realtime: the units', fifo:10")
+    add_sched_arg(up, "unchanged; --processes --realtime: each unit's tier (docs/realtime.md)")
     up.set_defaults(func=up_command)
     topo = sub.add_parser("topology", help="print the service graph")
     topo.add_argument("--format", choices=["mermaid", "table"], default="table")

@@ -58,8 +58,8 @@ def add_parser(sub) -> None:
             "--sched",
             type=sched_arg,
             metavar="POLICY",
-            help="--realtime: CPU scheduling of the services and the world (default: the"
-            " units', fifo:10; other, fifo:PRIO, rr:PRIO)",
+            help="--realtime: CPU scheduling of the router, the services and the world alike"
+            " (default: each unit's tier, the world fifo:10; other, fifo:PRIO, rr:PRIO)",
         )
         r.add_argument(
             "--bodies",

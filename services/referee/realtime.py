@@ -373,10 +373,11 @@ class RealtimeCrew:
         from services.ops.stack import RobotStack, unit_sched
         from services.referee.local import wait_alive
 
-        # The world plays the robot's hardware: it runs under the services' policy, so the
-        # machine's other load does not slow its clock more than theirs.
-        sched = unit_sched() if sched is None else sched
-        apply_sched(sched)
+        # The world plays the robot's hardware: it runs under the services' default tier
+        # (fifo:10, the depth camera's), so the machine's other load does not slow its clock
+        # more than theirs. An explicit `sched` is for the world and every process alike;
+        # None leaves each service its unit's tier.
+        apply_sched(unit_sched() if sched is None else sched)
         self.stack = RobotStack(robot, log_level=log_level, sched=sched)
         self.codes: dict[str, int] = {}
         try:

@@ -54,7 +54,7 @@ def add_parser(sub) -> None:
                 "--sched",
                 metavar="POLICY",
                 help="CPU scheduling of the services and the bench: other, fifo:PRIO, rr:PRIO"
-                " (default: fifo:10, as the systemd units)",
+                " (default: units, each service its unit's tier, the bench fifo:10)",
             )
         b.set_defaults(func=bench_command)
 

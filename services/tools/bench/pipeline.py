@@ -6,10 +6,11 @@ times from the first sensor put to the arrival of that tick's `cmd/drive`, which
 IR frame -> airmt -> locker -> decider -> statemachine. The raw Zenoh hop (put -> callback
 between two sessions on loopback) is measured in the same run for the ratio.
 
-`--sched POLICY` (default fifo:10, as the systemd units run the services): the CPU
-scheduling of the service processes and of this one, which stands in for the sensor
-drivers; `--sched other` measures them under the normal scheduler. What each process got
-is printed to stderr (a refused policy falls back to the normal one, and says so).
+`--sched POLICY` (default `units`: each service its systemd unit's tier from the topology,
+this process, which stands in for the sensor drivers, fifo:10): one CPU scheduling for the
+service processes and this one; `--sched other` measures them under the normal scheduler.
+What each process got is printed to stderr (a refused policy falls back to the normal one,
+and says so).
 
 `--breakdown FILE` also writes when each service's output reached this process, from the
 same first put, per key (p50, p99): where the time goes along the chain; and the CPU each
@@ -29,7 +30,7 @@ import numpy as np
 from services.common.bus import key
 from services.common.sched import apply_sched, current_sched, parse_sched
 from services.common.topology import SERVICE_ORDER
-from services.ops.systemd import SCHEDULING
+from services.ops.stack import unit_sched
 from services.referee import sensors
 from services.referee.engine import Engine
 from services.referee.local import services_up
@@ -40,8 +41,9 @@ from services.tools.bench.bus import measure, percentiles
 
 SCENARIO = Path(__file__).resolve().parents[2] / "referee" / "scenarios" / "uniform-clear.toml"
 HOPS = 5  # referee -> airmt -> locker -> decider -> statemachine -> referee
-# what the systemd units give the services
-SCHED = "{CPUSchedulingPolicy}:{CPUSchedulingPriority}".format(**dict(SCHEDULING))
+# what the systemd units give the services: each its tier from the topology, this process
+# (the sensors' drivers) the default one
+SCHED = "units"
 
 
 # On the robot the drive and turntable commands' only listeners are the motor drivers: the
@@ -183,12 +185,19 @@ def bench_pipeline(n: int = 1000, breakdown: str | None = None, sched: str = SCH
     """The contract's figures; this process runs under `sched` while it measures (Zenoh's
     threads are per process: started now, they keep it, so an embedding process that
     must stay on the normal scheduler passes "other")."""
-    wanted, previous = parse_sched(sched), current_sched()
-    apply_sched(wanted)  # before any session: Zenoh's threads inherit it
+    wanted, previous = bench_sched(sched), current_sched()
+    apply_sched(unit_sched() if isinstance(wanted, dict) else wanted)  # Zenoh's threads inherit it
     try:
         return pipeline_figures(n, breakdown, wanted)
     finally:
         apply_sched(previous)
+
+
+def bench_sched(text: str):
+    """One Sched for every process, or for "units" each service's unit's own (a dict)."""
+    if text == "units":
+        return {name: unit_sched(name) for name in SERVICE_ORDER}
+    return parse_sched(text)
 
 
 def pipeline_figures(n: int, breakdown: str | None, sched) -> dict:
