@@ -35,6 +35,7 @@ import zenoh
 
 from services.common import codec
 from services.common.bus import key
+from services.common.heap import settle_heap
 from services.common.topology import ServiceSpec, Topology, load_topology
 
 log = logging.getLogger("carmi")
@@ -136,6 +137,8 @@ class ServiceShell:
         self._worker = threading.Thread(target=self._work, name=f"carmi-{name}", daemon=True)
         self._worker.start()
         self._clock = None
+        if realtime:
+            settle_heap()  # the logic's tables built: no full collection mid-run
         if realtime and self.spec.clock_hz > 0:
             self._clock = threading.Thread(target=self._run_clock, name=f"carmi-{name}-clock")
             self._clock.daemon = True
@@ -225,6 +228,8 @@ class ServiceShell:
         self._latest.clear()
         overrides = (request.get("overrides") or {}).get(self.name)
         self.logic.reset(seed=int(request.get("seed", 0)), overrides=overrides)
+        if self.realtime:
+            settle_heap()
 
     def _join_tick(self, topic: str, msg: dict) -> None:
         tick = msg["header"]["tick"]

@@ -35,6 +35,7 @@ import zenoh
 
 from services.common import codec
 from services.common.bus import key
+from services.common.heap import settle_heap
 from services.referee import judge, sensors
 from services.referee.engine import (
     BODY_FIELDS,
@@ -200,6 +201,7 @@ class RealtimeEngine(Engine):
         }
 
     def _begin(self, profile: dict) -> None:
+        settle_heap()
         with self._cond:
             self._newest.clear()
             self._decisions.clear()
