@@ -2,6 +2,7 @@
 
 import argparse
 import importlib
+import importlib.util
 import logging
 import os
 import signal
@@ -40,6 +41,13 @@ def start_shell(session, name: str, args: argparse.Namespace | None = None, **kw
         params = params_file(getattr(args, "config", None), name)
         return ServiceShell(session, name, make_logic(name, params), **kw)
     return module.make_shell(session, args, **kw)
+
+
+def import_service(name: str) -> None:
+    """Import a service's modules (its logic, and its own shell where it has one)."""
+    if importlib.util.find_spec(f"services.{name}.logic") is not None:
+        importlib.import_module(f"services.{name}.logic")
+    service_module(name)
 
 
 def install_stop_handlers() -> SignalStop:
@@ -118,6 +126,9 @@ def service_main(name: str, argv: list[str] | None = None) -> int:
         return 2
     stop = install_stop_handlers()
     if args.sched is not None:
+        # the imports (numpy, OpenCV: about a second of CPU) under the normal scheduler: a
+        # service (re)started at a real-time priority must not hold a core from the others
+        import_service(name)
         apply_sched(args.sched)  # before the session: Zenoh's threads inherit it
     with bus.open_session(bus.config_from_args(args)) as session:
         shell = start_shell(
