@@ -264,3 +264,64 @@ def test_exploring_off_with_a_zero_speed():
     for k in range(40):
         out = logic.step(tick_inputs((0.0, 0.0, 0.0), 0.0, open_grid()), k * 0.1)
         assert out["statemachine/state"]["head"] == "scan"
+
+
+# ---------------------------------------------------------------- her marker without her body
+
+
+def test_nearest_standable_moves_a_point_off_the_wall():
+    """1 m cells, a wall down column 4 inflated by nothing: (4.5, 5.5) lies on it; the
+    nearest free cell centres are (3.5, 5.5) and (5.5, 5.5), 1 m away, (3, 5) first in
+    the offsets' order; within 0.5 m there is none."""
+    g = room_with_an_unknown_east()
+    g.blocked[5, 4] = True
+    assert gridplan.nearest_standable(g, (4.5, 5.5), 0.5) is None
+    assert gridplan.nearest_standable(g, (4.5, 5.5), 1.0) in ((3, 5), (5, 5))
+    assert gridplan.nearest_standable(g, (2.5, 2.5), 0.5) == (2, 2)  # free: its own cell
+
+
+def test_ray_standpoint_takes_the_farthest_point_with_a_free_cell():
+    """From (1.5, 5.5) east along row 5, the door shut: at 3 m, 2.75 m and 2.5 m the point
+    ((4.5, 5.5), (4.25, 5.5), (4.0, 5.5)) is in the wall's cell (4, 5), and a 0.4 m snap
+    holds no other cell; at 2.25 m, (3.75, 5.5) is cell (3, 5), free. West, 3 m down to
+    1.75 m land outside the grid; 1.5 m, (0.0, 5.5), is cell (0, 5)."""
+    g = room_with_an_unknown_east()
+    g.blocked[5, 4] = True
+    assert gridplan.ray_standpoint(g, (1.5, 5.5), 0.0, 3.0, 0.4) == (3, 5)
+    assert gridplan.ray_standpoint(g, (1.5, 5.5), math.pi, 3.0, 0.4) == (0, 5)
+
+
+def glimpse_inputs(pose, head, grid):
+    inputs = tick_inputs(pose, head, grid)
+    inputs["locker/subject"] = {**subject(), "marker_visible": True}
+    return inputs
+
+
+def test_her_marker_while_exploring_drives_toward_it_with_the_head_held():
+    """Exploring at (0, 0) facing east, head 90 deg left: her marker shows. The goal is
+    the 10 cm cell of the point 1 m along the gaze, (0, 1) -> cell centre (0.05, 1.05);
+    the head is held on the gaze (90 deg), the body turns toward the goal, and it stays
+    in `explore` (the scan's creep would have gone to `scan`)."""
+    logic = Logic()
+    logic.head.state = "explore"
+    logic.mem.explore.phase = "look"
+    head = math.pi / 2
+    out = logic.step(glimpse_inputs((0.0, 0.0, 0.0), head, open_grid()), 5.0)
+    e = logic.mem.explore
+    assert out["statemachine/state"]["head"] == "explore"
+    assert e.kind == "marker" and e.goal == pytest.approx((0.05, 1.05))
+    assert out["cmd/turntable"]["angle"] == pytest.approx(head)
+    assert out["cmd/drive"]["w"] > 0.0  # turning left toward the goal
+    # the marker gone: it travels on to the goal, the head still on the gaze
+    out = logic.step(tick_inputs((0.0, 0.0, 0.5), head - 0.5, open_grid()), 5.1)
+    assert e.phase == "travel" and e.kind == "marker"
+    assert out["cmd/turntable"]["angle"] == pytest.approx(head - 0.5)
+
+
+def test_her_marker_without_a_map_creeps_as_the_scan_does():
+    """No grid: straight ahead at `creep_v` (0.15 m/s, nothing in front), head centred."""
+    logic = Logic()
+    ctx = logic.context(glimpse_inputs((0.0, 0.0, 0.0), 0.0, None), 5.0)
+    explore.explore_glimpse(ctx)
+    assert logic.mem.explore.kind != "marker"
+    assert ctx.head_target == 0.0 and ctx.scan_v == pytest.approx(0.15)

@@ -459,11 +459,11 @@ HEAD_CASES = [
     ),
     ("explore-finds", "explore", {"explore": {"phase": "look"}}, {}, "locked"),
     (
-        "explore-glimpses",
+        "explore-glimpses-drives-to-the-marker",  # no longer back to the scan's creep
         "explore",
         {"explore": {"phase": "look"}},
         {"locked": False, "marker": True},
-        "scan",
+        "explore",
     ),
     ("explore-goes-on", "explore", {"explore": {"phase": "look"}}, {"locked": False}, "explore"),
     ("glimpse-lost", "locked", {"last_seen_t": T - 6.5}, {"locked": False, "marker": True}, "scan"),

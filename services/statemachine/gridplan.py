@@ -254,6 +254,43 @@ def plan(g: Coarse, robot_xy, leads, visited, p: dict):
     return None, [], None, unreachable
 
 
+def nearest_standable(g: Coarse, xy, radius_m: float) -> tuple[int, int] | None:
+    """The cell nearest xy (centre to centre) within radius_m whose cell the body may stand
+    on, or None: a point on a door's jamb or against a wall moved to the free cell beside."""
+    centre = g.cell_of(xy)
+    for di, dj in sorted(disc_offsets(radius_m / g.res), key=lambda o: o[0] ** 2 + o[1] ** 2):
+        cell = (centre[0] + di, centre[1] + dj)
+        if g.inside(cell) and not g.blocked[cell[1], cell[0]]:
+            return cell
+    return None
+
+
+def ray_standpoint(g: Coarse, start_xy, angle: float, reach_m: float, snap_m: float):
+    """A cell the body may stand on near the ray from start_xy at `angle` (odom), tried at
+    reach_m and then every quarter metre nearer (down to half a metre): the farthest that
+    has one within snap_m; None when none has."""
+    d = reach_m
+    while d >= 0.5 - 1e-9:
+        xy = (start_xy[0] + d * math.cos(angle), start_xy[1] + d * math.sin(angle))
+        cell = nearest_standable(g, xy, snap_m)
+        if cell is not None:
+            return cell
+        d -= 0.25
+    return None
+
+
+def path_to(g: Coarse, robot_xy, cell, unknown_cost: float):
+    """A* from the robot's cell (allowed even when blocked) to cell, unknown cells costing
+    more; a list of odom points, or None."""
+    start = g.cell_of(robot_xy)
+    if not g.inside(start):
+        return None
+    blocked = g.blocked.copy()
+    blocked[start[1], start[0]] = False
+    path = astar(blocked, start, cell, np.where(g.unknown, unknown_cost, 0.0))
+    return None if path is None else [g.centre(c) for c in path]
+
+
 def path_blocked(g: Coarse, path) -> bool:
     """A point of the path (the first, where the robot stood, left out) now in a blocked
     cell: the map has seen something on the way."""

@@ -33,7 +33,7 @@ HEAD_TABLE = (
     Transition("scan", "unseen", "explore", explore.explore_due, explore.start_explore),
     Transition("scan", "unseen", "scan", None, head.sweep),
     Transition("explore", "seen", "locked", None, explore.explore_found),
-    Transition("explore", "glimpsed", "scan", None, head.creep),
+    Transition("explore", "glimpsed", "explore", None, explore.explore_glimpse),
     Transition("explore", "unseen", "explore", None, explore.explore_step),
     Transition("locked", "seen", "locked", None, head.track),
     Transition("locked", "glimpsed", "scan", head.lost_too_long, head.start_scan),

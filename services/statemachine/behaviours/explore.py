@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 from .. import control, gridplan, sensing
 from ..context import LEFT, Ctx, front_range
-from .head import sweep, track
+from .head import creep, sweep, track
 
 
 @dataclass
@@ -33,6 +33,7 @@ class ExploreMemory:
     travel_t: float = 0.0  # when the travel began
     head_dir: int = LEFT  # the way the head sweeps while travelling
     first_t: float | None = None  # the first tick a guard of this module saw
+    marker_gaze: float | None = None  # rad, odom frame: the gaze when her marker last showed
 
     def stop(self) -> None:
         """She is seen: the exploration ends; what was scanned from is forgotten."""
@@ -76,6 +77,48 @@ def explore_found(ctx: Ctx) -> None:
     """She is seen: the exploration ends, the head tracks her."""
     ctx.mem.explore.stop()
     track(ctx)
+
+
+def explore_glimpse(ctx: Ctx) -> None:
+    """Her marker shows but no body is locked (a door's jamb or a block's edge hides part
+    of her): drive on the map to a standpoint `explore_glimpse_m` along the gaze, the head
+    held on that gaze, planned again at most every `explore_check_s`. The scan's creep went
+    straight on and, with a wall ahead, swept the marker away; the look round that followed
+    came back to it 8 s later, for the rest of the trial (dev rooms 7101-4 and 7101-6).
+    Without a map or a reachable standpoint it creeps as the scan does."""
+    e, p = ctx.mem.explore, ctx.p
+    if ctx.pose is None:
+        creep(ctx)
+        return
+    e.marker_gaze = ctx.pose[2] + ctx.head
+    if e.phase == "travel" and e.kind == "marker" and ctx.t - e.checked_t < p["explore_check_s"]:
+        travel(ctx)
+        return
+    if not plan_to_marker(ctx):
+        creep(ctx)
+        return
+    travel(ctx)
+
+
+def plan_to_marker(ctx: Ctx) -> bool:
+    """Travel to a standpoint toward her marker (kind `marker`); False when none is
+    reachable on the map."""
+    e, p, g = ctx.mem.explore, ctx.p, coarse(ctx)
+    if g is None:
+        return False
+    cell = gridplan.ray_standpoint(
+        g, ctx.pose[:2], e.marker_gaze, p["explore_glimpse_m"], p["explore_glimpse_snap_m"]
+    )
+    path = (
+        None if cell is None else gridplan.path_to(g, ctx.pose[:2], cell, p["explore_unknown_cost"])
+    )
+    if path is None:
+        return False
+    goal = g.centre(cell)
+    e.phase, e.goal, e.path, e.kind = "travel", goal, path, "marker"
+    e.best_m, e.best_t, e.travel_t, e.checked_t = math.inf, ctx.t, ctx.t, ctx.t
+    ctx.note = f"explore: toward her marker at ({goal[0]:.2f}, {goal[1]:.2f})"
+    return True
 
 
 def explore_step(ctx: Ctx) -> None:
@@ -224,8 +267,19 @@ def drive_path(ctx: Ctx) -> None:
     v = min(p["explore_v"], dist) * control.alignment_factor(bearing, p)
     ctx.scan_v = min(v, control.obstacle_speed_cap(front_range(ctx), p))
     ctx.scan_w = control.turn_rate(bearing, p)
+    if e.kind == "marker":
+        hold_gaze(ctx, e.marker_gaze)
+        return
     limit = e.head_dir * p["explore_head_rad"]
     if abs(ctx.head - limit) <= p["scan_limit_tol"]:
         e.head_dir = -e.head_dir
         limit = -limit
     ctx.head_target, ctx.head_rate = limit, p["scan_rate"]
+
+
+def hold_gaze(ctx: Ctx, gaze: float) -> None:
+    """Head toward an odom-frame direction (within its travel), at the scan's rate: the
+    marker stays in view while the body turns along the path."""
+    p, limit = ctx.p, ctx.p["head_limit_rad"]
+    ctx.head_target = max(-limit, min(limit, sensing.wrap(gaze - ctx.pose[2])))
+    ctx.head_rate = p["scan_rate"]
