@@ -194,6 +194,80 @@ def test_evidence_fades_toward_unknown_with_decay_s():
     assert M.decay_factor(40.0, 40.0) == pytest.approx(math.exp(-1.0))
 
 
+RING_BEARINGS = np.radians(np.arange(8) * 45.0)
+JAMB_XY = (0.3 * math.cos(math.radians(32)), 0.3 * math.sin(math.radians(32)))  # (0.254, 0.159)
+
+
+def test_in_cones_is_each_cone_up_to_its_reach():
+    x = np.array([0.45, JAMB_XY[0], 0.0])
+    y = np.array([0.0, JAMB_XY[1], 0.0])
+    everywhere = np.full(8, 4.0)
+    # 0.45 m ahead: on the front sensor's axis; the jamb end at 32 deg, 0.3 m: 88 deg off the
+    # front sensor's axis (it sits at 0.25, 0) and 58 deg off the left diagonal's (at 0.18,
+    # 0.18: dx 0.08, dy -0.02); the robot's centre is behind every sensor
+    cones = M.in_cones(x, y, (0.0, 0.0, 0.0), RING_BEARINGS, everywhere, 0.25, 15.0)
+    assert cones.tolist() == [True, False, False]
+    front_echo = everywhere.copy()
+    front_echo[0] = 0.1  # an echo 0.1 m from the sensor: it observes no farther (0.2 m on)
+    cones = M.in_cones(x, y, (0.0, 0.0, 0.0), RING_BEARINGS, front_echo, 0.25, 15.0)
+    assert cones.tolist() == [False, False, False]
+
+
+def test_cone_reach_is_the_echo_or_ring_max_and_nothing_for_a_negative_reading():
+    reach = M.cone_reach([0.7, math.nan, 5.0, -1.0], 4.0)
+    assert reach.tolist() == [0.7, 4.0, 4.0, 0.0]
+
+
+def test_the_blind_disc_is_the_cells_within_depth_min_m_of_the_camera():
+    mapper = M.Logic()
+    mapper.step(inputs(), 0.0)
+    g = mapper.grid
+    cells = set(g.blind_cells((0.0, 0.0, 0.0), 0.0).tolist())
+    # cell [100, 109] is centred 0.476 m ahead (x 0.475, y 0.025), [100, 110] 0.526 m
+    assert 100 * N + 109 in cells and 100 * N + 110 not in cells
+    assert 100 * N + 100 in cells  # the cell under the camera
+
+
+def test_cells_no_sensor_observes_keep_their_evidence():
+    """The jamb of room 7101-3: 0.3 m away at 32 deg, between the ring's front and diagonal
+    cones and inside the depth camera's 0.5 m blind range: it stays lethal however long the
+    robot stands there, while a mark 1 m ahead in the camera's view fades."""
+    mapper = M.Logic()
+    mapper.step(inputs(ranges=no_echo()), 0.0)
+    g = mapper.grid
+    ji, jj = (int(v) for v in M.cell_of(*JAMB_XY, g.origin, g.res))
+    fi, fj = (int(v) for v in M.cell_of(1.0, 0.0, g.origin, g.res))
+    g.depth[jj, ji] = g.ring[jj, ji] = 3.5
+    g.depth[fj, fi] = 3.5
+    for t in range(1, 45):  # 44 ticks of 1 s, as long as the map stop held the robot
+        mapper.step(inputs(ranges=no_echo()), float(t))
+    assert g.depth[jj, ji] == 3.5 and g.ring[jj, ji] == 3.5
+    # 3.5 * exp(-44 / 40) = 1.165: below lethal_l 1.2
+    assert g.depth[fj, fi] == pytest.approx(3.5 * math.exp(-44 / 40), rel=1e-4)
+    cells = mapper.message((0.0, 0.0, 0.0))["cells"]
+    assert cells[jj, ji] == M.LETHAL and cells[fj, fi] != M.LETHAL
+
+
+def test_a_ring_mark_in_the_blind_disc_fades_where_a_cone_observes_it():
+    """0.45 m straight ahead, beyond an echo 0.1 m from the front sensor: the cone does not
+    observe it, so it holds; with the echo at 0.3 m the cone reaches it and it fades (the
+    echo's own cells, 0.55 m ahead, are re-marked instead)."""
+    blocked = {"ranges_m": np.full(8, np.nan), "bearings": RING_BEARINGS}
+    for echo, kept in ((0.1, True), (0.3, False)):
+        blocked["ranges_m"][0] = echo
+        mapper = M.Logic()
+        mapper.step(inputs(), 0.0)
+        g = mapper.grid
+        i, j = (int(v) for v in M.cell_of(0.45, 0.0, g.origin, g.res))
+        g.ring[j, i] = 2.0
+        mapper.step({**inputs(), "ultrasonic/ranges": dict(blocked)}, 1.0)
+        if kept:
+            assert g.ring[j, i] == 2.0
+        else:  # faded, then cleared by the free ray up to the echo
+            expected = 2.0 * math.exp(-1 / 40) - P["l_free_ring"]
+            assert g.ring[j, i] == pytest.approx(expected, rel=1e-5)
+
+
 def test_costs_follow_nav2():
     assert M.cost_of(0.0, P) == M.UNKNOWN
     assert M.cost_of(1.2, P) == M.LETHAL and M.cost_of(3.5, P) == M.LETHAL

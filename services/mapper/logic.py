@@ -26,8 +26,12 @@ the floor or an obstacle must return (something nearer than the camera's minimum
 dropouts) clears nothing.
 
 People (kinect/bodies) move: cells within `body_clear_m` of a tracked body are not marked and
-are cleared (log-odds held at or below 0). Everything fades toward unknown with the time
-constant `decay_s`.
+are cleared (log-odds held at or below 0). Everything a sensor could observe now fades toward
+unknown with the time constant `decay_s`; what no sensor can observe now keeps its evidence (the
+blind-disc hold): Nav2's obstacle layer clears only by observation, and a robot that came too
+near an obstacle for its sensors must not forget it for that alone. Unobservable: the depth
+layer's cells within `depth_min_m` of the camera (it reads nothing nearer), and the ring layer's
+cells there that no ring cone reaches this tick.
 """
 
 from __future__ import annotations
@@ -361,6 +365,28 @@ def body_cells(people: np.ndarray, origin, res: float, n: int, radius: float, of
 # ---------------------------------------------------------------- evidence
 
 
+def wrap_angle(a):
+    """Angles wrapped to [-pi, pi)."""
+    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def cone_reach(ranges_m, ring_max_m: float) -> np.ndarray:
+    """How far each sensor observes along its cone this tick (m): to its echo, to ring_max_m
+    without one, nowhere for a negative reading (it says nothing)."""
+    echo = echo_ranges(ranges_m, ring_max_m)
+    return np.where(np.isnan(echo), 0.0, np.minimum(echo, ring_max_m))
+
+
+def in_cones(x, y, pose, bearings, reach, ring_radius_m: float, cone_deg: float) -> np.ndarray:
+    """Points (x, y) inside any sensor's cone (from the sensor on the body edge, within half
+    the cone's width of its axis) no farther than that sensor's reach."""
+    yaw = pose[2] + np.asarray(bearings, dtype=float)[:, None]  # (N, 1): every sensor
+    dx = x[None, :] - (pose[0] + ring_radius_m * np.cos(yaw))  # against every point
+    dy = y[None, :] - (pose[1] + ring_radius_m * np.sin(yaw))
+    inside = np.abs(wrap_angle(np.arctan2(dy, dx) - yaw)) <= math.radians(cone_deg) / 2.0
+    return (inside & (np.hypot(dx, dy) <= np.asarray(reach)[:, None])).any(axis=0)
+
+
 def decay_factor(dt: float, decay_s: float) -> float:
     """Share of its log-odds a cell keeps over dt s (fading toward unknown, 0)."""
     return math.exp(-max(dt, 0.0) / decay_s) if decay_s > 0 else 1.0
@@ -420,9 +446,10 @@ class Grid:
         self.origin: tuple[float, float] | None = None
         self.depth = np.zeros((self.n, self.n), dtype=np.float32)
         self.ring = np.zeros((self.n, self.n), dtype=np.float32)
-        self.tables = depth_tables(p)
+        self.tables = depth_tables(p, p["depth_min_m"])
         self.spread, self.ring_d = ring_samples(p)
         self.disc = disc_offsets(p["body_clear_m"], self.res)
+        self.blind_disc = disc_offsets(p["depth_min_m"], self.res)
         self.cost_lut = cost_table(p)
         self.ring_change = evidence_table(p["l_hit_ring"], p["l_free_ring"])
         self.depth_change = evidence_table(p["l_hit_depth"], p["l_free_depth"])
@@ -445,10 +472,37 @@ class Grid:
         self.ring = shift_layer(self.ring, di, dj)
         self.origin = (self.origin[0] + di * self.res, self.origin[1] + dj * self.res)
 
-    def fade(self, dt: float) -> None:
+    def blind_cells(self, pose, head: float | None) -> np.ndarray:
+        """Flat indices of the cells whose centre lies within depth_min_m of the camera: the
+        depth camera observes none of them (without a head angle it is placed at head 0; the
+        frame is skipped then and observes nothing anyway)."""
+        cx, cy, _ = camera_xy(pose, head or 0.0, self.p["mount_forward_m"])
+        camera = np.array([[cx, cy]])
+        return body_cells(
+            camera, self.origin, self.res, self.n, self.p["depth_min_m"], self.blind_disc
+        )
+
+    def ring_unseen(self, cells: np.ndarray, pose, ranges: dict | None) -> np.ndarray:
+        """Those of the cells (flat indices) that no ring cone reaches this tick (all of them
+        without a ring message)."""
+        if ranges is None or cells.size == 0:
+            return cells
+        p = self.p
+        x = self.origin[0] + (cells % self.n + 0.5) * self.res
+        y = self.origin[1] + (cells // self.n + 0.5) * self.res
+        reach = cone_reach(ranges["ranges_m"], p["ring_max_m"])
+        seen = in_cones(x, y, pose, ranges["bearings"], reach, p["ring_radius_m"], p["cone_deg"])
+        return cells[~seen]
+
+    def fade(self, dt: float, hold_depth=None, hold_ring=None) -> None:
+        """Every cell's evidence fades, but for the listed ones (flat indices) of each layer,
+        which keep theirs (no sensor can observe them now: the blind-disc hold)."""
         k = np.float32(decay_factor(dt, self.p["decay_s"]))
-        self.depth *= k
-        self.ring *= k
+        for layer, hold in ((self.depth, hold_depth), (self.ring, hold_ring)):
+            kept = None if hold is None else layer.reshape(-1)[hold]
+            layer *= k
+            if kept is not None:
+                layer.reshape(-1)[hold] = kept
 
     def index(self, x, y) -> np.ndarray:
         """Flat indices of the cells that odom points (x, y) fall in (off-grid points dropped)."""
@@ -583,17 +637,19 @@ class Logic(ParamLogic):
             return {}  # nowhere to put what is seen
         g = self.grid
         g.follow(pose[0], pose[1])
-        g.fade(0.0 if self.last_t is None else min(t - self.last_t, 1.0))
-        self.last_t = t
         turntable = inputs.get("state/turntable")
         head = head_angle(turntable, p["head_max_rad"])
         self.refused("refused_head", turntable, head)
+        ranges = inputs.get("ultrasonic/ranges")
+        blind = g.blind_cells(pose, head)
+        dt = 0.0 if self.last_t is None else min(t - self.last_t, 1.0)
+        g.fade(dt, hold_depth=blind, hold_ring=g.ring_unseen(blind, pose, ranges))
+        self.last_t = t
         bodies = (inputs.get("kinect/bodies") or {}).get("bodies") or []
         # without the head angle the bodies cannot be placed (nor the depth image)
         people = np.zeros((0, 2))
         if head is not None:
             people = bodies_xy(bodies, pose, head, p["mount_forward_m"], p["size_m"])
-        ranges = inputs.get("ultrasonic/ranges")
         if ranges is not None:
             g.add_ring(pose, ranges["ranges_m"], ranges["bearings"], people)
         depth = self.usable_depth(inputs.get("kinect/depth"))
