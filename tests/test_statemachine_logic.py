@@ -13,7 +13,12 @@ import pytest
 from services.statemachine import context, loops
 from services.statemachine.behaviours import approach, peek, retreat
 from services.statemachine.context import LEFT, RIGHT
-from services.statemachine.logic import Logic, motion_stop_reason, needed_inputs
+from services.statemachine.logic import (
+    Logic,
+    map_hold_start,
+    motion_stop_reason,
+    needed_inputs,
+)
 from services.statemachine.loops import BASE_TABLE, HEAD_TABLE
 from services.statemachine.tables import InvalidEvent
 from tests.grids import FREE, uniform_grid
@@ -112,6 +117,9 @@ BASE_CASES = [
     ("approach-arrives", "approach", {}, {"range_m": 2.7}, "in_zone", "idle"),
     ("approach-blocked", "approach", {}, {"ranges": front(0.5)}, "blocked_ahead", "pathfinding"),
     ("approach-drives", "approach", {}, {"ranges": front(0.7)}, "", "approach"),
+    # the map's stop has held the forward command 1 s (map_blocked_s): go round; 0.5 s: not yet
+    ("approach-map-held", "approach", {"map_stop_t": T - 1.0}, {}, "blocked_ahead", "pathfinding"),
+    ("approach-map-held-briefly", "approach", {"map_stop_t": T - 0.5}, {}, "", "approach"),
     (
         "approach-too-near-wall-behind",
         "approach",
@@ -961,3 +969,42 @@ def test_a_plan_on_the_other_side_is_taken_only_when_it_persists():
     out = logic.step(inputs(verdict="right", mode="map", path=[[0.0, 0.0], [0.5, -0.3]]), T)
     assert (logic.mem.side, logic.mem.follow_path.t) == (RIGHT, T)
     assert out["cmd/drive"]["w"] < 0.0
+
+
+# (since, a map stop this tick, commanded v, expected since) at t = T
+MAP_HOLD_CASES = [
+    (None, True, 0.3, T),  # the first tick it holds a forward command
+    (T - 2.0, True, 0.3, T - 2.0),  # still holding: the start is kept
+    (T - 2.0, False, 0.3, None),  # let go
+    (T - 2.0, True, -0.3, None),  # backing: not the way ahead
+    (T - 2.0, True, 0.0, None),
+]
+
+
+@pytest.mark.parametrize("since,stopped,v,expected", MAP_HOLD_CASES)
+def test_map_hold_start(since, stopped, v, expected):
+    reason = "map: occupied cell 0.10 m ahead" if stopped else None
+    assert map_hold_start(since, reason, v, T) == expected
+
+
+def wall_grid(x_m: float):
+    """FREE_GRID with a lethal column of cells at x = x_m (the robot at the origin facing +x)."""
+    grid = {**FREE_GRID, "cells": FREE_GRID["cells"].copy()}
+    i = int((x_m - grid["origin"][0]) / grid["resolution"])
+    grid["cells"][:, i] = 254
+    return grid
+
+
+def test_a_map_stop_held_for_map_blocked_s_sends_approach_round():
+    """A wall 0.35 m ahead that only the map knows (no echo): the map stops the approach; a
+    second later approach takes it as blocked ahead and goes to pathfinding."""
+    logic = prime("approach")
+    held = {**inputs(), "mapper/grid": wall_grid(0.35)}
+    out = logic.step(held, T)
+    assert out["statemachine/state"]["safety"].startswith("map: occupied cell")
+    assert out["cmd/drive"]["v"] == 0.0 and logic.mem.map_stop_t == T
+    logic.step(held, T + 0.5)
+    assert logic.base.state == "approach" and logic.mem.map_stop_t == T
+    logic.step(held, T + 1.0)
+    assert (logic.fired[1].row.guard_name, logic.base.state) == ("blocked_ahead", "pathfinding")
+    assert logic.mem.map_stop_t is None  # pathfinding stops: nothing forward is held

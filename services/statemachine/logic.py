@@ -64,6 +64,14 @@ def motion_stop_reason(v: float, ranges_m, stop_m: float) -> str | None:
     return None
 
 
+def map_hold_start(since: float | None, map_reason: str | None, v: float, t: float):
+    """When the map's stop began holding a forward command: kept while it holds one (t on
+    its first tick), None on a tick it does not (the guard map_held reads it)."""
+    if map_reason is None or v <= 0.0:
+        return None
+    return t if since is None else since
+
+
 def subject_seen(subject: dict | None) -> bool:
     return bool(subject and subject.get("locked") and subject.get("bearing") is not None)
 
@@ -206,9 +214,10 @@ class Logic:
         if reason:
             ctx.v, ctx.w = 0.0, 0.0
             return reason
-        reason = motion_stop_reason(ctx.v, ctx.ranges, self.p["stop_m"]) or self.map_stop(
-            ctx, inputs.get("mapper/grid")
-        )
+        reason = motion_stop_reason(ctx.v, ctx.ranges, self.p["stop_m"])
+        map_reason = None if reason else self.map_stop(ctx, inputs.get("mapper/grid"))
+        self.mem.map_stop_t = map_hold_start(self.mem.map_stop_t, map_reason, ctx.v, ctx.t)
+        reason = reason or map_reason
         if reason:
             ctx.v = 0.0
         return reason

@@ -64,15 +64,24 @@ def aligned(ctx: Ctx) -> bool:
     return ctx.theta is not None and abs(ctx.theta) <= ctx.p["align_tol_rad"]
 
 
+def map_held(ctx: Ctx) -> bool:
+    """The map's footprint stop has held a forward command for `map_blocked_s` or more: an
+    obstacle the ring does not see (between its cones, above its beams) is in the way, and
+    waiting gains nothing (room 7101-3 waited 44 s before a door jamb)."""
+    since = ctx.mem.map_stop_t
+    return since is not None and ctx.t - since >= ctx.p["map_blocked_s"]
+
+
 def blocked_ahead(ctx: Ctx) -> bool:
     """About to drive forward and an obstruction (not the subject) is closer than obstacle_m
-    ahead (unless she is within creeping reach) or than obstacle_diag_m on a diagonal."""
+    ahead (unless she is within creeping reach) or than obstacle_diag_m on a diagonal, or the
+    map's stop has held the way ahead (map_held)."""
     p, r = ctx.p, ctx.range_m
     if r is None or ctx.theta is None or abs(ctx.theta) >= p["drive_align_rad"]:
         return False
     if approach_target_speed(ctx) <= 0.0:
         return False
-    if diagonal_range(ctx) < p["obstacle_diag_m"]:
+    if diagonal_range(ctx) < p["obstacle_diag_m"] or map_held(ctx):
         return True
     near = front_range(ctx) < min(p["obstacle_m"], r - p["subject_clear_m"])
     return near and not within_creep_reach(ctx)
