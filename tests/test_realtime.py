@@ -223,3 +223,43 @@ def test_a_killed_launcher_leaves_no_orphans():
     while time.monotonic() < deadline and not all(gone(p) for p in pids):
         time.sleep(0.1)
     assert [p for p in pids if not gone(p)] == []
+
+
+def test_chaos_counts_the_drive_path_apart_from_side_channels():
+    from services.tools.chaos import drive_upstream, summarize
+
+    upstream = drive_upstream()
+    # the state machine and all it reads, transitively; the referee and the preview not
+    assert {
+        "statemachine",
+        "locker",
+        "airmt",
+        "ultrasonic",
+        "mapper",
+        "decider",
+        "kinect",
+    } <= upstream
+    assert {"ircam", "depthcam"} <= upstream  # on the robot they feed the chain
+    assert "preview" not in upstream and "referee" not in upstream
+
+    def pair(service, rest_s, control):
+        return {
+            "fault": "kill",
+            "service": service,
+            "fired_t": 4.0,
+            "rest_s": rest_s,
+            "outcome": "success",
+            "collisions": 0,
+            "back_s": 0.4,
+            "resume_s": 0.4,
+            "control_path": control,
+        }
+
+    got = summarize(
+        [pair("airmt", 0.25, True), pair("preview", 5.6, False), pair("locker", 0.4, True)]
+    )
+    assert (got["rest_within_limit"], got["control_pairs"], got["control_rest_within_limit"]) == (
+        1,
+        2,
+        1,
+    )

@@ -29,6 +29,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from services.common.topology import load_topology
+
 FAULTS = ("kill", "stop", "router-restart")
 REST_MPS = 0.01
 DEFAULT_AT_S = 4.0
@@ -158,8 +160,28 @@ def run_pair(crew, scenario, fault: Fault, seed: int) -> dict:
         "collisions": result["collisions"],
         "restarts": restarts,
         "notes": fault.notes,
+        "control_path": fault.kind == "router-restart" or fault.service in drive_upstream(),
         "result": result,
     }
+
+
+def drive_upstream(topology=None) -> set[str]:
+    """The services whose outputs reach `cmd/drive` (the state machine and every service it
+    reads, transitively): a fault in one of them must stop the base. The others (the
+    preview) are side channels: the robot rightly keeps going without them."""
+    topology = topology or load_topology()
+    wanted, found = {"cmd/drive"}, set()
+    while True:
+        more = {
+            s.name
+            for s in topology.services.values()
+            if s.name not in found and s.name != "referee" and wanted & set(s.outputs)
+        }
+        if not more:
+            return found
+        found |= more
+        for name in more:
+            wanted |= set(topology.services[name].inputs)
 
 
 def settle(crew, scenario, timeout_s: float = 30.0) -> None:
@@ -176,10 +198,15 @@ def summarize(pairs: list[dict]) -> dict:
     faulted = [p for p in pairs if p["fired_t"] is not None]
     rests = [p["rest_s"] for p in faulted]
     router = [p for p in faulted if p["fault"] == "router-restart"]
+    control = [p for p in faulted if p.get("control_path", True)]
     return {
         "pairs": len(pairs),
         "faults_fired": len(faulted),
         "rest_within_limit": sum(r is not None and r <= REST_LIMIT_S for r in rests),
+        "control_pairs": len(control),
+        "control_rest_within_limit": sum(
+            p["rest_s"] is not None and p["rest_s"] <= REST_LIMIT_S for p in control
+        ),
         "rest_limit_s": REST_LIMIT_S,
         "max_rest_s": max((r for r in rests if r is not None), default=None),
         "never_rested": sum(r is None for r in rests),
