@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from services.decider import planner as P
-from services.decider.logic import Logic, choose_side, her_position
+from services.decider.logic import Force, Logic, choose_side, force_after, her_position
 
 pytestmark = pytest.mark.unit
 
@@ -189,6 +189,49 @@ def test_map_mode_forced_side_plans_that_side():
     )["decider/verdict"]
     assert v["verdict"] == "left" and v["plan"]["reason"] == "forced"
     assert v["path"][:, 1].max() > 0.9  # round the left end of the box
+
+
+def test_force_lasts_from_the_first_obstruction_to_the_first_clear_line():
+    clear = {"obstructed": False, "reason": None}
+    blocked = {"obstructed": True, "reason": None}
+    boxed = {"obstructed": True, "reason": "robot boxed in"}
+    start = Force("left")
+    assert force_after(start, clear) == Force("left", False)  # no detour begun yet
+    engaged = force_after(start, blocked)
+    assert engaged == Force("left", True)
+    assert force_after(engaged, boxed) == engaged  # a tick that could not plan says nothing
+    assert force_after(engaged, clear) == Force()  # the obstruction is passed: free
+    assert force_after(Force(), blocked) == Force()  # a free run is never forced
+
+
+def inputs_at(grid, robot_xy, her_xy) -> dict:
+    """inputs_with, the robot at robot_xy (yaw 0, head ahead), her seen at her_xy."""
+    dx, dy = her_xy[0] - robot_xy[0], her_xy[1] - robot_xy[1]
+    odometry = {"x": robot_xy[0], "y": robot_xy[1], "yaw": 0.0, "v": 0.0, "w": 0.0}
+    subject = {"locked": True, "bearing": math.atan2(dy, dx), "range_m": math.hypot(dx, dy)}
+    return {
+        **inputs_with(grid),
+        "state/odometry": odometry,
+        "locker/subject": subject | {"cell": 255.5},
+    }
+
+
+def test_map_mode_force_holds_for_the_first_detour_only():
+    # the box at x 0.8-1.2 m reaches 0.9 m left, 0.3 m right of the line to her at (4.5, 0):
+    # the right is shorter, the run is forced left
+    grid, her = box_grid(0.8, 1.2, -0.3, 0.9), (4.5, 0.0)
+    logic = Logic({"mode": "map", "force_side": "left"})
+    v = logic.step(inputs_at(grid, (0.0, 0.0), her), 0.0)["decider/verdict"]
+    assert v["verdict"] == "left" and v["plan"]["reason"] == "forced"
+    assert v["plan"]["left_m"] > v["plan"]["right_m"]
+    # beside the box on the left, 0.7 m above its top: the line to her is clear (it passes
+    # 0.6 m over the top edge at x = 1.2, beyond the 0.3 m lethal reach): the force ends
+    v = logic.step(inputs_at(grid, (1.0, 1.6), her), 0.1)["decider/verdict"]
+    assert v["plan"]["reason"] == "no obstruction: paper's verdict"
+    # the same box met again from the start: the decider's own choice, the shorter right
+    v = logic.step(inputs_at(grid, (0.0, 0.0), her), 0.2)["decider/verdict"]
+    assert v["verdict"] == "right" and v["plan"]["reason"] == "shorter"
+    assert (v["path"][1:, 1] < 0.05).all()
 
 
 def test_map_mode_tie_and_fallbacks_take_the_papers_verdict():

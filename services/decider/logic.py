@@ -22,6 +22,7 @@ eq 22 (non-uniform clear, L = -109.1 vs R = -109.4 reported as "right"; non-unif
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -153,26 +154,54 @@ def choose_side(left_m, right_m, paper_side: str, tie_m: float, forced: str | No
     return ("left" if left_m < right_m else "right"), "shorter"
 
 
+@dataclass(frozen=True)
+class Force:
+    """The alternate run's side in map mode (`force_side`). The state machine forces only the
+    trial's first decision (`force_first_verdict`); the plans must go round the same way
+    for that decision's detour, and no longer: forcing every later plan too made the robot
+    go round the far side of everything it met afterwards (4-8x the oracle, timeouts). So
+    the force is `engaged` by the first forced plan round an obstruction and ends on the
+    first tick after it whose straight line to her is clear on the inflated grid: the
+    obstruction that detour went round is passed. Before an obstruction is seen, no detour
+    has begun, so a clear line does not end the force."""
+
+    side: str | None = None
+    engaged: bool = False
+
+
+def force_after(force: Force, plans: dict) -> Force:
+    """The force for this tick, given its plans: engaged by an obstruction, ended by a clear
+    line once engaged; unchanged on a tick that could not plan (`reason` set)."""
+    if force.side is None or plans["reason"]:
+        return force
+    if plans["obstructed"]:
+        return Force(force.side, True)
+    return Force() if force.engaged else force
+
+
 def map_verdict(
-    inputs: dict, paper_side: str | None, p: dict
-) -> tuple[str | None, dict, np.ndarray]:
-    """(verdict, plan, path) of map mode for one tick."""
+    inputs: dict, paper_side: str | None, p: dict, force: Force = Force()
+) -> tuple[str | None, dict, np.ndarray, Force]:
+    """(verdict, plan, path, force after this tick) of map mode for one tick."""
     if paper_side is None:
-        return None, plan_record(None, None, None, "no subject", None), NO_PATH
+        return None, plan_record(None, None, None, "no subject", None), NO_PATH, force
     grid = inputs.get("mapper/grid")
-    forced = p["force_side"] or None
-    side = forced or paper_side
+    side = force.side or paper_side
     if grid is None:
-        return side, plan_record(None, None, side, "no grid: paper's verdict", None), NO_PATH
+        plan = plan_record(None, None, side, "no grid: paper's verdict", None)
+        return side, plan, NO_PATH, force
     pose = robot_pose(inputs.get("state/odometry"), grid)
     her = her_position(inputs.get("locker/subject"), inputs.get("state/turntable"), pose)
     if her is None:
         why = "no head angle" if inputs.get("state/turntable") is None else "no range"
-        return side, plan_record(None, None, side, f"{why}: paper's verdict", None), NO_PATH
+        plan = plan_record(None, None, side, f"{why}: paper's verdict", None)
+        return side, plan, NO_PATH, force
     plans = planner.plan_both_sides(grid, pose[:2], her, planner.PlanParams.from_params(p))
+    force = force_after(force, plans)
+    forced = force.side
     if plans["reason"]:
         reason = f"{plans['reason']}: paper's verdict" if not forced else "forced"
-        return side, plan_record(None, None, side, reason, None), NO_PATH
+        return side, plan_record(None, None, side, reason, None), NO_PATH, force
     left, right = plans["left"], plans["right"]
     left_m = left.length_m if left else None
     right_m = right.length_m if right else None
@@ -182,7 +211,7 @@ def map_verdict(
     chosen = plans[side]
     path = planner.resample(chosen.path, p["path_spacing_m"]) if chosen else NO_PATH
     goal = chosen.goal if chosen else None
-    return side, plan_record(left_m, right_m, side, reason, goal), path
+    return side, plan_record(left_m, right_m, side, reason, goal), path, force
 
 
 class Logic(ParamLogic):
@@ -198,6 +227,7 @@ class Logic(ParamLogic):
             raise ValueError(
                 f"decider: force_side must be left, right or empty, not {self.p['force_side']!r}"
             )
+        self.force = Force(self.p["force_side"] or None)
 
     def weights(self) -> tuple[float, float, float, float]:
         """(w_D, w_R, w_P, c_T) for the current mode."""
@@ -237,7 +267,8 @@ class Logic(ParamLogic):
         out = self.decide(depth, perimeter, p_cell)
         if self.p["mode"] == "map":
             paper_side = self.paper_side(out, inputs.get("locker/subject"), cells)
-            out["verdict"], out["plan"], out["path"] = map_verdict(inputs, paper_side, self.p)
+            side, plan, path, self.force = map_verdict(inputs, paper_side, self.p, self.force)
+            out["verdict"], out["plan"], out["path"] = side, plan, path
         return {"decider/verdict": out}
 
     @staticmethod
