@@ -1,6 +1,7 @@
 # carmi: two commands on a fresh machine.
 #   make run   creates the environment, installs, runs the paper's scenario suite with every
-#              service as its own process, and writes the report (its folder is printed last)
+#              service as its own process, in decider mode map and then in the paper's mode,
+#              and writes the report: the paper's tables, map mode beside (folder printed last)
 #   make test  installs everything the tests need (Debian packages too) and runs the suite
 PYTHON ?= python3
 VENV := .venv
@@ -9,6 +10,7 @@ SUDO := $(shell [ "$$(id -u)" -eq 0 ] || echo sudo)
 APT_FILES := $(wildcard firmware/apt.txt deploy/apt.txt)
 OUT ?= out/paper-suite
 TRIALS ?= 5
+MAP_TRIALS ?= $(TRIALS)
 PORT ?= /dev/carmi-board
 include firmware/port-check.mk
 
@@ -45,8 +47,11 @@ test: apt venv firmware lint no-analytics
 	$(BIN)/python -m pytest -q -p no:cacheprovider tests
 
 run: venv no-analytics
+	$(BIN)/carmi referee suite services/referee/scenarios --processes --decider-mode map \
+		--trials $(MAP_TRIALS) --json $(OUT)/map-result.json
 	$(BIN)/carmi referee suite services/referee/scenarios --processes \
-		--trials $(TRIALS) --json $(OUT)/result.json --report $(OUT)
+		--trials $(TRIALS) --json $(OUT)/result.json --report $(OUT) \
+		--beside map=$(OUT)/map-result.json
 	@echo "report: $(abspath $(OUT))/report.md"
 
 systemd: venv

@@ -1,11 +1,14 @@
 """The report: Markdown, figure and CSV logs from a small hand-made run."""
 
+import copy
 import csv
+import json
 import math
 from types import SimpleNamespace
 
 import cv2
 import numpy as np
+import pytest
 
 from services.referee import judge, report
 from services.referee.scenario import Obstacle, Person, Scenario
@@ -141,3 +144,35 @@ def test_side_note_names_the_shorter_side():
     )
     assert report.side_note((2.305, 2.31)).endswith("(about equal).")
     assert report.side_note(None) == ""
+
+
+def test_beside_sets_another_run_beside_this_one(tmp_path):
+    doc, runs = make_run()
+    other = copy.deepcopy(doc)
+    other["scenarios"][0]["trials"][0]["distance_m"] = 2.5
+    other["scenarios"][0]["trials"][0]["alternate"]["outcome"] = "timeout"
+    row = report.beside_rows(doc, other)[0]
+    # this run: 2.69 m chosen, 3.374 m alternate (as above), oracle 2.3 m, one contact
+    assert row[:2] == ["demo", None]
+    assert row[2:9] == ["right (1/1)", 2.69, 3.374, 2.69 / 2.3, 3.374 / 2.3, 1, "0 / 0"]
+    assert row[9:16] == ["right (1/1)", 2.5, 3.374, 2.5 / 2.3, 3.374 / 2.3, 1, "0 / 1"]
+    assert row[16] == 2.3
+    text = report.write_report(doc, runs, tmp_path, beside=("map", other)).read_text()
+    assert "## This run beside `map`" in text and "| map: dist. (m) |" in text
+    assert "beside" not in report.write_report(doc, runs, tmp_path / "plain").read_text()
+
+
+def test_beside_option_reads_label_and_document(tmp_path):
+    from services.referee.cli import beside_document
+
+    doc, _ = make_run()
+    path = tmp_path / "map.json"
+    path.write_text(json.dumps(doc))
+    assert beside_document(f"map={path}") == ("map", doc)
+    assert beside_document(None) is None
+    for bad in ("map", f"={path}", f"map={tmp_path / 'none.json'}"):
+        with pytest.raises(ValueError):
+            beside_document(bad)
+    path.write_text("[]")
+    with pytest.raises(ValueError, match="not a result document"):
+        beside_document(f"map={path}")

@@ -23,6 +23,12 @@ def add_parser(sub) -> None:
         r.add_argument("--json", metavar="OUT", help="write the JSON result here")
         r.add_argument("--report", metavar="DIR", help="write Markdown, PNG and CSV here")
         r.add_argument(
+            "--beside",
+            metavar="LABEL=JSON",
+            help="--report: table another run's result document (e.g. map=out/map.json, the"
+            " same scenarios in decider mode map) beside this run's",
+        )
+        r.add_argument(
             "--no-alternate", action="store_true", help="do not drive the alternate route"
         )
         r.add_argument("--processes", action="store_true", help="every service its own process")
@@ -109,6 +115,23 @@ def parse_sets(items: list[str]) -> dict:
     return out
 
 
+def beside_document(text: str | None) -> tuple[str, dict] | None:
+    """--beside LABEL=JSON: (label, the result document), read before the run so a wrong
+    path fails at once, not after it; None without the option."""
+    if not text:
+        return None
+    label, sep, path = text.partition("=")
+    if not sep or not label or not path:
+        raise ValueError(f"{text!r}: expected LABEL=JSON")
+    try:
+        doc = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path}: {e}") from None
+    if not isinstance(doc, dict) or "scenarios" not in doc or "summary" not in doc:
+        raise ValueError(f"{path}: not a result document (no scenarios and summary)")
+    return label, doc
+
+
 def scenario_files(args) -> list[Path]:
     if args.referee_cmd == "run":
         return [Path(args.file)]
@@ -132,6 +155,14 @@ def run_command(args) -> int:
         return 2
     except OSError as e:
         print(f"carmi referee: {e}", file=sys.stderr)
+        return 2
+    try:
+        args.beside_doc = beside_document(args.beside)
+    except ValueError as e:
+        print(f"carmi referee: --beside: {e}", file=sys.stderr)
+        return 2
+    if args.beside and not args.report:
+        print("carmi referee: --beside is a part of the report: give --report", file=sys.stderr)
         return 2
     if args.connect and args.board != "sim":
         print("carmi referee: --board runs the services here: not with --connect", file=sys.stderr)
@@ -260,7 +291,7 @@ def write_outputs(doc: dict, runs, args) -> None:
     if args.report:
         from services.referee.report import write_report
 
-        write_report(doc, runs, Path(args.report))
+        write_report(doc, runs, Path(args.report), getattr(args, "beside_doc", None))
         print(f"report: {Path(args.report).resolve()}", file=sys.stderr)
 
 

@@ -369,6 +369,69 @@ COMPARISON_HEADER = [
 ]  # fmt: skip
 
 
+def ratio(distance, oracle) -> float | None:
+    """distance / oracle, None when either is missing."""
+    return distance / oracle if distance is not None and oracle else None
+
+
+def method_cells(sc: dict | None) -> list:
+    """One method's cells for a scenario: side, distance, alternate, each over the oracle,
+    collisions and the trials that were not a success."""
+    if sc is None:
+        return ["-"] * 7
+    trials = sc["trials"]
+    dist = mean_of(trials, lambda t: t["distance_m"])
+    alt = mean_of(trials, lambda t: (t.get("alternate") or {}).get("distance_m"))
+    oracle = mean_of(trials, lambda t: t["oracle_m"])
+    collisions = sum(t["collisions"] for t in trials) + sum(
+        (t.get("alternate") or {}).get("outcome") == "collision" for t in trials
+    )
+    failed = sum(t["outcome"] != "success" for t in trials)
+    failed_alt = sum(
+        (t.get("alternate") or {}).get("outcome") not in (None, "success") for t in trials
+    )
+    return [side_tally(trials), dist, alt, ratio(dist, oracle), ratio(alt, oracle), collisions,
+            f"{failed} / {failed_alt}"]  # fmt: skip
+
+
+def beside_rows(doc: dict, other: dict) -> list[list]:
+    """Per scenario of this run: the paper's distance (its Table 1), then this run's method
+    and the other run's (matched by scenario name), the oracle."""
+    others = {sc["name"]: sc for sc in other["scenarios"]}
+    rows = []
+    for sc in doc["scenarios"]:
+        paper = PAPER.get(sc["name"], ("", None, None, None, None))
+        oracle = mean_of(sc["trials"], lambda t: t["oracle_m"])
+        rows.append([sc["name"], paper[1], *method_cells(sc), *method_cells(others.get(sc["name"])),
+                     oracle])  # fmt: skip
+    return rows
+
+
+def beside_header(label: str) -> list[str]:
+    cells = ["side", "dist. (m)", "alt. (m)", "dist/oracle", "alt./oracle", "collisions",
+             "failed / alt. failed"]  # fmt: skip
+    return ["scenario", "paper dist. (m)", *(f"this: {c}" for c in cells),
+            *(f"{label}: {c}" for c in cells), "oracle (m)"]  # fmt: skip
+
+
+def beside_section(doc: dict, label: str, other: dict) -> list[str]:
+    """The report's section setting another run (e.g. decider mode map) beside this one."""
+    lines = [f"## This run beside `{label}`", ""]
+    keys = list(doc["summary"])
+    rows = [["this", *doc["summary"].values()], [label, *(other["summary"].get(k) for k in keys)]]
+    lines += md_table(["run", *keys], rows)
+    lines += ["", *md_table(beside_header(label), beside_rows(doc, other))]
+    lines += ["", NOTE_BESIDE, ""]
+    return lines
+
+
+NOTE_BESIDE = (
+    "Means over each run's trials. The alternate is the same trial with its first decision"
+    " forced to the other side; collisions count the trials' contacts and alternates that"
+    " ended in one; failed: trials and alternates that did not end in success."
+)
+
+
 def side_note(lengths: tuple[float, float] | None) -> str:
     """One line on the two sides' shortest routes past the first blocking obstacle."""
     if lengths is None:
@@ -382,9 +445,14 @@ def side_note(lengths: tuple[float, float] | None) -> str:
 
 
 def markdown(
-    doc: dict, images: dict[str, str], logs: dict[str, list[str]], sides: dict | None = None
+    doc: dict,
+    images: dict[str, str],
+    logs: dict[str, list[str]],
+    sides: dict | None = None,
+    beside: tuple[str, dict] | None = None,
 ) -> str:
-    """The report page; ``sides`` maps a scenario to its (left, right) one-side oracles."""
+    """The report page; ``sides`` maps a scenario to its (left, right) one-side oracles;
+    ``beside`` is (label, result document) of another run to set beside this one."""
     sides = sides or {}
     s = doc["summary"]
     lines = ["# carmi referee report", "", "## Summary", ""]
@@ -393,6 +461,8 @@ def markdown(
     lines += ["## Against the paper (its Tables 1 and 2)", ""]
     lines += md_table(COMPARISON_HEADER, comparison_rows(doc))
     lines += ["", NOTE_IMPROVEMENT, ""]
+    if beside is not None:
+        lines += beside_section(doc, *beside)
     for sc in doc["scenarios"]:
         met = "met" if sc["expect_met"] else "NOT met"
         lines += [f"## {sc['name']}", "", f"File `{sc['file']}`; expectation {met}.", ""]
@@ -422,8 +492,10 @@ def part(run, name: str):
     return run.get(name) if isinstance(run, dict) else getattr(run, name, None)
 
 
-def write_report(doc: dict, runs, out_dir) -> Path:
-    """Write report.md, one PNG per scenario and the CSV logs into ``out_dir``; its path."""
+def write_report(doc: dict, runs, out_dir, beside: tuple[str, dict] | None = None) -> Path:
+    """Write report.md, one PNG per scenario and the CSV logs into ``out_dir``; its path.
+    ``beside``: (label, result document) of another run of the same scenarios, tabled
+    beside this one (`carmi referee suite --beside`)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     by_name = runs_by_name(doc, runs)
@@ -443,7 +515,7 @@ def write_report(doc: dict, runs, out_dir) -> Path:
             images[sc["name"]] = png
             sides[sc["name"]] = tuple(side_oracle_length(scenario, k) for k in ("left", "right"))
     path = out / "report.md"
-    path.write_text(markdown(doc, images, logs, sides))
+    path.write_text(markdown(doc, images, logs, sides, beside))
     return path
 
 
