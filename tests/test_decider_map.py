@@ -191,17 +191,33 @@ def test_map_mode_forced_side_plans_that_side():
     assert v["path"][:, 1].max() > 0.9  # round the left end of the box
 
 
-def test_force_lasts_from_the_first_obstruction_to_the_first_clear_line():
-    clear = {"obstructed": False, "reason": None}
-    blocked = {"obstructed": True, "reason": None}
-    boxed = {"obstructed": True, "reason": "robot boxed in"}
+def test_force_lasts_from_the_first_obstruction_until_it_is_passed():
+    clear = {"obstructed": False, "reason": None, "blocked_at": None, "same": None}
+    first = {"obstructed": True, "reason": None, "blocked_at": (1.0, 0.2), "same": None}
+    slid = {"obstructed": True, "reason": None, "blocked_at": (1.1, 0.5), "same": True}
+    other = {"obstructed": True, "reason": None, "blocked_at": (2.0, 1.1), "same": False}
+    boxed = {"obstructed": True, "reason": "robot boxed in", "blocked_at": None, "same": None}
     start = Force("left")
-    assert force_after(start, clear) == Force("left", False)  # no detour begun yet
-    engaged = force_after(start, blocked)
-    assert engaged == Force("left", True)
+    assert force_after(start, clear) == start  # no detour begun yet
+    engaged = force_after(start, first)
+    assert engaged == Force("left", (1.0, 0.2))
+    assert force_after(engaged, slid) == Force("left", (1.1, 0.5))  # followed along it
     assert force_after(engaged, boxed) == engaged  # a tick that could not plan says nothing
     assert force_after(engaged, clear) == Force()  # the obstruction is passed: free
-    assert force_after(Force(), blocked) == Force()  # a free run is never forced
+    assert force_after(engaged, other) == Force()  # another one is in the way: free
+    assert force_after(Force(), first) == Force()  # a free run is never forced
+
+
+def test_same_obstruction_by_lethal_region():
+    lethal = np.zeros((10, 10), bool)
+    lethal[2:5, 2] = True  # region A: x in [0.2, 0.3), y in [0.2, 0.5)
+    lethal[5, 3] = True  # touches A at a corner: the same region
+    lethal[2:4, 6] = True  # region B, two cells from A
+    assert P.same_obstruction(lethal, ORIGIN, RES, (0.25, 0.25), (0.35, 0.55))
+    assert not P.same_obstruction(lethal, ORIGIN, RES, (0.25, 0.25), (0.65, 0.25))
+    # a point one cell off A (its edge moved) is still on A; 3 cells off, on nothing
+    assert P.same_obstruction(lethal, ORIGIN, RES, (0.15, 0.25), (0.25, 0.45), reach=1)
+    assert not P.same_obstruction(lethal, ORIGIN, RES, (0.55, 0.85), (0.25, 0.45), reach=2)
 
 
 def inputs_at(grid, robot_xy, her_xy) -> dict:
@@ -232,6 +248,20 @@ def test_map_mode_force_holds_for_the_first_detour_only():
     v = logic.step(inputs_at(grid, (0.0, 0.0), her), 0.2)["decider/verdict"]
     assert v["verdict"] == "right" and v["plan"]["reason"] == "shorter"
     assert (v["path"][1:, 1] < 0.05).all()
+
+
+def test_map_mode_force_ends_when_another_obstruction_blocks_the_line():
+    # past the box of x 0.8-1.2 m on the left, at (1.0, 1.6): the line to her at (4.5, 0)
+    # crosses x = 2.0-2.2 at y 1.14-1.05, inside a second box (y 0.6-1.4) 0.8 m beyond the
+    # first, two lethal regions (each reaches 0.3 m): the first detour is over
+    grid, her = box_grid(0.8, 1.2, -0.3, 0.9), (4.5, 0.0)
+    i0, i1, j0, j1 = (int((v + 5.0) / 0.05) for v in (2.0, 2.2, 0.6, 1.4))
+    grid["cells"][j0:j1, i0:i1] = 254
+    logic = Logic({"mode": "map", "force_side": "right"})
+    v = logic.step(inputs_at(grid, (0.0, 0.0), her), 0.0)["decider/verdict"]
+    assert v["plan"]["reason"] == "forced" and logic.force.at is not None
+    v = logic.step(inputs_at(grid, (1.0, 1.6), her), 0.1)["decider/verdict"]
+    assert v["plan"]["reason"] != "forced" and logic.force == Force()
 
 
 def test_map_mode_tie_and_fallbacks_take_the_papers_verdict():

@@ -160,23 +160,27 @@ class Force:
     trial's first decision (`force_first_verdict`); the plans must go round the same way
     for that decision's detour, and no longer: forcing every later plan too made the robot
     go round the far side of everything it met afterwards (4-8x the oracle, timeouts). So
-    the force is `engaged` by the first forced plan round an obstruction and ends on the
-    first tick after it whose straight line to her is clear on the inflated grid: the
-    obstruction that detour went round is passed. Before an obstruction is seen, no detour
-    has begun, so a clear line does not end the force."""
+    the force is engaged by the first forced plan round an obstruction (`at`: where the
+    line to her first met it, followed as it slides along that obstruction) and ends on the
+    first tick after it whose line to her is clear, or is blocked by another obstruction
+    (another lethal region): the obstruction that detour went round is passed. Before an
+    obstruction is seen no detour has begun, so a clear line does not end the force."""
 
     side: str | None = None
-    engaged: bool = False
+    at: tuple[float, float] | None = None  # None: not engaged yet
 
 
 def force_after(force: Force, plans: dict) -> Force:
-    """The force for this tick, given its plans: engaged by an obstruction, ended by a clear
-    line once engaged; unchanged on a tick that could not plan (`reason` set)."""
+    """The force for this tick, given its plans (planned with `track=force.at`): engaged by
+    an obstruction, ended once engaged by a clear line or another obstruction; unchanged on
+    a tick that could not plan (`reason` set)."""
     if force.side is None or plans["reason"]:
         return force
-    if plans["obstructed"]:
-        return Force(force.side, True)
-    return Force() if force.engaged else force
+    if force.at is None:
+        return Force(force.side, plans["blocked_at"]) if plans["obstructed"] else force
+    if not plans["obstructed"] or plans["same"] is False:
+        return Force()
+    return Force(force.side, plans["blocked_at"])
 
 
 def map_verdict(
@@ -196,7 +200,8 @@ def map_verdict(
         why = "no head angle" if inputs.get("state/turntable") is None else "no range"
         plan = plan_record(None, None, side, f"{why}: paper's verdict", None)
         return side, plan, NO_PATH, force
-    plans = planner.plan_both_sides(grid, pose[:2], her, planner.PlanParams.from_params(p))
+    pp = planner.PlanParams.from_params(p)
+    plans = planner.plan_both_sides(grid, pose[:2], her, pp, force.at if force.side else None)
     force = force_after(force, plans)
     forced = force.side
     if plans["reason"]:

@@ -252,6 +252,31 @@ def first_blocked(lethal: np.ndarray, origin, res: float, a, b) -> tuple[float, 
     return None
 
 
+def region_at(labels: np.ndarray, origin, res: float, xy, reach: int) -> int:
+    """The label of the lethal region at point xy, else of the nearest labelled cell within
+    `reach` cells (the region's edge shifts a cell as the map is refined); 0 for none or off
+    the grid."""
+    i, j = cell_of(xy, origin, res)
+    h, w = labels.shape
+    rows = slice(max(j - reach, 0), min(j + reach + 1, h))
+    cols = slice(max(i - reach, 0), min(i + reach + 1, w))
+    near = labels[rows, cols]
+    if near.size == 0 or not near.any():
+        return 0
+    jj, ii = np.nonzero(near)
+    k = np.argmin((jj + rows.start - j) ** 2 + (ii + cols.start - i) ** 2)
+    return int(near[jj[k], ii[k]])
+
+
+def same_obstruction(lethal: np.ndarray, origin, res: float, a, b, reach: int = 2) -> bool:
+    """Whether points a and b lie on one 8-connected lethal region: one obstruction to pass
+    on one side (A* moves 8-connected and cuts no corner, so regions that touch at a corner
+    are one; a gap the body fits through leaves two)."""
+    _, labels = cv2.connectedComponents(lethal.astype(np.uint8), connectivity=8)
+    here = region_at(labels, origin, res, a, reach)
+    return here != 0 and here == region_at(labels, origin, res, b, reach)
+
+
 def wall_direction(robot_xy, her_xy, side: str) -> np.ndarray:
     """Unit vector the virtual wall runs along: for the left plan, to the right of the line
     robot -> her (it shuts the right way round), for the right plan to its left."""
@@ -510,10 +535,13 @@ def window_corners(robot_xy, her_xy, pp: PlanParams) -> np.ndarray:
     return np.array([r - d, r + d, s - z, s + z])
 
 
-def plan_both_sides(grid: dict, robot_xy, her_xy, pp: PlanParams) -> dict:
-    """{"left": Plan | None, "right": Plan | None, "obstructed": bool, "reason": str | None}:
-    one plan per side of the first obstruction on robot -> her. Without an obstruction both
-    sides are the one free plan. `reason` says why no plan could be tried at all."""
+def plan_both_sides(grid: dict, robot_xy, her_xy, pp: PlanParams, track=None) -> dict:
+    """{"left": Plan | None, "right": Plan | None, "obstructed": bool, "reason": str | None,
+    "blocked_at": (x, y) | None, "same": bool | None}: one plan per side of the first
+    obstruction on robot -> her, first met at `blocked_at`. Without an obstruction both
+    sides are the one free plan. `reason` says why no plan could be tried at all. `same`:
+    whether the obstruction, or the lethal region the robot stands in (first_blocked skips
+    that one), is the one at point `track` (None without `track` or an obstruction)."""
     g = plan_grid(grid, pp.plan_resolution_m, window_corners(robot_xy, her_xy, pp), 0.0)
     inflation = inflate(g.occupied, g.res, pp.radius_m, pp.inflation_margin_m, pp.cost_scaling)
     lethal = ~np.isfinite(inflation)
@@ -522,10 +550,10 @@ def plan_both_sides(grid: dict, robot_xy, her_xy, pp: PlanParams) -> dict:
         cost, cell_of(robot_xy, g.origin, g.res), int(math.ceil(pp.start_escape_m / g.res))
     )
     if start is None:
-        return {"left": None, "right": None, "obstructed": True, "reason": "robot boxed in"}
+        return no_plan("robot boxed in")
     goals = goal_cells(g.occupied, lethal, g.origin, g.res, her_xy, pp.zone_m, pp.sight_skip_m)
     if not goals.any():
-        return {"left": None, "right": None, "obstructed": True, "reason": "no goal cell"}
+        return no_plan("no goal cell")
     h_m = heuristic(cost.shape, g.origin, g.res, her_xy, pp.zone_m[1], pp.heuristic_weight)
     blocked_at = first_blocked(lethal, g.origin, g.res, robot_xy, her_xy)
 
@@ -541,11 +569,23 @@ def plan_both_sides(grid: dict, robot_xy, her_xy, pp: PlanParams) -> dict:
 
     if blocked_at is None:
         free = one(None)
-        return {"left": free, "right": free, "obstructed": False, "reason": None}
+        return {"left": free, "right": free, "obstructed": False, "reason": None,
+                "blocked_at": None, "same": None}  # fmt: skip
     plans = {}
     for side in ("left", "right"):
         wall = virtual_wall(
             cost.shape, g.origin, g.res, blocked_at, wall_direction(robot_xy, her_xy, side)
         )
         plans[side] = one(wall)
-    return {**plans, "obstructed": True, "reason": None}
+    same = None
+    if track is not None:  # a robot still inside its inflation has not passed it either
+        same = same_obstruction(lethal, g.origin, g.res, track, blocked_at) or (
+            same_obstruction(lethal, g.origin, g.res, track, robot_xy, reach=0)
+        )
+    return {**plans, "obstructed": True, "reason": None, "blocked_at": blocked_at, "same": same}
+
+
+def no_plan(reason: str) -> dict:
+    """plan_both_sides' answer when no plan could be tried."""
+    return {"left": None, "right": None, "obstructed": True, "reason": reason,
+            "blocked_at": None, "same": None}  # fmt: skip
