@@ -136,6 +136,27 @@ def test_carmi_results_refuses_a_bad_manifest_naming_file_and_field(tmp_path, ca
     assert "manifest.toml: run[0].kind: 'poem'" in capsys.readouterr().err
 
 
+def test_carmi_results_tables_a_compare_documents_summary_and_duels():
+    from services.tools.results import render_compare
+
+    doc = {
+        "seed": 9401,
+        "rooms": 2,
+        "summary": {
+            "map": {"runs": "map", "successes": 2, "shorter_side_rate": 1.0},
+            "paper": {"runs": "paper", "successes": 1, "shorter_side_rate": None},
+        },
+        "head_to_head": [
+            {"a": "map", "b": "paper", "rooms": 1, "wins": {"map": 1, "paper": 0}, "p_value": 0.5}
+        ],  # fmt: skip
+        "per_room": [{"name": "room-9401-0"}],
+    }
+    lines = render_compare(doc)
+    assert "| map | map | 2 | 1 |" in lines and "| paper | paper | 1 | - |" in lines
+    assert "| map | paper | 1 | 1 | 0 | 0.5 |" in lines
+    assert not any("room-9401-0" in line for line in lines)
+
+
 def test_every_document_is_in_the_docs_index():
     linked = {Path(t).name for t in markdown_links(DOCS / "README.md")}
     unlinked = {p.name for p in DOCS.glob("*.md")} - linked - {"README.md"}

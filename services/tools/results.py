@@ -157,11 +157,24 @@ def render_suite(doc: dict) -> list[str]:
 
 
 def render_compare(doc: dict) -> list[str]:
+    """The scalars, flat tables (weights), then one row per decider's summary and per head
+    to head (a compare document's nested parts)."""
     scalars = {k: v for k, v in doc.items() if not isinstance(v, (dict, list))}
     lines = table(list(scalars), [list(scalars.values())])
     for key, value in doc.items():
         if isinstance(value, dict) and all(not isinstance(v, (dict, list)) for v in value.values()):
             lines += ["", f"`{key}`:", "", *table(list(value), [list(value.values())])]
+    summary = doc.get("summary") or {}
+    if summary:
+        keys = list(next(iter(summary.values())))
+        rows = [[name, *(s.get(k) for k in keys)] for name, s in summary.items()]
+        lines += ["", "`summary`:", "", *table(["decider", *keys], rows)]
+    duels = doc.get("head_to_head") or []
+    if duels:
+        rows = [[d["a"], d["b"], d["rooms"], d["wins"][d["a"]], d["wins"][d["b"]], d["p_value"]]
+                for d in duels]  # fmt: skip
+        lines += ["", "`head_to_head`:", ""]
+        lines += table(["a", "b", "rooms", "wins a", "wins b", "p (a better)"], rows)
     return lines
 
 
