@@ -287,7 +287,15 @@ def test_map_mode_clear_line_is_not_an_obstruction():
     v = Logic({"mode": "map"}).step(inputs_with(box_grid(3.0, 3.2, 2.0, 2.2)), 0.0)
     plan = v["decider/verdict"]["plan"]
     assert plan["reason"] == "no obstruction: paper's verdict"
-    assert plan["left_m"] == plan["right_m"] == pytest.approx(1.5, abs=0.11)  # to 3.0 m from her
+    # to 2.8 m from her at 4.5 m: the inner zone's far edge (3.0 - 0.2)
+    assert plan["left_m"] == plan["right_m"] == pytest.approx(1.7, abs=0.11)
+
+
+def test_plan_zone_is_the_state_machines_inner_zone():
+    assert P.plan_zone({"zone_min_m": 2.0, "zone_max_m": 3.0, "zone_margin_m": 0.2}) == (
+        pytest.approx(2.2),
+        pytest.approx(2.8),
+    )
 
 
 def test_paper_mode_has_no_plan():

@@ -512,12 +512,21 @@ class PlanParams:
             w_inflation=p["w_inflation"],
             unknown_cost=p["unknown_cost"],
             w_map=p["w_map"],
-            zone_m=(p["zone_min_m"], p["zone_max_m"]),
+            zone_m=plan_zone(p),
             sight_skip_m=p["sight_skip_m"],
             start_escape_m=p["start_escape_m"],
             detour_m=p["detour_m"],
             heuristic_weight=p["heuristic_weight"],
         )
+
+
+def plan_zone(p: dict) -> tuple[float, float]:
+    """The goal ring: the follow zone shrunk by `zone_margin_m`, the state machine's inner
+    zone, where its approach stops and idle begins. A plan that ended in the outer band
+    (2.9-3.0 m) with something ahead was done at once while the approach wanted nearer:
+    the robot went approach -> pathfinding -> follow_path -> approach every 0.3 s without
+    moving until the timeout (room-7-0 of the seed-7 choice rooms)."""
+    return p["zone_min_m"] + p["zone_margin_m"], p["zone_max_m"] - p["zone_margin_m"]
 
 
 def cell_path_points(cells: list[tuple[int, int]], g: PlanGrid, robot_xy) -> np.ndarray:
