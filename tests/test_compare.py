@@ -95,3 +95,19 @@ def test_document_shape_is_the_documented_one():
         "target-only": "right",
         "always-left": "left",
     }
+
+
+def test_pool_of_documents_is_the_document_of_all_their_rooms():
+    deciders = ["paper", "map", "target-only", "always-left"]
+    rs = rooms()
+    one = C.document(rs[:2], deciders, W, {"seed": 1, "count": 2, "category": "mixed"})
+    two = C.document(rs[2:], deciders, W, {"seed": 2, "count": 1, "category": "mixed"})
+    whole = C.document(rs, deciders, W, {"seed": 1, "count": 3, "category": "mixed"})
+    pooled = C.pool([one, two])
+    assert pooled["seed"] == [1, 2] and pooled["count"] == 3 and pooled["category"] == "mixed"
+    for key in ("rooms", "summary", "head_to_head", "per_room"):
+        assert pooled[key] == whole[key]
+    assert C.pool([whole])["summary"] == whole["summary"]  # a document read back is itself
+    with pytest.raises(ValueError, match="other deciders"):
+        C.pool([one, C.document(rs[2:], ["paper", "map"], W, {"seed": 2, "count": 1,
+                                                               "category": None})])  # fmt: skip

@@ -37,6 +37,7 @@ class CompareRoom:
     oracle_m: float
     paper: tune.Room  # the two forced paper-mode runs and the arrays of the first decision
     map_runs: dict = field(default_factory=dict)  # "left", "right", "own" -> Run
+    sides: dict = field(default_factory=dict)  # decider -> side, read back from a document
 
 
 def run_of(engine, scenario, seed: int, overrides: dict) -> Run:
@@ -66,6 +67,8 @@ def drive_compare_room(engine, scenario, seed: int, with_map: bool) -> CompareRo
 def offline_side(room: CompareRoom, decider: str, weights: dict) -> str:
     """The side a paper-family decider takes (left when the robot never had to decide: both
     forced runs are then the same run)."""
+    if decider in room.sides:  # a room read back from JSON: its arrays were not kept
+        return room.sides[decider] or "left"
     arrays = room.paper.arrays
     return tune.side_of_mode(arrays, decider, weights) if arrays is not None else "left"
 
@@ -193,6 +196,41 @@ def document(rooms: list[CompareRoom], deciders: list[str], weights: dict, meta:
         "head_to_head": [head_to_head(rooms, a, b, weights) for a, b in pairs(deciders)],
         "per_room": [room_record(r, deciders, weights) for r in rooms],
     }
+
+
+RECORDED = {"recorded": True}  # the arrays of a read-back room's decision: it had one
+
+
+def room_from_record(rec: dict) -> CompareRoom:
+    """A room read back from a document's `per_room` entry: the runs, and the side each
+    decider took there (the arrays it was judged on are not in the document)."""
+    paper = tune.Room(
+        rec["name"],
+        RECORDED if rec["decided"] else None,
+        {s: rec["paper_runs"][s]["outcome"] for s in tune.SIDES},
+        {s: rec["paper_runs"][s]["distance_m"] for s in tune.SIDES},
+    )
+    map_runs = {
+        k: Run(v["outcome"], v["distance_m"], v["side"]) for k, v in (rec["map_runs"] or {}).items()
+    }
+    return CompareRoom(rec["name"], rec["oracle_m"], paper, map_runs, dict(rec["sides"]))
+
+
+def pool(docs: list[dict]) -> dict:
+    """One document over the rooms of several (`carmi compare --pool`): the same deciders
+    and weights in each; `seed` the list of their seeds, `count` the rooms asked for."""
+    first = docs[0]
+    for doc in docs[1:]:
+        if doc["deciders"] != first["deciders"] or doc["weights"] != first["weights"]:
+            raise ValueError("--pool: the documents compare other deciders or weights")
+    rooms = [room_from_record(r) for doc in docs for r in doc["per_room"]]
+    categories = {doc["category"] for doc in docs}
+    meta = {
+        "seed": [doc["seed"] for doc in docs],
+        "count": sum(doc["count"] for doc in docs),
+        "category": categories.pop() if len(categories) == 1 else None,
+    }
+    return document(rooms, first["deciders"], first["weights"], meta)
 
 
 def parse_deciders(text: str) -> list[str]:

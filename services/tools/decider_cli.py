@@ -42,6 +42,12 @@ def add_parser(sub) -> None:
         "--seed", type=int, default=2026, help="generator seed (one you did not tune on)"
     )
     c.add_argument("--json", metavar="OUT")
+    c.add_argument(
+        "--pool",
+        nargs="+",
+        metavar="JSON",
+        help="drive nothing: one document over the rooms of these compare documents",
+    )
     c.add_argument("--processes", action="store_true")
     c.add_argument("--jobs", type=int, default=default_jobs(), help=JOBS_HELP)
     c.set_defaults(func=compare_command)
@@ -124,11 +130,18 @@ def compare_command(args) -> int:
     except ValueError as e:
         print(f"carmi compare: {e}", file=sys.stderr)
         return 2
-    weights = tune.current_weights()
-    work = functools.partial(drive_compare_room, "map" in deciders)
-    rooms = drive_rooms(args.count, args.seed, args.processes, args.jobs, work, args.category)
-    meta = {"seed": args.seed, "count": args.count, "category": args.category}
-    result = compare.document(rooms, deciders, weights, meta)
+    if args.pool:
+        try:
+            result = compare.pool([json.loads(Path(f).read_text()) for f in args.pool])
+        except (OSError, ValueError, KeyError) as e:
+            print(f"carmi compare: --pool: {e}", file=sys.stderr)
+            return 2
+    else:
+        weights = tune.current_weights()
+        work = functools.partial(drive_compare_room, "map" in deciders)
+        rooms = drive_rooms(args.count, args.seed, args.processes, args.jobs, work, args.category)
+        meta = {"seed": args.seed, "count": args.count, "category": args.category}
+        result = compare.document(rooms, deciders, weights, meta)
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps({k: v for k, v in result.items() if k != "per_room"}))
