@@ -158,8 +158,9 @@ def choose_side(left_m, right_m, paper_side: str, tie_m: float, forced: str | No
 class Force:
     """The alternate run's side in map mode (`force_side`). The state machine forces only the
     trial's first decision (`force_first_verdict`); the plans must go round the same way
-    for that decision's detour, and no longer: forcing every later plan too made the robot
-    go round the far side of everything it met afterwards (4-8x the oracle, timeouts). So
+    for that decision's detour, and no longer: forcing every later plan too held the robot
+    to the forced side of each obstruction it met afterwards, even one with no path there
+    (nonuniform-scatter-left forced left: a timeout behind the scatter boxes). So
     the force is engaged by the first forced plan round an obstruction (`at`: where the
     line to her first met it, followed as it slides along that obstruction) and ends on the
     first tick after it whose line to her is clear, or is blocked by another obstruction
