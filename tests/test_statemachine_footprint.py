@@ -55,6 +55,31 @@ def test_cells_under_the_body_now_and_turns_in_place_never_stop():
     assert F.map_stop_reason(None, (0.0, 0.0, 0.0), 0.3, 0.0, 0.25, 0.5) is None
 
 
+def test_the_margin_stops_an_arc_into_a_post_the_body_disc_would_miss():
+    # a post's cell centred at (0.025, 0.275), 0.2761 m left of the body's centre (as in room
+    # hidden-start-9402-11, where the body touched a post whose nearest cell was 0.28 m off):
+    # arcing left at v 0.2, w 0.4 for 0.5 s passes 0.2736 m from it (at 0.05 m of travel),
+    # beyond the 0.25 m disc and inside 0.25 + 0.04
+    post = grid_with((0.01, 0.26))
+    assert F.map_stop_reason(post, (0, 0, 0), 0.2, 0.4, 0.25, 0.5) is None
+    assert F.map_stop_reason(post, (0, 0, 0), 0.2, 0.4, 0.25, 0.5, 0.04) is not None
+
+
+def test_inside_the_margin_only_coming_nearer_stops():
+    # the cell ahead-left, centre (0.025, 0.275), 0.2761 m now: forward passes 0.275 m from it
+    # (nearer: stops), backward only leaves it (0.2964 m after 0.1 m)
+    ahead_left = grid_with((0.01, 0.26))
+    assert F.map_stop_reason(ahead_left, (0, 0, 0), 0.2, 0.0, 0.25, 0.5, 0.04) is not None
+    assert F.map_stop_reason(ahead_left, (0, 0, 0), -0.2, 0.0, 0.25, 0.5, 0.04) is None
+    # mirrored: the cell behind-left, centre (-0.025, 0.275)
+    behind_left = grid_with((-0.04, 0.26))
+    assert F.map_stop_reason(behind_left, (0, 0, 0), 0.2, 0.0, 0.25, 0.5, 0.04) is None
+    assert F.map_stop_reason(behind_left, (0, 0, 0), -0.2, 0.0, 0.25, 0.5, 0.04) is not None
+    # a cell under the body itself (0.225 m) never stops, margin or not
+    under = grid_with((0.2, 0.0))
+    assert F.map_stop_reason(under, (0, 0, 0), 0.3, 0.0, 0.25, 0.5, 0.04) is None
+
+
 def test_the_sweep_follows_the_turn():
     # v 0.3, w 1.5 for 0.5 s: the arc bends left, heading 0.75 rad at its end
     end = F.arc_poses((0.0, 0.0, 0.0), 0.3, 1.5, 0.5, 0.025)[-1]
@@ -90,3 +115,13 @@ def test_the_window_holds_every_lethal_cell_near_the_robot_even_at_the_grid_edge
             got = F.lethal_cells(grid, (x, y, d))
             assert {tuple(c) for c in everything[near]} <= {tuple(c) for c in got}
             assert len(got) < len(everything) / 4  # a window, not the whole grid
+
+
+def test_the_margin_is_off_only_while_the_papers_maneuver_goes_round():
+    logic = prime("approach")
+    assert logic.map_margin() == logic.p["map_margin_m"] == 0.04
+    for state in ("pathfinding", "maneuver", "reset"):
+        logic.base.state = state
+        assert logic.map_margin() == 0.0
+    logic.base.state = "follow_path"
+    assert logic.map_margin() == 0.04

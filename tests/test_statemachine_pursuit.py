@@ -113,13 +113,15 @@ def test_follow_falls_back_to_a_slower_arc():
     # 0.3 m right of the path: lookahead 0.5 -> (0.4, 0), k = 2 * 0.3 / 0.25 = 2.4, radius
     # 0.417 m: v = 0.3 * 0.417 / 0.6 = 0.208, w = 0.5; its sweep ends near (0.10, -0.29),
     # 0.22 m from the cell centred at (0.325, -0.275), which is 0.33 m from the body now
+    # (the body's disc alone, no margin: the margin's own tests are in test_statemachine_footprint)
+    p = {**P, "map_margin_m": 0.0}
     pose, grid = (0.0, -0.3, 0.0), grid_with((0.33, -0.28))
-    v, w = pursuit.arc_command(pose, (0.4, 0.0), math.inf, P)
+    v, w = pursuit.arc_command(pose, (0.4, 0.0), math.inf, p)
     assert (v, w) == pytest.approx((0.3 * (1 / 2.4) / 0.6, 0.5))
-    assert pursuit.sweep_hits(grid, pose, v, w, P)
+    assert pursuit.sweep_hits(grid, pose, v, w, p)
     # the same arc at half the speed sweeps 0.052 m: it ends near (0.052, -0.3), 0.274 m
     # from that cell centre, beyond the 0.25 m disc
-    cmd = pursuit.follow(pose, STRAIGHT, math.inf, grid, P)
+    cmd = pursuit.follow(pose, STRAIGHT, math.inf, grid, p)
     assert (cmd.v, cmd.w, *cmd.point) == pytest.approx((v / 2, w / 2, 0.4, 0.0))
     assert cmd.note == "a nearer or slower arc"
 

@@ -4,7 +4,13 @@ Nav2's collision_monitor "approach" polygon, for a disc: the disc of the body's 
 carried along the arc that (v, w) drives in `horizon_s` seconds; a lethal cell of the mapper's
 grid that this sweep enters and that the disc does not already cover stops the base. The cells
 under the disc now are left out: the robot is already there, and counting them would freeze it
-(it could never drive away from a mark under it). A turn in place sweeps nothing new, so it is
+(it could never drive away from a mark under it). The swept disc is wider than the body by
+`margin_m`: a cell's centre lies up to half its diagonal (3.5 cm at 5 cm) beyond the surface
+that marked it, and odometry drifts the map a little from the world, so a body-sized sweep let
+the robot arc into a mapped post it slid past (room hidden-start-9402-11: nearest lethal cell
+2.8 cm beyond the body when it touched). A cell inside the margin stops only a command that
+brings the body nearer to it: driving away from, or straight past, a wall within the margin
+stays allowed. A turn in place sweeps nothing new, so it is
 always allowed, as the ring's stop allows it. Unknown cells (255) do not stop: the ring's band
 near the body is never seen whole by the depth camera, and the ring stop covers it.
 """
@@ -16,6 +22,8 @@ import math
 import numpy as np
 
 LETHAL = 254
+# m: nearer than this along the sweep counts as coming nearer (float noise on a pass)
+APPROACH_M = 1e-4
 
 
 def arc_poses(pose, v: float, w: float, horizon_s: float, step_m: float) -> np.ndarray:
@@ -67,30 +75,37 @@ def window(c: float, d: float, origin: float, res: float, size: int) -> tuple[in
     return min(max(lo, 0), size), min(max(hi, 0), size)
 
 
-def swept_hits(grid: dict, pose, v: float, w: float, radius_m: float, horizon_s: float):
-    """Centres (K, 2) of the lethal cells the swept disc enters and the disc now does not cover."""
+def swept_hits(
+    grid: dict, pose, v: float, w: float, radius_m: float, horizon_s: float, margin_m: float = 0.0
+):
+    """Centres (K, 2) of the lethal cells the swept disc (radius_m + margin_m) enters and the
+    body now does not cover; of those inside the margin now, only the ones it comes nearer to."""
     res = float(grid["resolution"])
     centres = arc_poses(pose, v, w, horizon_s, res / 2.0)
     if centres.size == 0:
         return np.zeros((0, 2))
+    swept_r = radius_m + margin_m
     # only the cells near the sweep are measured against every centre
-    reach = radius_m + abs(v) * horizon_s
+    reach = swept_r + abs(v) * horizon_s
     near = (pose[0], pose[1], reach + res)
     lethal = cell_centres(lethal_cells(grid, near), grid["origin"], res)
     if lethal.size == 0:
         return lethal
     lethal = lethal[np.hypot(lethal[:, 0] - pose[0], lethal[:, 1] - pose[1]) <= reach + res]
-    now = np.hypot(lethal[:, 0] - pose[0], lethal[:, 1] - pose[1]) <= radius_m
+    now = np.hypot(lethal[:, 0] - pose[0], lethal[:, 1] - pose[1])
     d = np.hypot(lethal[:, None, 0] - centres[None, :, 0], lethal[:, None, 1] - centres[None, :, 1])
-    return lethal[(d.min(axis=1, initial=np.inf) <= radius_m) & ~now]
+    nearest = d.min(axis=1, initial=np.inf)
+    return lethal[(nearest <= swept_r) & (now > radius_m) & (nearest < now - APPROACH_M)]
 
 
-def map_stop_reason(grid, pose, v: float, w: float, radius_m: float, horizon_s: float):
+def map_stop_reason(
+    grid, pose, v: float, w: float, radius_m: float, horizon_s: float, margin_m: float = 0.0
+):
     """A reason when the disc's sweep over horizon_s meets a lethal cell, else None (also
     without a grid or a pose: the ring's stop still holds then)."""
     if grid is None or pose is None or v == 0.0:
         return None
-    hits = swept_hits(grid, pose, v, w, radius_m, horizon_s)
+    hits = swept_hits(grid, pose, v, w, radius_m, horizon_s, margin_m)
     if hits.size == 0:
         return None
     nearest = float(np.hypot(hits[:, 0] - pose[0], hits[:, 1] - pose[1]).min()) - radius_m

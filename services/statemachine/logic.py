@@ -51,6 +51,10 @@ def stale_reason(inputs: dict, needed: tuple[str, ...], refused: dict | None = N
     return "; ".join(parts) or None
 
 
+# base states that go round the paper's way, steered by the ring (the WSA maneuver)
+RING_STEERED = frozenset({"pathfinding", "maneuver", "reset"})
+
+
 def motion_stop_reason(v: float, ranges_m, stop_m: float) -> str | None:
     """A reason when anything is inside stop_m in the direction of motion, else None."""
     if v == 0.0:
@@ -227,8 +231,16 @@ class Logic:
         pose = ctx.pose or (tuple(grid["robot"]) if grid is not None else None)
         p = self.p
         return footprint.map_stop_reason(
-            grid, pose, ctx.v, ctx.w, p["map_radius_m"], p["map_horizon_s"]
+            grid, pose, ctx.v, ctx.w, p["map_radius_m"], p["map_horizon_s"], self.map_margin()
         )
+
+    def map_margin(self) -> float:
+        """The sweep's margin beyond the body: none while the paper's maneuver goes round.
+
+        That maneuver keeps to the obstruction's wall by the ring (`stop_m` and the diagonal
+        limits) at 0.07-0.2 m; a 4 cm margin held it at the wall it follows and 5 of the
+        paper suite's 35 alternates timed out (5 trials each, all mains as before)."""
+        return 0.0 if self.base.state in RING_STEERED else self.p["map_margin_m"]
 
     def remember(self, ctx: Ctx) -> None:
         m = self.mem

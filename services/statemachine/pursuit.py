@@ -141,7 +141,8 @@ def sweep_hits(grid, pose, v: float, w: float, p: dict) -> bool:
     """The body's disc swept by (v, w) over the map horizon enters a lethal cell."""
     if grid is None or v == 0.0:
         return False
-    hits = footprint.swept_hits(grid, pose, v, w, p["map_radius_m"], p["map_horizon_s"])
+    radius, horizon, margin = p["map_radius_m"], p["map_horizon_s"], p["map_margin_m"]
+    hits = footprint.swept_hits(grid, pose, v, w, radius, horizon, margin)
     return hits.size > 0
 
 
