@@ -49,7 +49,7 @@ test: apt venv firmware lint no-analytics
 run: venv no-analytics
 	$(BIN)/carmi referee suite services/referee/scenarios --processes --decider-mode map \
 		--trials $(MAP_TRIALS) --json $(OUT)/map-result.json
-	$(BIN)/carmi referee suite services/referee/scenarios --processes \
+	$(BIN)/carmi referee suite services/referee/scenarios --processes --decider-mode paper \
 		--trials $(TRIALS) --json $(OUT)/result.json --report $(OUT) \
 		--beside map=$(OUT)/map-result.json
 	@echo "report: $(abspath $(OUT))/report.md"

@@ -283,6 +283,27 @@ def test_map_mode_tie_and_fallbacks_take_the_papers_verdict():
     assert v["verdict"] is None and v["plan"]["reason"] == "no subject"
 
 
+def test_map_mode_refuses_inputs_no_sensor_can_measure_and_counts_them():
+    # a grid origin of 1e308 overflowed the planner's window (the hostile-input fuzz)
+    grid = box_grid(0.8, 1.2, -0.3, 0.9)
+    logic = Logic({"mode": "map"})
+    paper = Logic({"mode": "paper"}).step(inputs_with(grid), 0.0)["decider/verdict"]["verdict"]
+    far = {**grid, "origin": [1e308, -5.0]}
+    with np.errstate(all="raise"):
+        v = logic.step(inputs_with(far), 0.0)["decider/verdict"]
+    assert v["plan"]["reason"] == "no grid: paper's verdict" and v["verdict"] == paper
+    assert logic.counters["refused_input"] == 1
+    # an implausible odometry is refused too: the pose the grid was built at stands in
+    lost_pose = {**inputs_with(grid), "state/odometry": {"x": 1e308, "y": 0.0, "yaw": 0.0}}
+    v = logic.step(lost_pose, 0.0)["decider/verdict"]
+    assert v["verdict"] == "right" and v["plan"]["reason"] == "shorter"
+    assert logic.counters["refused_input"] == 2
+    # a fresh logic gives what this one gives on the next valid input: nothing poisoned
+    fresh = Logic({"mode": "map"}).step(inputs_with(grid), 0.0)["decider/verdict"]
+    again = logic.step(inputs_with(grid), 0.0)["decider/verdict"]
+    assert again["plan"] == fresh["plan"] and again["path"].tolist() == fresh["path"].tolist()
+
+
 def test_map_mode_clear_line_is_not_an_obstruction():
     v = Logic({"mode": "map"}).step(inputs_with(box_grid(3.0, 3.2, 2.0, 2.2)), 0.0)
     plan = v["decider/verdict"]["plan"]

@@ -34,7 +34,7 @@ def arrays(depth, perimeter, cell):
     }
 
 
-WEIGHTS = {"cells": 4, "w_d": 10.0, "w_r": 1.0, "w_p": 5.0, "c_t": 1.0, "c_p": 1.0}
+WEIGHTS = {"mode": "paper", "cells": 4, "w_d": 10.0, "w_r": 1.0, "w_p": 5.0, "c_t": 1.0, "c_p": 1.0}
 
 
 def decide(depth, perimeter, cell, **params):

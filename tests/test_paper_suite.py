@@ -1,4 +1,5 @@
-"""The paper's scenario suite, one trial each, every service its own process, judged in CI."""
+"""The paper's scenario suite in the paper's mode, one trial each, every service its own process,
+judged in CI."""
 
 import json
 import subprocess
@@ -22,6 +23,8 @@ def suite(tmp_path_factory):
         "--trials",
         "1",
         "--processes",
+        "--decider-mode",
+        "paper",
         "--json",
         str(out),
     ]

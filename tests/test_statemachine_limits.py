@@ -158,7 +158,7 @@ def test_each_bound_refuses_its_field(topic, field, value, reason):
 def test_an_implausible_grid_is_dropped_like_a_missing_one():
     """A grid is not needed to move (the ring's stop holds): a refused one is no map stop,
     never a raise; a grid at a plausible place still stops the base."""
-    from services.statemachine import plausible
+    from services.common import plausible
 
     p = Logic().p
     grid = {
@@ -185,7 +185,7 @@ def test_an_implausible_grid_is_dropped_like_a_missing_one():
 
 
 def test_a_planned_path_beyond_any_pose_is_refused_not_followed():
-    from services.statemachine import plausible
+    from services.common import plausible
 
     p = Logic().p
     far = {"path": np.array([[0.0, 0.0], [1e300, 0.5]])}

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from services.common import plausible
 from services.common.forces import ATTRACTIVE, inverse_square_force
 from services.common.params import ParamLogic
 
@@ -234,6 +235,7 @@ class Logic(ParamLogic):
                 f"decider: force_side must be left, right or empty, not {self.p['force_side']!r}"
             )
         self.force = Force(self.p["force_side"] or None)
+        self.counters = getattr(self, "counters", {"refused_input": 0})
 
     def weights(self) -> tuple[float, float, float, float]:
         """(w_D, w_R, w_P, c_T) for the current mode."""
@@ -273,9 +275,17 @@ class Logic(ParamLogic):
         out = self.decide(depth, perimeter, p_cell)
         if self.p["mode"] == "map":
             paper_side = self.paper_side(out, inputs.get("locker/subject"), cells)
+            inputs = self.plausible_inputs(inputs)
             side, plan, path, self.force = map_verdict(inputs, paper_side, self.p, self.force)
             out["verdict"], out["plan"], out["path"] = side, plan, path
         return {"decider/verdict": out}
+
+    def plausible_inputs(self, inputs: dict) -> dict:
+        """The inputs with each message no sensor can have measured replaced by None (the
+        plan then says what is missing and takes the paper's verdict), counted."""
+        inputs, refused = plausible.refuse_implausible(inputs, self.p)
+        self.counters["refused_input"] += len(refused)
+        return inputs
 
     @staticmethod
     def paper_side(out: dict, subject: dict | None, cells: int) -> str | None:

@@ -39,7 +39,9 @@ def add_parser(sub) -> None:
             " clients of a carmi router (docs/realtime.md)",
         )
         r.add_argument(
-            "--decider-mode", choices=["paper", "always-left", "always-right", "target-only", "map"]
+            "--decider-mode",
+            choices=["paper", "always-left", "always-right", "target-only", "map"],
+            help="default: services/decider/config.toml's mode (map; the paper's method: paper)",
         )
         r.add_argument(
             "--set",

@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 
+from services.common import plausible
 from services.common.params import load_params
 
-from . import footprint, limits, plausible, sensing
+from . import footprint, limits, sensing
 from .behaviours.head import encounter_on
 from .behaviours.pathfinding import PathfindingMemory
 from .context import SIDE_NAME, Ctx
