@@ -44,6 +44,16 @@ def test_inflate_one_obstacle_cell_by_hand():
     assert infl[0, 0] == 0.0  # 0.566 m: beyond 0.30 + 0.2
 
 
+def test_obstacle_distance_is_exact_and_the_same_from_either_float32_rounding():
+    occupied = np.zeros((8, 8), bool)
+    occupied[0, 0] = True
+    d = P.obstacle_distance(occupied, 0.1)
+    assert d[5, 5] == math.sqrt(50) * 0.1 and d[0, 3] == 3 * 0.1 and d[0, 0] == 0.0
+    # OpenCV gave both of these for one cell of one grid: the exact distance is one number
+    two = P.exact_cell_distance(np.array([7.071068, 7.0710683], np.float32))
+    assert two[0] == two[1] == math.sqrt(50)
+
+
 def test_inflate_without_obstacles_is_all_free():
     assert not P.inflate(np.zeros((3, 3), bool), RES, 0.25, 0.2, 3.0).any()
 

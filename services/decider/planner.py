@@ -126,7 +126,18 @@ def obstacle_distance(occupied: np.ndarray, res: float) -> np.ndarray:
     if not occupied.any():
         return np.full(occupied.shape, np.inf)
     free = (~occupied).astype(np.uint8)
-    return cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(float) * res
+    cells = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return exact_cell_distance(cells) * res
+
+
+def exact_cell_distance(cells: np.ndarray) -> np.ndarray:
+    """The exact distance (in cells, float64) from OpenCV's float32 one: with the precise
+    mask it is the square root of a whole number of squared cells, so that number is
+    recovered by rounding and its root taken again. OpenCV's own result is not the same in
+    every call: the same grid gave 7.071068 and 7.0710683 in one cell (two paths of equal
+    cost, one lock-step trial two trajectories), so nothing may rest on its last bit."""
+    squared = np.rint(cells.astype(np.float64) ** 2)
+    return np.sqrt(squared)
 
 
 def inflate(
