@@ -5,8 +5,11 @@ The codec refuses NaN and inf but passes every finite number. The state machine 
 and a bearing of 1e308 summed to inf and `math.cos` raised ValueError (the hostile-input
 fuzz, seed 2212, found it), so no command left that tick. Such an input is now refused: it
 is handed on as missing, so the base stops for it as for a stale input, and the safety
-reason names the field and its value. Each bound is a named parameter (config.toml) set
-far beyond anything the robot can measure, and far below where the sums could overflow.
+reason names the field and its value. The decider's map mode refuses the same inputs (a grid
+origin near 1e308 overflowed its planner's window) and takes the paper's verdict. Each bound
+is a named parameter of both services (config.toml), its number in the robot description
+(robot.toml `[plausible]`): far beyond anything the robot can measure, and far below where
+the sums could overflow.
 """
 
 from __future__ import annotations

@@ -226,6 +226,11 @@ class Logic(ParamLogic):
 
     name = "decider"
 
+    def __init__(self, params: dict | None = None):
+        # the service's life, not one trial's: map-mode inputs refused (nothing of them used)
+        self.counters = {"refused_input": 0}
+        super().__init__(params)
+
     def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
         self.trial_params(overrides)
         if self.p["mode"] not in MODES:
@@ -235,7 +240,6 @@ class Logic(ParamLogic):
                 f"decider: force_side must be left, right or empty, not {self.p['force_side']!r}"
             )
         self.force = Force(self.p["force_side"] or None)
-        self.counters = getattr(self, "counters", {"refused_input": 0})
 
     def weights(self) -> tuple[float, float, float, float]:
         """(w_D, w_R, w_P, c_T) for the current mode."""

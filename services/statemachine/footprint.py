@@ -91,8 +91,9 @@ def swept_hits(
     lethal = cell_centres(lethal_cells(grid, near), grid["origin"], res)
     if lethal.size == 0:
         return lethal
-    lethal = lethal[np.hypot(lethal[:, 0] - pose[0], lethal[:, 1] - pose[1]) <= reach + res]
     now = np.hypot(lethal[:, 0] - pose[0], lethal[:, 1] - pose[1])
+    kept = now <= reach + res
+    lethal, now = lethal[kept], now[kept]
     d = np.hypot(lethal[:, None, 0] - centres[None, :, 0], lethal[:, None, 1] - centres[None, :, 1])
     nearest = d.min(axis=1, initial=np.inf)
     return lethal[(nearest <= swept_r) & (now > radius_m) & (nearest < now - APPROACH_M)]
