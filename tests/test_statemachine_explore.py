@@ -152,12 +152,36 @@ def test_her_lead_outweighs_a_frontier():
     assert kind == "lead" and goal == pytest.approx((2.5, 1.5))
 
 
-def test_an_unreachable_viewpoint_is_reported_and_another_taken():
+def test_viewpoints_the_body_cannot_reach_are_not_planned_to():
     g = room_with_an_unknown_east()
+    region = gridplan.reachable(g, g.cell_of((1.5, 5.5)))
+    assert region[5, 8] and region[0, 0]  # through the door
     g.blocked[5, 4] = True  # the door shut: nothing east is reachable
+    region = gridplan.reachable(g, g.cell_of((1.5, 5.5)))
+    assert not region[5, 8] and not region[5, 4] and region[0, 0]
     p = {**PARAMS, "explore_lattice_m": 1.0, "explore_info_radius_m": 1.0, "explore_tries": 3}
+    assert gridplan.candidates(g, (1.5, 5.5), [], [], p)  # frontiers east of the wall ...
     goal, path, kind, unreachable = gridplan.plan(g, (1.5, 5.5), [], [], p)
-    assert goal is None and path == [] and kind is None and len(unreachable) == 3
+    assert goal is None and path == [] and kind is None and unreachable == []  # ... no A*
+
+
+def test_the_far_side_of_a_rooms_wall_is_no_viewpoint_but_that_of_a_block_is():
+    # 0.1 m cells, 3 x 3 m: seen floor west of a wall at column 15, unknown east of it
+    lethal = np.zeros((30, 30), dtype=bool)
+    unknown = np.zeros((30, 30), dtype=bool)
+    lethal[:, 15] = True
+    unknown[:, 16:] = True
+    g = Coarse((0.0, 0.0), 0.1, lethal, unknown, gridplan.inflate(lethal, 2.5))
+    far = gridplan.standable(g, (2.2, 1.5))  # 0.65 m beyond the wall
+    assert far is not None and not gridplan.near_seen_floor(g, far, 0.5)
+    # a block (0.3 m) in the seen floor, unknown only in its shadow: beside it lies floor
+    lethal = np.zeros((30, 30), dtype=bool)
+    unknown = np.zeros((30, 30), dtype=bool)
+    lethal[13:16, 15:18] = True
+    unknown[13:16, 18:24] = True
+    g = Coarse((0.0, 0.0), 0.1, lethal, unknown, gridplan.inflate(lethal, 2.5))
+    beside = gridplan.standable(g, (2.4, 2.3))
+    assert beside is not None and gridplan.near_seen_floor(g, beside, 0.5)
 
 
 def test_path_blocked_when_the_map_sees_something_on_it():
@@ -230,7 +254,7 @@ def test_look_counts_gaze_turned_its_way_only():
     assert explore.gaze_turned(e, 2.9) == 0.0  # turned back: not counted
 
 
-def test_a_viewpoint_with_no_progress_is_given_up_and_never_tried_again():
+def test_a_viewpoint_with_no_progress_is_given_up_and_not_tried_again_for_a_while():
     logic = Logic()
     e = logic.mem.explore
     e.phase, e.goal, e.path = "travel", (3.0, 0.0), [(0.0, 0.0), (3.0, 0.0)]
@@ -238,7 +262,63 @@ def test_a_viewpoint_with_no_progress_is_given_up_and_never_tried_again():
     logic.head.state = "explore"
     logic.mem.last_seen_t = None
     logic.step(tick_inputs((0.0, 0.0, 0.0), 0.0, open_grid()), 8.5)  # 8.5 s > explore_stuck_s
-    assert e.visited == [(3.0, 0.0)] and e.phase == "look"
+    assert e.failed == [((3.0, 0.0), 8.5)] and e.visited == [] and e.phase == "look"
+    retry = PARAMS["explore_retry_s"]
+    assert e.excluded(8.5 + retry - 0.1, retry) == [(3.0, 0.0)]
+    assert e.excluded(8.5 + retry, retry) == []  # the map has grown since: worth a new try
+
+
+def test_progress_is_the_way_left_along_the_path_not_the_straight_distance():
+    # round a block: the path first leads away from the goal at (2, 0)
+    path = [(0.0, 0.0), (0.0, 1.0), (2.0, 1.0), (2.0, 0.0)]
+    assert gridplan.path_remaining(path, (0.0, 0.0)) == pytest.approx(4.0)
+    # 0.8 m up the first leg: farther from the goal in a straight line, 0.8 m nearer by the way
+    assert gridplan.path_remaining(path, (0.0, 0.8)) == pytest.approx(0.2 + 3.0)
+    assert math.dist((0.0, 0.8), (2.0, 0.0)) > math.dist((0.0, 0.0), (2.0, 0.0))
+
+
+def test_a_stop_holding_the_travel_gives_the_viewpoint_up_and_remembers_what_the_ring_met():
+    logic = Logic()
+    e = logic.mem.explore
+    e.phase, e.goal, e.path = "travel", (3.0, 0.0), [(0.0, 0.0), (3.0, 0.0)]
+    e.best_m, e.best_t, e.travel_t, e.checked_t = 3.0, 0.0, 0.0, 0.0
+    logic.head.state = "explore"
+    inputs = tick_inputs((0.0, 0.0, 0.0), 0.0, open_grid())
+    ranges = np.full(8, np.nan)
+    ranges[0] = 0.10  # someone 10 cm in front: inside stop_m, not in the map
+    inputs["ultrasonic/ranges"]["ranges_m"] = ranges
+    t = 0.0
+    while e.phase == "travel" and t < 3.0:
+        out = logic.step(inputs, t)
+        assert out["cmd/drive"]["v"] == 0.0  # the obstacle's speed cap, the ring's stop
+        t = round(t + 0.1, 6)
+    assert t - 0.1 == pytest.approx(PARAMS["explore_held_s"], abs=0.11)
+    assert e.failed and e.failed[0][0] == (3.0, 0.0)
+    ((bump, _),) = e.bumps
+    assert bump == pytest.approx((PARAMS["explore_radius_m"] + 0.10, 0.0))
+    # plans keep off it: the cells round it are blocked on the grid planned on
+    g = explore.coarse(logic.context(inputs, t))
+    assert g.blocked[g.cell_of(bump)[1], g.cell_of(bump)[0]]
+    later = logic.context(inputs, t + PARAMS["explore_bump_s"])
+    g = explore.coarse(later)
+    assert not g.blocked[g.cell_of(bump)[1], g.cell_of(bump)[0]]
+
+
+def test_paths_keep_off_walls_through_the_clearance_band():
+    # a wall along y = 0 (row 0) of a 2 m x 1 m grid of 10 cm cells; from (0.15, 0.45)
+    # to (1.85, 0.45) the straight row 4 lies in the band; with a cost the path bows out
+    lethal = np.zeros((10, 20), dtype=bool)
+    lethal[0, :] = True
+    unknown = np.zeros_like(lethal)
+    blocked = gridplan.inflate(lethal, 2.5)
+    near = gridplan.inflate(lethal, 5.5) & ~blocked
+    g = Coarse((0.0, 0.0), 0.1, lethal, unknown, blocked, near)
+    cheap = gridplan.path_to(g, (0.15, 0.45), (18, 4), 2.0, 0.0)
+    kept = gridplan.path_to(g, (0.15, 0.45), (18, 4), 2.0, 2.0)
+    assert max(y for _, y in cheap) == pytest.approx(0.45)  # straight along the band
+    assert max(y for _, y in kept) >= 0.65  # out of the band, 0.2 m farther off the wall
+    assert gridplan.step_penalty(g, 2.0, 2.0)[4, 5] == 2.0
+    assert gridplan.step_penalty(g, 2.0, 2.0)[8, 5] == 0.0
 
 
 def test_her_heading_is_a_lead():

@@ -3,16 +3,19 @@ it, and the viewpoints worth driving to (plain functions of arrays, no state, no
 
 Cells are indexed (i, j) = (column along x, row along y), as the mapper's grid; arrays are
 indexed [j, i]. A coarse grid is a `Coarse`: per cell `lethal` (something the body can hit
-was seen there), `unknown` (nothing was ever seen there) and `blocked` (within the body's
-radius of a lethal cell: the body's centre may not go there).
+was seen there), `unknown` (nothing was ever seen there), `blocked` (within the body's
+radius of a lethal cell: the body's centre may not go there) and `near` (not blocked, but
+within a clearance band beyond it: a path there costs more, so paths keep off walls as
+Nav2's inflation keeps them).
 """
 
 from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 
 LETHAL, UNKNOWN = 254, 255
@@ -26,6 +29,7 @@ class Coarse:
     lethal: np.ndarray  # bool [rows, cols]
     unknown: np.ndarray  # bool [rows, cols]
     blocked: np.ndarray  # bool [rows, cols]
+    near: np.ndarray | None = None  # bool [rows, cols], None: no clearance band
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -78,12 +82,38 @@ def inflate(mask: np.ndarray, radius_cells: float) -> np.ndarray:
     return out
 
 
-def coarse_grid(grid: dict, factor: int, radius_m: float) -> Coarse:
-    """The mapper/grid message coarsened by `factor`, lethal cells inflated by radius_m."""
+def coarse_grid(grid: dict, factor: int, radius_m: float, clear_m: float = 0.0) -> Coarse:
+    """The mapper/grid message coarsened by `factor`, lethal cells inflated by radius_m
+    (blocked) and by clear_m more (near)."""
     lethal, unknown = coarsen(grid["cells"], factor)
     res = float(grid["resolution"]) * factor
     origin = (float(grid["origin"][0]), float(grid["origin"][1]))
-    return Coarse(origin, res, lethal, unknown, inflate(lethal, radius_m / res))
+    blocked = inflate(lethal, radius_m / res)
+    near = inflate(lethal, (radius_m + clear_m) / res) & ~blocked if clear_m > 0 else None
+    return Coarse(origin, res, lethal, unknown, blocked, near)
+
+
+def step_penalty(g: Coarse, unknown_cost: float, near_cost: float = 0.0) -> np.ndarray:
+    """A* penalty per cell: unknown cells cost `unknown_cost` more per step, cells in the
+    clearance band `near_cost` more (a path hugging a wall brings the body within the map
+    stop's margin, and the stop then holds it there)."""
+    penalty = np.where(g.unknown, unknown_cost, 0.0)
+    if g.near is not None and near_cost > 0:
+        penalty = penalty + np.where(g.near, near_cost, 0.0)
+    return penalty
+
+
+def with_obstacles(g: Coarse, points, radius_m: float) -> Coarse:
+    """g with every cell within radius_m of one of the points (odom) blocked: what the ring
+    met that the map does not hold (a person, whom the mapper leaves out)."""
+    if not points:
+        return g
+    mask = np.zeros_like(g.blocked)
+    for xy in points:
+        cell = g.cell_of(xy)
+        if g.inside(cell):
+            mask[cell[1], cell[0]] = True
+    return replace(g, blocked=g.blocked | inflate(mask, radius_m / g.res))
 
 
 def astar(blocked: np.ndarray, start, goal, penalty: np.ndarray | None = None):
@@ -213,15 +243,37 @@ def standable(g: Coarse, xy) -> tuple[int, int] | None:
     return cell
 
 
+def near_seen_floor(g: Coarse, cell, radius_m: float) -> bool:
+    """A cell the body may stand on, seen, lies within radius_m of cell: the far side of a
+    block lies beside the floor seen round it; the far side of a room's wall (all unknown
+    beyond, no way there) does not."""
+    r = int(math.ceil(radius_m / g.res))
+    rows, cols = g.shape
+    i0, i1 = max(0, cell[0] - r), min(cols, cell[0] + r + 1)
+    j0, j1 = max(0, cell[1] - r), min(rows, cell[1] + r + 1)
+    floor = ~g.unknown[j0:j1, i0:i1] & ~g.blocked[j0:j1, i0:i1]
+    return bool(floor.any())
+
+
+def reachable(g: Coarse, start) -> np.ndarray:
+    """Cells the body's centre can reach from start (allowed even when blocked) over cells
+    not blocked, 4-connected (A*'s diagonal steps never cut a blocked corner, so it reaches
+    no more)."""
+    free = ~g.blocked
+    free[start[1], start[0]] = True
+    _, labels = cv2.connectedComponents(free.astype(np.uint8), connectivity=4)
+    return labels == labels[start[1], start[0]]
+
+
 def candidates(g: Coarse, robot_xy, leads, visited, p: dict) -> list:
     """Viewpoints [(score, cell, kind)], best first: frontier cells, far sides of what could
-    hide her, and her leads; none within `explore_visit_radius_m` of a visited viewpoint
-    nor nearer the robot than that."""
+    hide her (within `explore_anchor_m` of seen floor), and her leads; none within
+    `explore_visit_radius_m` of a visited viewpoint nor nearer the robot than that."""
     lattice = max(1, int(round(p["explore_lattice_m"] / g.res)))
     raw = [(c, "frontier") for c in thin(frontier_cells(g), lattice)]
     beside = far_side_points(g, robot_xy, p["explore_beside_m"], p["explore_beyond_m"])
     far = thin([c for c in (standable(g, xy) for xy in beside) if c is not None], lattice)
-    raw += [(c, "far side") for c in far]
+    raw += [(c, "far side") for c in far if near_seen_floor(g, c, p["explore_anchor_m"])]
     raw += [(c, "lead") for c in (standable(g, xy) for xy in leads) if c is not None]
     radius = p["explore_visit_radius_m"]
     out = []
@@ -244,9 +296,11 @@ def plan(g: Coarse, robot_xy, leads, visited, p: dict):
         return None, [], None, []
     blocked = g.blocked.copy()
     blocked[start[1], start[0]] = False
-    penalty = np.where(g.unknown, p["explore_unknown_cost"], 0.0)
+    penalty = step_penalty(g, p["explore_unknown_cost"], p.get("explore_near_cost", 0.0))
     unreachable = []
-    for _, cell, kind in candidates(g, robot_xy, leads, visited, p)[: p["explore_tries"]]:
+    region = reachable(g, start)
+    found = candidates(g, robot_xy, leads, visited, p)
+    for _, cell, kind in [c for c in found if region[c[1][1], c[1][0]]][: p["explore_tries"]]:
         path = astar(blocked, start, cell, penalty)
         if path is not None:
             return g.centre(cell), [g.centre(c) for c in path], kind, unreachable
@@ -279,15 +333,15 @@ def ray_standpoint(g: Coarse, start_xy, angle: float, reach_m: float, snap_m: fl
     return None
 
 
-def path_to(g: Coarse, robot_xy, cell, unknown_cost: float):
-    """A* from the robot's cell (allowed even when blocked) to cell, unknown cells costing
-    more; a list of odom points, or None."""
+def path_to(g: Coarse, robot_xy, cell, unknown_cost: float, near_cost: float = 0.0):
+    """A* from the robot's cell (allowed even when blocked) to cell, unknown cells and the
+    clearance band costing more; a list of odom points, or None."""
     start = g.cell_of(robot_xy)
     if not g.inside(start):
         return None
     blocked = g.blocked.copy()
     blocked[start[1], start[0]] = False
-    path = astar(blocked, start, cell, np.where(g.unknown, unknown_cost, 0.0))
+    path = astar(blocked, start, cell, step_penalty(g, unknown_cost, near_cost))
     return None if path is None else [g.centre(c) for c in path]
 
 
@@ -299,6 +353,15 @@ def path_blocked(g: Coarse, path) -> bool:
         if g.inside(cell) and g.blocked[cell[1], cell[0]]:
             return True
     return False
+
+
+def path_remaining(path, robot_xy) -> float:
+    """Way left (m): from the robot to the path point nearest it, then along the path to
+    its end. A path round a block first leads away from its goal, so the straight distance
+    to the goal is no measure of progress on it."""
+    nearest = min(range(len(path)), key=lambda k: math.dist(path[k], robot_xy))
+    rest = sum(math.dist(a, b) for a, b in zip(path[nearest:], path[nearest + 1 :], strict=False))
+    return math.dist(robot_xy, path[nearest]) + rest
 
 
 def carrot(path, robot_xy, lookahead_m: float):

@@ -69,10 +69,11 @@ def motion_stop_reason(v: float, ranges_m, stop_m: float) -> str | None:
     return None
 
 
-def map_hold_start(since: float | None, map_reason: str | None, v: float, t: float):
-    """When the map's stop began holding a forward command: kept while it holds one (t on
-    its first tick), None on a tick it does not (the guard map_held reads it)."""
-    if map_reason is None or v <= 0.0:
+def map_hold_start(since: float | None, stop_reason: str | None, v: float, t: float):
+    """When a stop (the map's, or with the ring's too) began holding a forward command:
+    kept while it holds one (t on its first tick), None on a tick it does not (the guards
+    map_held and the exploration's stop_held read it)."""
+    if stop_reason is None or v <= 0.0:
         return None
     return t if since is None else since
 
@@ -223,6 +224,7 @@ class Logic:
         map_reason = None if reason else self.map_stop(ctx, inputs.get("mapper/grid"))
         self.mem.map_stop_t = map_hold_start(self.mem.map_stop_t, map_reason, ctx.v, ctx.t)
         reason = reason or map_reason
+        self.mem.stop_t = map_hold_start(self.mem.stop_t, reason, ctx.v, ctx.t)
         if reason:
             ctx.v = 0.0
         return reason

@@ -28,6 +28,7 @@ class Memory:
     round_t: float | None = None  # last tick the base was going round an obstruction
     last_pose: tuple[float, float, float] | None = None
     map_stop_t: float | None = None  # since when the map's stop has held a forward command
+    stop_t: float | None = None  # since when the ring's or the map's stop has held one
     last_w: float = 0.0  # rad/s, last tick's body turn (fed forward to the head)
     head_target: float = 0.0  # rad, last tick's head command
     side: int | None = None  # committed side for the current encounter

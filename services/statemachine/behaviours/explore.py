@@ -26,7 +26,9 @@ class ExploreMemory:
     goal: tuple[float, float] | None = None  # odom frame, the viewpoint driven to
     kind: str = ""  # what the goal is: frontier, far side, lead
     path: list = field(default_factory=list)  # odom points from where it planned to the goal
-    visited: list = field(default_factory=list)  # viewpoints scanned from (or unreachable)
+    visited: list = field(default_factory=list)  # viewpoints scanned from
+    failed: list = field(default_factory=list)  # [(xy, t)]: viewpoints unreachable or given up
+    bumps: list = field(default_factory=list)  # [(xy, t)]: what the ring stopped a travel at
     checked_t: float = -math.inf  # when the path was last checked against the map
     best_m: float = math.inf  # m, nearest it came to the goal
     best_t: float = 0.0  # when it last came nearer by explore_progress_m
@@ -34,10 +36,25 @@ class ExploreMemory:
     head_dir: int = LEFT  # the way the head sweeps while travelling
     first_t: float | None = None  # the first tick a guard of this module saw
     marker_gaze: float | None = None  # rad, odom frame: the gaze when her marker last showed
+    held_t: float | None = None  # since when the travel has wanted to drive and crawled
 
     def stop(self) -> None:
         """She is seen: the exploration ends; what was scanned from is forgotten."""
         self.phase, self.goal, self.path, self.visited = "", None, [], []
+        self.failed, self.bumps = [], []
+
+    def recent_failures(self, t: float, retry_s: float) -> list:
+        """Viewpoints given up less than retry_s ago (the map has grown since an older one
+        failed)."""
+        return [xy for xy, t0 in self.failed if t - t0 < retry_s]
+
+    def excluded(self, t: float, retry_s: float) -> list:
+        """Viewpoints not to drive to now: those scanned from and the recent failures."""
+        return self.visited + self.recent_failures(t, retry_s)
+
+    def obstacles(self, t: float, keep_s: float) -> list:
+        """What the ring stopped a travel at, less than keep_s ago."""
+        return [xy for xy, t0 in self.bumps if t - t0 < keep_s]
 
 
 # ---------------------------------------------------------------- guards
@@ -94,10 +111,12 @@ def explore_glimpse(ctx: Ctx) -> None:
     if e.phase == "travel" and e.kind == "marker" and ctx.t - e.checked_t < p["explore_check_s"]:
         travel(ctx)
         return
-    if not plan_to_marker(ctx):
+    if plan_to_marker(ctx):
+        travel(ctx)
+    elif ctx.grid is None:
         creep(ctx)
-        return
-    travel(ctx)
+    else:
+        explore_step(ctx)  # the creep went straight on into what held it
 
 
 def plan_to_marker(ctx: Ctx) -> bool:
@@ -109,8 +128,11 @@ def plan_to_marker(ctx: Ctx) -> bool:
     cell = gridplan.ray_standpoint(
         g, ctx.pose[:2], e.marker_gaze, p["explore_glimpse_m"], p["explore_glimpse_snap_m"]
     )
-    path = (
-        None if cell is None else gridplan.path_to(g, ctx.pose[:2], cell, p["explore_unknown_cost"])
+    failed = e.recent_failures(ctx.t, p["explore_retry_s"])
+    if cell is None or gridplan.near_any(g.centre(cell), failed, p["explore_glimpse_snap_m"]):
+        return False  # none, or the one a stop held it short of a moment ago
+    path = gridplan.path_to(
+        g, ctx.pose[:2], cell, p["explore_unknown_cost"], p["explore_near_cost"]
     )
     if path is None:
         return False
@@ -186,10 +208,15 @@ def leads(ctx: Ctx) -> list:
 
 
 def coarse(ctx: Ctx):
-    grid = ctx.grid
+    """The grid to plan on: coarsened, inflated, with what the ring met lately."""
+    grid, p = ctx.grid, ctx.p
     if grid is None:
         return None
-    return gridplan.coarse_grid(grid, ctx.p["explore_coarsen"], ctx.p["explore_radius_m"])
+    g = gridplan.coarse_grid(
+        grid, p["explore_coarsen"], p["explore_radius_m"], p["explore_clear_m"]
+    )
+    bumps = ctx.mem.explore.obstacles(ctx.t, p["explore_bump_s"])
+    return gridplan.with_obstacles(g, bumps, p["explore_bump_radius_m"])
 
 
 def choose_next(ctx: Ctx) -> bool:
@@ -197,10 +224,12 @@ def choose_next(ctx: Ctx) -> bool:
     e, g = ctx.mem.explore, coarse(ctx)
     if g is None:
         return False
-    goal, path, kind, unreachable = gridplan.plan(g, ctx.pose[:2], leads(ctx), e.visited, ctx.p)
-    e.visited.extend(unreachable)
+    avoid = e.excluded(ctx.t, ctx.p["explore_retry_s"])
+    goal, path, kind, unreachable = gridplan.plan(g, ctx.pose[:2], leads(ctx), avoid, ctx.p)
+    e.failed.extend((xy, ctx.t) for xy in unreachable)
     if goal is None:
         ctx.note = "explore: no viewpoint left, look again"
+        e.failed.clear()  # the next look may reach what failed on a smaller map
         return False
     e.phase, e.goal, e.path, e.kind = "travel", goal, path, kind
     e.best_m, e.best_t, e.travel_t, e.checked_t = math.inf, ctx.t, ctx.t, ctx.t
@@ -209,9 +238,11 @@ def choose_next(ctx: Ctx) -> bool:
 
 
 def give_up_goal(ctx: Ctx, why: str) -> None:
-    """The goal cannot be reached now: never try it again, look round here."""
+    """The goal cannot be reached now: not tried again for `explore_retry_s`; look round
+    here."""
     e = ctx.mem.explore
-    e.visited.append(e.goal)
+    e.failed.append((e.goal, ctx.t))
+    e.held_t = None
     ctx.note = f"explore: viewpoint given up ({why})"
     begin_look(e)
     look(ctx)
@@ -222,11 +253,15 @@ def travel(ctx: Ctx) -> None:
     shows blocked is planned to again, one not come nearer to for `explore_stuck_s` (or
     after `explore_travel_s`) is given up."""
     e, p, xy = ctx.mem.explore, ctx.p, ctx.pose[:2]
-    dist = math.dist(xy, e.goal)
-    if dist <= p["explore_goal_tol_m"]:
+    if math.dist(xy, e.goal) <= p["explore_goal_tol_m"]:
         begin_look(e)
         look(ctx)
         return
+    if stop_held(ctx):
+        remember_bump(ctx)
+        give_up_goal(ctx, "held by a stop")
+        return
+    dist = gridplan.path_remaining(e.path, xy)
     if dist < e.best_m - p["explore_progress_m"]:
         e.best_m, e.best_t = dist, ctx.t
     if ctx.t - e.best_t > p["explore_stuck_s"] or ctx.t - e.travel_t > p["explore_travel_s"]:
@@ -236,6 +271,30 @@ def travel(ctx: Ctx) -> None:
         give_up_goal(ctx, "blocked on the map")
         return
     drive_path(ctx)
+
+
+def stop_held(ctx: Ctx) -> bool:
+    """For `explore_held_s` the travel has wanted to drive but crawled (slowed by a front
+    echo) or the ring's or the map's stop held it: waiting there gains nothing (a decoy
+    stood in the way for 8 s, a wall inside the map stop's margin for 30 s)."""
+    held = [s for s in (ctx.mem.stop_t, ctx.mem.explore.held_t) if s is not None]
+    return bool(held) and ctx.t - min(held) >= ctx.p["explore_held_s"]
+
+
+def crawl_range(p: dict) -> float:
+    """Front echo (m) below which the obstacle's speed cap is under `explore_crawl_v`."""
+    return p["stop_m"] + p["explore_crawl_v"] / p["slow_gain"]
+
+
+def remember_bump(ctx: Ctx) -> None:
+    """A front echo where the travel crawls: something the map does not hold (a person)
+    is there; plans keep off it for `explore_bump_s`."""
+    front, p = front_range(ctx), ctx.p
+    if not front < crawl_range(p):
+        return
+    reach = p["explore_radius_m"] + front
+    x, y, yaw = ctx.pose
+    ctx.mem.explore.bumps.append(((x + reach * math.cos(yaw), y + reach * math.sin(yaw)), ctx.t))
 
 
 def recheck_path(ctx: Ctx) -> bool:
@@ -250,7 +309,7 @@ def recheck_path(ctx: Ctx) -> bool:
         return False
     blocked = g.blocked.copy()
     blocked[start[1], start[0]] = False
-    penalty = (g.unknown * ctx.p["explore_unknown_cost"]).astype(float)
+    penalty = gridplan.step_penalty(g, ctx.p["explore_unknown_cost"], ctx.p["explore_near_cost"])
     path = gridplan.astar(blocked, start, g.cell_of(e.goal), penalty)
     if path is None:
         return False
@@ -264,9 +323,11 @@ def drive_path(ctx: Ctx) -> None:
     e, p = ctx.mem.explore, ctx.p
     aim = gridplan.carrot(e.path, ctx.pose[:2], p["explore_lookahead_m"])
     dist, bearing = sensing.polar_from(ctx.pose, aim)
-    v = min(p["explore_v"], dist) * control.alignment_factor(bearing, p)
-    ctx.scan_v = min(v, control.obstacle_speed_cap(front_range(ctx), p))
+    want = min(p["explore_v"], dist) * control.alignment_factor(bearing, p)
+    ctx.scan_v = min(want, control.obstacle_speed_cap(front_range(ctx), p))
     ctx.scan_w = control.turn_rate(bearing, p)
+    crawling = want > p["explore_crawl_v"] and ctx.scan_v < p["explore_crawl_v"]
+    e.held_t = (ctx.t if e.held_t is None else e.held_t) if crawling else None
     if e.kind == "marker":
         hold_gaze(ctx, e.marker_gaze)
         return
