@@ -314,7 +314,13 @@ def test_a_body_whose_chest_is_inferred_locks_as_a_tracked_one():
     marker, held = with_state("inferred")
     assert marker["locked"] and marker["how"] == "marker" and marker["id"] == 2
     assert held["locked"] and held["how"] == "hold" and held["id"] == 2
-    assert (marker, held) == with_state("tracked")
+    # the same lock, and the chest's state handed on (the state machine seeks a clear view)
+    assert marker["chest_state"] == held["chest_state"] == "inferred"
+    tracked = with_state("tracked")
+    assert tracked[0]["chest_state"] == tracked[1]["chest_state"] == "tracked"
+    same = [{k: v for k, v in d.items() if k != "chest_state"} for d in (marker, held, *tracked)]
+    assert same[:2] == same[2:]
+    assert lock(Logic(), None, [])["chest_state"] is None  # no lock, no chest
 
 
 def test_a_body_or_marker_no_camera_can_see_is_left_out_without_a_warning():

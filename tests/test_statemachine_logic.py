@@ -44,6 +44,7 @@ def inputs(
     marker=False,
     mode="paper",
     path=None,
+    chest="tracked",
 ):
     return {
         "locker/subject": {
@@ -51,6 +52,7 @@ def inputs(
             "marker_visible": marker or locked,
             "bearing": bearing if locked else None,
             "range_m": range_m if locked else None,
+            "chest_state": chest if locked else None,
         },
         "decider/verdict": {
             "left": -100.0,
@@ -106,6 +108,7 @@ def following(age=0.1):
 
 
 FOLLOWING = following()
+HIDDEN_CHEST = {**MAP, "range_m": 2.5, "chest": "inferred"}
 
 # (case id, primed base state, memory, input overrides, expected guard name, expected next)
 BASE_CASES = [
@@ -203,6 +206,34 @@ BASE_CASES = [
         "approach",
     ),
     ("follow-drives", "follow_path", FOLLOWING, MAP, "", "follow_path"),
+    # her chest reported inferred (a sofa hides it), map mode plans round: on along the plan
+    ("follow-chest-hidden-goes-on", "follow_path", FOLLOWING, HIDDEN_CHEST, "", "follow_path"),
+    (
+        "idle-chest-hidden",
+        "idle",
+        {"chest_hidden_t": T - 1.0},
+        HIDDEN_CHEST,
+        "view_blocked",
+        "pathfinding",
+    ),  # fmt: skip
+    ("idle-chest-hidden-briefly", "idle", {"chest_hidden_t": T - 0.5}, HIDDEN_CHEST, "", "idle"),
+    (
+        "approach-chest-hidden",
+        "approach",
+        {"chest_hidden_t": T - 1.0},
+        HIDDEN_CHEST,
+        "view_blocked",
+        "pathfinding",
+    ),  # fmt: skip
+    # the paper's mode has no plan: it arrives as before
+    (
+        "approach-chest-hidden-paper",
+        "approach",
+        {"chest_hidden_t": T - 1.0},
+        {"range_m": 2.5, "chest": "inferred"},
+        "in_zone",
+        "idle",
+    ),  # fmt: skip
     (
         "follow-stuck",  # neither moved nor turned for 3.5 s > path_stuck_s
         "follow_path",

@@ -12,7 +12,8 @@ def body_range(position) -> float:
 
 
 def normalise_bodies(bodies, width: int, height: int, hfov: float) -> list[dict]:
-    """Each body with `offset` (midpoint-frame pixel, eq 2), `range_m` and `bearing` (+ left)."""
+    """Each body with `offset` (midpoint-frame pixel, eq 2), `range_m`, `bearing` (+ left)
+    and `chest_state` (`tracked` when the camera did not say)."""
     origin = midpoint_origin(width, height)
     out = []
     for body in bodies or []:
@@ -24,6 +25,7 @@ def normalise_bodies(bodies, width: int, height: int, hfov: float) -> list[dict]
                 "offset": to_midpoint_frame([u, v], origin)[0].tolist(),
                 "range_m": body_range(body["position"]),
                 "bearing": pixel_to_bearing(u, width, hfov),
+                "chest_state": body.get("chest_state", "tracked"),
             }
         )
     return out

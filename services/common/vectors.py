@@ -65,6 +65,7 @@ def samples() -> dict[str, dict]:
             "how": "marker",
             "marker_visible": True,
             "cell": 256.0,
+            "chest_state": "tracked",
         },
         "decider.verdict": {
             "depth": cells,

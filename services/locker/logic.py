@@ -168,6 +168,7 @@ def subject_body(body: dict | None, how: str, marker_visible: bool, distance, ce
         "how": how,
         "marker_visible": bool(marker_visible),
         "cell": target_cell(body["pixel"][0], width, cells) if locked else None,
+        "chest_state": body["chest_state"] if locked else None,
     }
 
 

@@ -21,6 +21,7 @@ from .behaviours import (
     peek,
     retreat,
     search,
+    view,
 )
 from .tables import Transition
 
@@ -51,6 +52,7 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, approach.halt) for s in
     Transition("halted", "sense", "idle", approach.in_zone, approach.arrive),
     Transition("halted", "sense", "approach", None, approach.drive_approach),
     Transition("idle", "sense", "approach", approach.out_of_zone, approach.drive_approach),
+    Transition("idle", "sense", "pathfinding", view.view_blocked, pathfinding.decide),
     Transition("idle", "sense", "idle", None, approach.hold_still),
     Transition("approach", "sense", "reset", approach.diverged, approach.realign),
     Transition("approach", "sense", "idle", approach.in_zone, approach.arrive),
@@ -58,6 +60,7 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, approach.halt) for s in
     Transition("approach", "sense", "idle", approach.in_zone_blocked, approach.arrive),
     Transition("approach", "sense", "approach", peek.peek_due, peek.peek),
     Transition("approach", "sense", "pathfinding", approach.blocked_ahead, pathfinding.decide),
+    Transition("approach", "sense", "pathfinding", view.view_blocked, pathfinding.decide),
     Transition("approach", "sense", "approach", None, approach.drive_approach),
     Transition(
         "pathfinding", "sense", "follow_path", follow_path.path_ready, follow_path.start_path

@@ -6,6 +6,7 @@ import math
 
 from .. import control
 from ..context import Ctx, diagonal_range, front_range
+from .view import view_hidden
 
 
 def seen_by_marker(ctx: Ctx) -> bool:
@@ -16,9 +17,10 @@ def seen_by_marker(ctx: Ctx) -> bool:
 
 
 def in_zone(ctx: Ctx) -> bool:
-    """Subject seen by her marker and well inside the follow zone."""
+    """Subject seen by her marker and well inside the follow zone, her chest in view or no
+    plan to where it would be (view.py)."""
     lo, hi = control.inner_zone(ctx.p)
-    return seen_by_marker(ctx) and lo <= ctx.range_m <= hi
+    return seen_by_marker(ctx) and lo <= ctx.range_m <= hi and not view_hidden(ctx)
 
 
 def creep_gain(ctx: Ctx) -> float:
@@ -43,7 +45,7 @@ def in_zone_blocked(ctx: Ctx) -> bool:
     """Seen inside the follow zone (the margin inside either edge) with an obstruction within
     `obstacle_m` ahead: the inner zone cannot be reached straight on, and this is enough."""
     p = ctx.p
-    if not seen_by_marker(ctx) or front_range(ctx) >= p["obstacle_m"]:
+    if not seen_by_marker(ctx) or front_range(ctx) >= p["obstacle_m"] or view_hidden(ctx):
         return False
     margin = p["blocked_zone_margin_m"]
     return p["follow_min_m"] + margin <= ctx.range_m <= p["follow_max_m"] - margin

@@ -25,6 +25,7 @@ import numpy as np
 from .. import pursuit
 from ..context import SIDE_NAME, SIDE_OF, Ctx, front_range
 from .maneuver import end_maneuver
+from .view import map_path
 
 MOVED_M, TURNED_RAD = 0.005, 0.005  # per tick: less is standing still (0.05 m/s, rad/s at 10 Hz)
 
@@ -40,14 +41,6 @@ class FollowPathMemory:
 
     def stop(self) -> None:
         self.path, self.t, self.shut, self.turn_dir = None, None, False, 0
-
-
-def map_path(ctx: Ctx) -> np.ndarray:
-    """This tick's planned path, (k, 2) odometry frame; (0, 2) outside map mode or without one."""
-    v = ctx.verdict
-    if not v or v.get("mode") != "map":
-        return np.zeros((0, 2))
-    return pursuit.as_path(v.get("path"))
 
 
 def path_ready(ctx: Ctx) -> bool:
