@@ -223,7 +223,7 @@ def test_never_seen_it_looks_round_a_full_circle_then_drives_to_a_frontier():
     logic = Logic()
     pose, head, t = [0.0, 0.0, 0.0], 0.0, 0.0
     grid = open_grid(unknown_east_of_m=2.0)
-    states, drives = [], []
+    states, drives, travels = [], [], []
     for _ in range(300):
         out = logic.step(tick_inputs(tuple(pose), head, grid), t)
         drive, turn = out["cmd/drive"], out["cmd/turntable"]
@@ -236,12 +236,15 @@ def test_never_seen_it_looks_round_a_full_circle_then_drives_to_a_frontier():
         step = min(turn["rate"] * 0.1, abs(turn["angle"] - head))
         head += math.copysign(step, turn["angle"] - head)
         t += 0.1
+        e = logic.mem.explore
+        if e.phase == "travel" and (not travels or travels[-1] != (e.kind, e.goal)):
+            travels.append((e.kind, e.goal))
     first = states.index("explore")
     assert first == pytest.approx(20, abs=1)  # explore_first_s = 2 s of the sweep first
     e = logic.mem.explore
     assert e.visited[0] == pytest.approx((0.0, 0.0), abs=1e-6)  # the look from the start
-    assert e.phase == "travel" and e.kind == "frontier"
-    assert e.goal[0] > 1.0  # toward the unknown east
+    kind, goal = travels[0]  # the first travel after the look
+    assert kind == "frontier" and goal[0] > 1.0  # toward the unknown east
     assert max(v for v, _ in drives) <= PARAMS["explore_v"] + 1e-9
     assert math.hypot(pose[0], pose[1]) > 0.5  # it drove
 

@@ -183,8 +183,8 @@ def look(ctx: Ctx) -> None:
             travel(ctx)
             return
         begin_look(e)
-    ctx.head_target, ctx.head_rate = e.direction * p["head_limit_rad"], p["scan_rate"]
-    ctx.scan_v, ctx.scan_w = 0.0, e.direction * p["scan_body_w"]
+    ctx.head_target, ctx.head_rate = e.direction * p["head_limit_rad"], p["explore_look_rate"]
+    ctx.scan_v, ctx.scan_w = 0.0, e.direction * p["explore_look_w"]
 
 
 # ---------------------------------------------------------------- travel
