@@ -50,8 +50,9 @@ def test_coarse_grid_inflates_by_the_body_radius():
     g = gridplan.coarse_grid({"cells": cells, "origin": [1.0, 2.0], "resolution": 0.05}, 2, 0.25)
     assert g.res == pytest.approx(0.1) and g.shape == (10, 10)
     assert g.lethal.sum() == 1 and g.lethal[5, 5]
-    # radius 0.25 m = 2.5 cells: offsets with di^2 + dj^2 <= 6.25, 21 cells
-    assert g.blocked.sum() == 21 and g.blocked[5, 7] and not g.blocked[7, 7]
+    # radius 0.25 m = 2.5 cells, less half a block (what marked it may lie at its edge):
+    # offsets with di^2 + dj^2 <= 4, 13 cells
+    assert g.blocked.sum() == 13 and g.blocked[5, 7] and not g.blocked[6, 7]
     assert g.centre((5, 5)) == pytest.approx((1.55, 2.55))
     assert g.cell_of((1.55, 2.55)) == (5, 5)
 

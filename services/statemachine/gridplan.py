@@ -83,13 +83,18 @@ def inflate(mask: np.ndarray, radius_cells: float) -> np.ndarray:
 
 
 def coarse_grid(grid: dict, factor: int, radius_m: float, clear_m: float = 0.0) -> Coarse:
-    """The mapper/grid message coarsened by `factor`, lethal cells inflated by radius_m
-    (blocked) and by clear_m more (near)."""
+    """The mapper/grid message coarsened by `factor`; cells whose centre lies within
+    radius_m of what a lethal block holds are blocked, and clear_m farther near. A block is
+    lethal when any of its cells is, so what marked it lies up to half a block nearer the
+    free side than its centre: the inflation is measured from there (radius_m less half a
+    block). Measured from the centres, a 0.84 m door shut on the 10 cm grid (room
+    hidden-start-9104-25: the robot looked round in place for the whole trial)."""
     lethal, unknown = coarsen(grid["cells"], factor)
     res = float(grid["resolution"]) * factor
     origin = (float(grid["origin"][0]), float(grid["origin"][1]))
-    blocked = inflate(lethal, radius_m / res)
-    near = inflate(lethal, (radius_m + clear_m) / res) & ~blocked if clear_m > 0 else None
+    reach = max(0.0, radius_m / res - 0.5)
+    blocked = inflate(lethal, reach)
+    near = inflate(lethal, reach + clear_m / res) & ~blocked if clear_m > 0 else None
     return Coarse(origin, res, lethal, unknown, blocked, near)
 
 
