@@ -169,6 +169,11 @@ def test_relock_s_after_each_absence_of_a_second_or_more():
     # out of view from the start is not an absence (found_s says when she was found)
     assert judge.relock_s(view_trial("....vv", "....yy")) == []
     assert judge.relock_s(view_trial("vv....", "yy....")) == []  # never back
+    # in view but not locked, out, back and locked: finding her (found_s), not a relock
+    assert judge.relock_s(view_trial("vv...vv", ".....yy")) == []
+    assert judge.found_s(view_trial("vv...vv", ".....yy")) == 2.5
+    # locked, out 1.0-2.0, back at 2.5, locked again at 3.5: a relock of 1.0 s
+    assert judge.relock_s(view_trial("vv...vvv", "y......y")) == [1.0]
 
 
 def test_summary_medians_of_found_and_relock():

@@ -124,17 +124,20 @@ def found_s(records: list[dict]) -> float | None:
 
 def absences(records: list[dict]) -> list[tuple[int, int]]:
     """(first tick out of view, first tick back) index pairs of each absence from view
-    after she had been in view, ``in view`` being ``subject_visible``; an absence still
-    open at the end is left out (she never came back)."""
-    out, gone, seen = [], None, False
+    after the robot had first locked on her, ``in view`` being ``subject_visible``; an
+    absence still open at the end is left out (she never came back). Before her first
+    lock a return is part of finding her (`found_s`), not a relock: counted from her first
+    tick in view, the searches of hidden-start rooms filled the list (room 9103-0 held 22
+    returns, 129.5 s down to 0.1 s, before she was ever locked)."""
+    out, gone, found = [], None, False
     for i, rec in enumerate(records):
         visible = bool(rec.get("subject_visible"))
         if visible and gone is not None:
             out.append((gone, i))
             gone = None
-        elif not visible and seen and gone is None:
+        elif not visible and found and gone is None:
             gone = i
-        seen = seen or visible
+        found = found or bool(rec.get("locked_is_subject"))
     return out
 
 
