@@ -125,3 +125,36 @@ def test_the_margin_is_off_only_while_the_papers_maneuver_goes_round():
         assert logic.map_margin() == 0.0
     logic.base.state = "follow_path"
     assert logic.map_margin() == 0.04
+
+
+def test_echo_points_lie_at_the_range_beyond_the_ring_and_spread_across_the_cone():
+    pose = (1.0, 2.0, math.pi / 2)  # facing +y
+    ranges = [0.5, math.nan, 2.0, math.nan]
+    bearings = [0.0, math.pi / 2, math.pi, 3 * math.pi / 2]
+    pts = F.echo_points(pose, ranges, bearings, 0.25)
+    assert pts == pytest.approx(np.array([[1.0, 2.75], [1.0, -0.25]]))
+    near = F.echo_points(pose, ranges, bearings, 0.25, 0.3, within_m=1.0)
+    assert len(near) == 3  # the front echo, and either side of its axis at the same reach
+    assert np.hypot(near[:, 0] - 1.0, near[:, 1] - 2.0) == pytest.approx([0.75] * 3)
+
+
+def test_an_arc_that_swings_the_body_into_a_point_beside_it_meets_it():
+    # a point 0.4 m to the left and a little ahead; straight on at 0.3 m/s passes it at 0.4 m
+    point = [(0.1, 0.4)]
+    assert not F.arc_meets_points((0.0, 0.0, 0.0), 0.3, 0.0, 0.35, 0.5, point)
+    # a left arc (0.3 m/s, 1.5 rad/s: radius 0.2 m) ends at (0.136, 0.054), 0.348 m from it
+    assert F.arc_meets_points((0.0, 0.0, 0.0), 0.3, 1.5, 0.35, 0.5, point)
+    # turning on the spot sweeps nothing; a point it is already within and moves away
+    # from does not hold it
+    assert not F.arc_meets_points((0.0, 0.0, 0.0), 0.0, 0.8, 0.35, 0.5, point)
+    assert not F.arc_meets_points((0.0, 0.0, 0.0), 0.3, 0.0, 0.35, 0.5, [(-0.1, 0.3)])
+
+
+def test_unmapped_echoes_are_those_no_lethal_cell_explains():
+    cells = np.zeros((40, 40), dtype=np.uint8)
+    cells[20, 30] = F.LETHAL  # the cell of (1.52, 1.02) on 5 cm cells from (0, 0)
+    grid = {"cells": cells, "origin": [0.0, 0.0], "resolution": 0.05}
+    pts = [(1.52, 1.02), (1.6, 1.05), (0.5, 0.5)]
+    left = F.unmapped(pts, grid, 0.1)
+    assert left.tolist() == [[0.5, 0.5]]  # the wall's echoes are the map's; a person's is not
+    assert F.unmapped(pts, None, 0.1).shape == (3, 2)

@@ -112,3 +112,54 @@ def map_stop_reason(
     nearest = float(np.hypot(hits[:, 0] - pose[0], hits[:, 1] - pose[1]).min()) - radius_m
     where = "ahead" if v > 0 else "behind"
     return f"map: occupied cell {nearest:.2f} m {where} within {horizon_s:.1f} s of motion"
+
+
+def echo_points(
+    pose, ranges_m, bearings, ring_radius_m: float, spread_rad: float = 0.0, within_m=np.inf
+) -> np.ndarray:
+    """Odom points (K, 2) of the ring's finite echoes nearer than within_m: each sensor's
+    range from the ring along its bearing (body frame) and, with spread_rad, at that range
+    spread_rad either side (a cone's echo comes from anywhere across it)."""
+    r = np.asarray(ranges_m, dtype=float)
+    b = np.asarray(bearings, dtype=float)
+    keep = np.isfinite(r) & (r < within_m)
+    offsets = (0.0, -spread_rad, spread_rad) if spread_rad > 0 else (0.0,)
+    reach = np.tile(ring_radius_m + r[keep], len(offsets))
+    heading = np.concatenate([pose[2] + b[keep] + o for o in offsets])
+    return np.stack([pose[0] + reach * np.cos(heading), pose[1] + reach * np.sin(heading)], axis=1)
+
+
+def arc_meets_points(pose, v: float, w: float, radius_m: float, horizon_s: float, points) -> bool:
+    """The body's disc carried along the arc of (v, w) for horizon_s comes within radius_m
+    of a point it is not already within and comes nearer to (as swept_hits, for points)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    centres = arc_poses(pose, v, w, horizon_s, 0.025)
+    if centres.size == 0 or pts.size == 0:
+        return False
+    now = np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1])
+    d = np.hypot(pts[:, None, 0] - centres[None, :, 0], pts[:, None, 1] - centres[None, :, 1])
+    nearest = d.min(axis=1)
+    return bool(((nearest <= radius_m) & (nearest < now - APPROACH_M)).any())
+
+
+def unmapped(points, grid: dict | None, near_m: float) -> np.ndarray:
+    """The points (K, 2) with no lethal cell of the grid within near_m (by cell centres):
+    echoes of what the mapper left out, people. Without a grid, all of them."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    if grid is None or pts.size == 0:
+        return pts
+    cells = np.asarray(grid["cells"])
+    res, (ox, oy) = float(grid["resolution"]), grid["origin"]
+    reach = int(math.ceil(near_m / res))
+    i = np.floor((pts[:, 0] - ox) / res).astype(int)
+    j = np.floor((pts[:, 1] - oy) / res).astype(int)
+    mapped = np.zeros(len(pts), dtype=bool)
+    rows, cols = cells.shape
+    for dj in range(-reach, reach + 1):
+        for di in range(-reach, reach + 1):
+            ii, jj = i + di, j + dj
+            ok = (ii >= 0) & (ii < cols) & (jj >= 0) & (jj < rows)
+            hit = np.zeros(len(pts), dtype=bool)
+            hit[ok] = cells[jj[ok], ii[ok]] == LETHAL
+            mapped |= hit
+    return pts[~mapped]

@@ -12,7 +12,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .. import control, gridplan, sensing
+import numpy as np
+
+from .. import control, footprint, gridplan, sensing
 from ..context import LEFT, Ctx, front_range
 from .head import creep, sweep, track
 
@@ -37,6 +39,7 @@ class ExploreMemory:
     first_t: float | None = None  # the first tick a guard of this module saw
     marker_gaze: float | None = None  # rad, odom frame: the gaze when her marker last showed
     held_t: float | None = None  # since when the travel has wanted to drive and crawled
+    echoes: list = field(default_factory=list)  # [(t, odom points)]: the ring's near echoes lately
 
     def stop(self) -> None:
         """She is seen: the exploration ends; what was scanned from is forgotten."""
@@ -326,6 +329,8 @@ def drive_path(ctx: Ctx) -> None:
     want = min(p["explore_v"], dist) * control.alignment_factor(bearing, p)
     ctx.scan_v = min(want, control.obstacle_speed_cap(front_range(ctx), p))
     ctx.scan_w = control.turn_rate(bearing, p)
+    if arc_meets_echo(ctx):
+        ctx.scan_v = 0.0  # turn in place first: a disc turning on the spot meets nothing
     crawling = want > p["explore_crawl_v"] and ctx.scan_v < p["explore_crawl_v"]
     e.held_t = (ctx.t if e.held_t is None else e.held_t) if crawling else None
     if e.kind == "marker":
@@ -336,6 +341,36 @@ def drive_path(ctx: Ctx) -> None:
         e.head_dir = -e.head_dir
         limit = -limit
     ctx.head_target, ctx.head_rate = limit, p["scan_rate"]
+
+
+def recent_echoes(ctx: Ctx):
+    """The ring's echoes within `explore_echo_near_m` that the map does not explain (no
+    lethal cell within `explore_echo_mapped_m`: people, whom the mapper leaves out), of this
+    tick and the last `explore_echo_keep_s` (odom points, each spread across its cone): what
+    lies beside the body between the cones now was in one of them a moment ago. Walls are
+    left to the map's swept stop: counted too, they held every travel along a wall."""
+    e, p = ctx.mem.explore, ctx.p
+    now = footprint.echo_points(
+        ctx.pose, ctx.ranges, ctx.bearings, p["ring_radius_m"],
+        p["explore_echo_spread_rad"], p["explore_echo_near_m"],
+    )  # fmt: skip
+    now = footprint.unmapped(now, ctx.grid, p["explore_echo_mapped_m"])
+    e.echoes = [(t, pts) for t, pts in e.echoes if ctx.t - t < p["explore_echo_keep_s"]]
+    e.echoes.append((ctx.t, now))
+    return np.concatenate([pts for _, pts in e.echoes])
+
+
+def arc_meets_echo(ctx: Ctx) -> bool:
+    """The arc the travel commands brings the body within `explore_echo_clear_m` of a
+    recent ring echo over `map_horizon_s`: the ring's stop reads the front cones only and
+    the map leaves people out, so an arc at 0.3 m/s swung the body into a decoy 70 deg off
+    its heading, seen by the diagonal cone 1 s before (choice room 9103-3, with
+    explore_info_weight 0.1)."""
+    p = ctx.p
+    reach = p["explore_radius_m"] + p["explore_echo_clear_m"]
+    return footprint.arc_meets_points(
+        ctx.pose, ctx.scan_v, ctx.scan_w, reach, p["map_horizon_s"], recent_echoes(ctx)
+    )
 
 
 def hold_gaze(ctx: Ctx, gaze: float) -> None:
