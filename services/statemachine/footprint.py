@@ -119,7 +119,7 @@ def echo_points(
 ) -> np.ndarray:
     """Odom points (K, 2) of the ring's finite echoes nearer than within_m: each sensor's
     range from the ring along its bearing (body frame) and, with spread_rad, at that range
-    spread_rad either side (a cone's echo comes from anywhere across it)."""
+    spread_rad either side (the echo's surface may reach into the gap beside the cone)."""
     r = np.asarray(ranges_m, dtype=float)
     b = np.asarray(bearings, dtype=float)
     keep = np.isfinite(r) & (r < within_m)
