@@ -258,12 +258,18 @@ def test_look_counts_gaze_turned_its_way_only():
     assert explore.gaze_turned(e, 2.9) == 0.0  # turned back: not counted
 
 
-def test_a_viewpoint_with_no_progress_is_given_up_and_not_tried_again_for_a_while():
+def travelling_east():
+    """A machine exploring, 3 m from its viewpoint straight east, since t = 0."""
     logic = Logic()
     e = logic.mem.explore
     e.phase, e.goal, e.path = "travel", (3.0, 0.0), [(0.0, 0.0), (3.0, 0.0)]
     e.best_m, e.best_t, e.travel_t, e.checked_t = 3.0, 0.0, 0.0, 0.0
     logic.head.state = "explore"
+    return logic, e
+
+
+def test_a_viewpoint_with_no_progress_is_given_up_and_not_tried_again_for_a_while():
+    logic, e = travelling_east()
     logic.mem.last_seen_t = None
     logic.step(tick_inputs((0.0, 0.0, 0.0), 0.0, open_grid()), 8.5)  # 8.5 s > explore_stuck_s
     assert e.failed == [((3.0, 0.0), 8.5)] and e.visited == [] and e.phase == "look"
@@ -282,11 +288,7 @@ def test_progress_is_the_way_left_along_the_path_not_the_straight_distance():
 
 
 def test_a_stop_holding_the_travel_gives_the_viewpoint_up_and_remembers_what_the_ring_met():
-    logic = Logic()
-    e = logic.mem.explore
-    e.phase, e.goal, e.path = "travel", (3.0, 0.0), [(0.0, 0.0), (3.0, 0.0)]
-    e.best_m, e.best_t, e.travel_t, e.checked_t = 3.0, 0.0, 0.0, 0.0
-    logic.head.state = "explore"
+    logic, e = travelling_east()
     inputs = tick_inputs((0.0, 0.0, 0.0), 0.0, open_grid())
     ranges = np.full(8, np.nan)
     ranges[0] = 0.10  # someone 10 cm in front: inside stop_m, not in the map
