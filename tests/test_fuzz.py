@@ -652,6 +652,7 @@ def test_a_silent_input_gives_stop_commands_within_the_stale_limit():
             "how": "marker",
             "marker_visible": True,
             "cell": 256.0,
+            "chest_state": "tracked",
         },
         "decider/verdict": valid_body("decider.verdict"),
         "mapper/grid": vectors.grid_sample(),

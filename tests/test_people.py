@@ -249,3 +249,17 @@ def test_the_referee_runs_with_bodies_from_depth_in_place_of_its_own():
 
     senders = {codec.decode(b, "kinect.bodies")["header"]["sender"] for b in published}
     assert senders == {"people"}
+
+
+def test_an_odometry_or_head_angle_no_sensor_can_measure_is_refused_and_counted():
+    # a yaw and a head angle of 1e308 summed to inf: math.cos raised (the hostile-input fuzz)
+    logic = L.Logic()
+    odo = {"x": 1.5, "y": 3.5, "yaw": 1e308, "v": 0.0, "w": 0.0}
+    head = {"angle": 1e308, "rate": 0.0}
+    kept = logic.plausible_pose(odo, head)
+    assert kept == (None, None) and logic.counters["refused_input"] == 2
+    # then tracked in the camera's own frame, as without odometry
+    assert L.camera_pose(*kept, 0.0) == (0.0, 0.0, math.pi / 2)
+    good = {"x": 1.5, "y": 3.5, "yaw": 0.5, "v": 0.0, "w": 0.0}
+    assert logic.plausible_pose(good, {"angle": 0.2, "rate": 0.0})[0] is good
+    assert logic.counters["refused_input"] == 2

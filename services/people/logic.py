@@ -34,6 +34,7 @@ import math
 import cv2
 import numpy as np
 
+from services.common import plausible
 from services.common.frames import configured_depth_image
 from services.common.optics import focal_px
 from services.common.params import ParamLogic
@@ -510,6 +511,11 @@ class Logic(ParamLogic):
 
     name = "people"
 
+    def __init__(self, params: dict | None = None):
+        # the service's life, not one trial's: odometry or head angles refused
+        self.counters = {"refused_input": 0}
+        super().__init__(params)
+
     def reset(self, seed: int = 0, overrides: dict | None = None) -> None:
         self.trial_params(overrides)
         self.tracker = Tracker(self.p)
@@ -525,5 +531,14 @@ class Logic(ParamLogic):
         if frame is None:
             return {}
         image = configured_depth_image(frame, self.p)
-        odo, head = inputs.get("state/odometry"), inputs.get("state/turntable")
+        odo, head = self.plausible_pose(inputs.get("state/odometry"), inputs.get("state/turntable"))
         return {"kinect/bodies": self.bodies(image, odo, head, t)}
+
+    def plausible_pose(self, odometry, turntable):
+        """Odometry and head angle, each None when no sensor can have measured it (a yaw and
+        a head angle of 1e308 summed to inf and math.cos raised: the hostile-input fuzz),
+        counted."""
+        inputs = {"state/odometry": odometry, "state/turntable": turntable}
+        kept, refused = plausible.refuse_implausible(inputs, self.p)
+        self.counters["refused_input"] += len(refused)
+        return kept["state/odometry"], kept["state/turntable"]
