@@ -14,6 +14,16 @@ if TYPE_CHECKING:
     from .memory import Memory
 
 LEFT, RIGHT = 1, -1
+
+
+def held_since(since: float | None, holding: bool, t: float) -> float | None:
+    """Since when a condition has held: `since` kept while it holds (t on its first tick),
+    None on a tick it does not."""
+    if not holding:
+        return None
+    return t if since is None else since
+
+
 SIDE_NAME = {LEFT: "left", RIGHT: "right"}
 SIDE_OF = {"left": LEFT, "right": RIGHT}
 

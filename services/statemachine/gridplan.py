@@ -168,7 +168,7 @@ def _walk_back(came: dict, cell) -> list:
 
 
 def path_length(path) -> float:
-    """Length of a cell path in cells."""
+    """Length of a path of cells (in cells) or of points (in m)."""
     return sum(math.dist(a, b) for a, b in zip(path, path[1:], strict=False))
 
 
@@ -301,7 +301,7 @@ def plan(g: Coarse, robot_xy, leads, visited, p: dict):
         return None, [], None, []
     blocked = g.blocked.copy()
     blocked[start[1], start[0]] = False
-    penalty = step_penalty(g, p["explore_unknown_cost"], p.get("explore_near_cost", 0.0))
+    penalty = step_penalty(g, p["explore_unknown_cost"], p["explore_near_cost"])
     unreachable = []
     region = reachable(g, start)
     found = candidates(g, robot_xy, leads, visited, p)
@@ -364,16 +364,19 @@ def path_remaining(path, robot_xy) -> float:
     """Way left (m): from the robot to the path point nearest it, then along the path to
     its end. A path round a block first leads away from its goal, so the straight distance
     to the goal is no measure of progress on it."""
-    nearest = min(range(len(path)), key=lambda k: math.dist(path[k], robot_xy))
-    rest = sum(math.dist(a, b) for a, b in zip(path[nearest:], path[nearest + 1 :], strict=False))
-    return math.dist(robot_xy, path[nearest]) + rest
+    nearest = nearest_index(path, robot_xy)
+    return math.dist(robot_xy, path[nearest]) + path_length(path[nearest:])
+
+
+def nearest_index(path, robot_xy) -> int:
+    """Index of the path point nearest the robot."""
+    return min(range(len(path)), key=lambda k: math.dist(path[k], robot_xy))
 
 
 def carrot(path, robot_xy, lookahead_m: float):
     """The point to steer at: the first path point at least lookahead_m ahead of the path
     point nearest the robot (the last point when none is)."""
-    nearest = min(range(len(path)), key=lambda k: math.dist(path[k], robot_xy))
-    for xy in path[nearest:]:
+    for xy in path[nearest_index(path, robot_xy) :]:
         if math.dist(xy, robot_xy) >= lookahead_m:
             return xy
     return path[-1]

@@ -13,7 +13,7 @@ from . import footprint, limits, sensing
 from .behaviours import view
 from .behaviours.head import encounter_on
 from .behaviours.pathfinding import PathfindingMemory
-from .context import SIDE_NAME, Ctx
+from .context import SIDE_NAME, Ctx, held_since
 from .loops import BASE_TABLE, HEAD_TABLE
 from .memory import Memory
 from .tables import Machine
@@ -74,9 +74,7 @@ def map_hold_start(since: float | None, stop_reason: str | None, v: float, t: fl
     """When a stop (the map's, or with the ring's too) began holding a forward command:
     kept while it holds one (t on its first tick), None on a tick it does not (the guards
     map_held and the exploration's stop_held read it)."""
-    if stop_reason is None or v <= 0.0:
-        return None
-    return t if since is None else since
+    return held_since(since, stop_reason is not None and v > 0.0, t)
 
 
 def subject_seen(subject: dict | None) -> bool:

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import control, footprint, gridplan, sensing
-from ..context import LEFT, Ctx, front_range
+from ..context import LEFT, Ctx, front_range, held_since
 from .head import creep, sweep, track
 
 
@@ -307,16 +307,13 @@ def recheck_path(ctx: Ctx) -> bool:
     e.checked_t = ctx.t
     if g is None or not gridplan.path_blocked(g, e.path):
         return True
-    start = g.cell_of(ctx.pose[:2])
-    if not g.inside(start):
-        return False
-    blocked = g.blocked.copy()
-    blocked[start[1], start[0]] = False
-    penalty = gridplan.step_penalty(g, ctx.p["explore_unknown_cost"], ctx.p["explore_near_cost"])
-    path = gridplan.astar(blocked, start, g.cell_of(e.goal), penalty)
+    p = ctx.p
+    path = gridplan.path_to(
+        g, ctx.pose[:2], g.cell_of(e.goal), p["explore_unknown_cost"], p["explore_near_cost"]
+    )
     if path is None:
         return False
-    e.path = [g.centre(c) for c in path]
+    e.path = path
     return True
 
 
@@ -332,7 +329,7 @@ def drive_path(ctx: Ctx) -> None:
     if arc_meets_echo(ctx):
         ctx.scan_v = 0.0  # turn in place first: a disc turning on the spot meets nothing
     crawling = want > p["explore_crawl_v"] and ctx.scan_v < p["explore_crawl_v"]
-    e.held_t = (ctx.t if e.held_t is None else e.held_t) if crawling else None
+    e.held_t = held_since(e.held_t, crawling, ctx.t)
     if e.kind == "marker":
         hold_gaze(ctx, e.marker_gaze)
         return

@@ -10,7 +10,7 @@ changes: the paper's robot stops in the zone as before."""
 from __future__ import annotations
 
 from .. import pursuit
-from ..context import Ctx
+from ..context import Ctx, held_since
 
 
 def map_path(ctx: Ctx):
@@ -49,6 +49,4 @@ def view_blocked(ctx: Ctx) -> bool:
 
 def chest_hidden_since(since: float | None, ctx: Ctx) -> float | None:
     """Since when her chest has been hidden (kept while it is), None when it is not."""
-    if not chest_hidden(ctx):
-        return None
-    return ctx.t if since is None else since
+    return held_since(since, chest_hidden(ctx), ctx.t)
