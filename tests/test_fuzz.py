@@ -653,6 +653,7 @@ def test_a_silent_input_gives_stop_commands_within_the_stale_limit():
             "marker_visible": True,
             "cell": 256.0,
             "chest_state": "tracked",
+            "suspects": [],
         },
         "decider/verdict": valid_body("decider.verdict"),
         "mapper/grid": vectors.grid_sample(),

@@ -340,3 +340,21 @@ def test_a_body_or_marker_no_camera_can_see_is_left_out_without_a_warning():
     got = logic.step({"airmt/marker": wild_blob, "kinect/bodies": {"bodies": [near]}}, 0.2)
     assert got["locker/subject"]["how"] == "hold"
     assert logic.counters == {"implausible_body": 2, "implausible_marker": 2}
+
+
+def test_bodies_with_a_hidden_chest_and_no_lock_are_suspects():
+    # she behind a sofa (chest inferred, vest hidden) and a decoy in plain sight: only she
+    # is a suspect; once the marker locks her she is the subject, not a suspect
+    bodies = [
+        {**body(1, 256.0), "chest_state": "tracked"},
+        {**body(2, 336.0, position=(1, 0, 3)), "chest_state": "inferred"},
+    ]
+    logic = Logic({"scale": [0.8, 0.5]})
+    unlocked = lock(logic, None, bodies)
+    assert not unlocked["locked"]
+    [s] = unlocked["suspects"]
+    assert s["id"] == 2 and s["range_m"] == pytest.approx(math.sqrt(10.0))
+    # 80 px right of centre, f = 256 / tan(35.3 deg) = 361.6 px: atan(-80 / 361.6)
+    assert s["bearing"] == pytest.approx(-0.2175, abs=1e-3)
+    locked = lock(logic, [100.0, 0.0], bodies)
+    assert locked["locked"] and locked["id"] == 2 and locked["suspects"] == []

@@ -411,3 +411,64 @@ def test_her_marker_without_a_map_creeps_as_the_scan_does():
     explore.explore_glimpse(ctx)
     assert logic.mem.explore.kind != "marker"
     assert ctx.head_target == 0.0 and ctx.scan_v == pytest.approx(0.15)
+
+
+def test_suspect_cells_see_the_body_past_no_lethal_cell():
+    # 1 m cells; a body at (5.5, 5.5); a sofa down column 4, rows 3-7, west of it
+    lethal = np.zeros((10, 10), dtype=bool)
+    lethal[3:8, 4] = True
+    g = coarse_of(lethal)
+    cells = set(gridplan.suspect_cells(g, (5.5, 5.5), (1.2, 3.0), 0.15))
+    assert (7, 5) in cells  # 2 m east: nothing between
+    assert (5, 8) in cells  # 3 m north, along x = 5.5
+    assert (2, 5) not in cells  # 3 m west, behind the sofa
+    assert (6, 5) not in cells  # 1 m: nearer than the zone
+    assert (4, 3) not in cells  # the sofa's own cell: the body cannot stand there
+
+
+def suspect_tick(pose, head, grid, her_xy):
+    """The tick's inputs, the locker reporting her body (chest hidden) while she lies within
+    the camera's 70 deg field."""
+    inputs = tick_inputs(pose, head, grid)
+    r, bearing = math.dist(pose[:2], her_xy), 0.0
+    a = math.atan2(her_xy[1] - pose[1], her_xy[0] - pose[0]) - pose[2] - head
+    bearing = math.atan2(math.sin(a), math.cos(a))
+    seen = abs(bearing) < math.radians(35)
+    inputs["locker/subject"] = {
+        **subject(),
+        "suspects": [{"id": 4, "bearing": bearing, "range_m": r}] if seen else [],
+    }
+    return inputs
+
+
+def test_a_body_behind_a_sofa_draws_the_search_to_where_its_chest_shows():
+    # she 3 m ahead behind a sofa 2 m wide at x = 2.0-2.1; the room's east unknown beyond
+    # 4 m (a frontier the other way would do as well without her)
+    grid = open_grid(unknown_east_of_m=4.0)
+    cells = grid["cells"]
+    cells[int(4.0 / 0.05) : int(6.0 / 0.05), int(7.0 / 0.05) : int(7.1 / 0.05)] = LETHAL
+    her = (3.0, 0.0)
+    logic = Logic()
+    pose, head, t = [0.0, 0.0, 0.0], 0.0, 0.0
+    gazes = []
+    for _ in range(300):
+        out = logic.step(suspect_tick(tuple(pose), head, grid, her), t)
+        drive, turn = out["cmd/drive"], out["cmd/turntable"]
+        pose[2] += drive["w"] * 0.1
+        pose[0] += drive["v"] * 0.1 * math.cos(pose[2])
+        pose[1] += drive["v"] * 0.1 * math.sin(pose[2])
+        step = min(turn["rate"] * 0.1, abs(turn["angle"] - head))
+        head += math.copysign(step, turn["angle"] - head)
+        t += 0.1
+        e = logic.mem.explore
+        if e.phase == "travel":
+            gazes.append((e.kind, e.goal, pose[2] + head, tuple(pose)))
+    kind, goal, *_ = gazes[0]
+    assert kind == "suspect"
+    assert 1.2 <= math.dist(goal, her) <= 3.0 + 0.1
+    assert abs(goal[1]) > 1.0 or goal[0] > 2.1  # round the sofa's end, or past it
+    # the head holds her place while it drives there (once the first turn is done)
+    first = [g for g in gazes if g[1] == goal]
+    for _, _, gaze, p in first[len(first) // 2 :]:
+        want = math.atan2(her[1] - p[1], her[0] - p[0])
+        assert abs(math.atan2(math.sin(gaze - want), math.cos(gaze - want))) < math.radians(20)

@@ -155,6 +155,26 @@ def test_each_bound_refuses_its_field(topic, field, value, reason):
     assert logic.counters["refused_input"] == 1
 
 
+def test_a_suspect_body_no_camera_can_see_refuses_the_subject_message():
+    """The search places a suspect by the same sums as her (pose + head + bearing)."""
+    logic = Logic()
+    hostile = inputs()
+    hostile["locker/subject"] = {
+        **hostile["locker/subject"],
+        "suspects": [
+            {"id": 1, "bearing": 0.1, "range_m": 2.0},
+            {"id": 2, "bearing": 1e308, "range_m": 2.0},
+        ],
+    }
+    out = logic.step(hostile, 10.0)
+    assert out["statemachine/state"]["safety"] == (
+        "refused locker/subject: suspects[1].bearing 1e+308 outside [-3.14159, 3.14159]"
+    )
+    assert out["cmd/drive"] == {"v": 0.0, "w": 0.0}
+    assert logic.counters["refused_input"] == 1
+    assert logic.mem.explore.suspects == []
+
+
 def test_an_implausible_grid_is_dropped_like_a_missing_one():
     """A grid is not needed to move (the ring's stop holds): a refused one is no map stop,
     never a raise; a grid at a plausible place still stops the base."""

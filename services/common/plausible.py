@@ -67,17 +67,34 @@ def path_problem(verdict: dict, p: dict) -> str | None:
     return field_problem("path", worst, p["input_pose_max_m"])
 
 
+def bounded_problem(topic: str, msg: dict, p: dict) -> str | None:
+    """The first field of `msg` outside its bound in BOUNDS[topic], or None."""
+    for name, param in BOUNDS.get(topic, {}).items():
+        problem = field_problem(name, msg.get(name), p[param])
+        if problem:
+            return problem
+    return None
+
+
+def suspects_problem(subject: dict, p: dict) -> str | None:
+    """Why a body of the locker's `suspects` cannot have been seen (its bearing or range
+    outside the subject's bounds), or None; the search places them by the same sums."""
+    for k, body in enumerate(subject.get("suspects") or []):
+        problem = bounded_problem("locker/subject", body, p)
+        if problem:
+            return f"suspects[{k}].{problem}"
+    return None
+
+
 def message_problem(topic: str, msg: dict, p: dict) -> str | None:
     """The first field of `msg` (on `topic`) no sensor can have measured, or None."""
     if topic == "mapper/grid":
         return grid_problem(msg, p)
     if topic == "decider/verdict":
         return path_problem(msg, p)
-    for name, param in BOUNDS.get(topic, {}).items():
-        problem = field_problem(name, msg.get(name), p[param])
-        if problem:
-            return problem
-    return None
+    if topic == "locker/subject":
+        return bounded_problem(topic, msg, p) or suspects_problem(msg, p)
+    return bounded_problem(topic, msg, p)
 
 
 def refuse_implausible(inputs: dict, p: dict) -> tuple[dict, dict[str, str]]:

@@ -66,6 +66,7 @@ def samples() -> dict[str, dict]:
             "marker_visible": True,
             "cell": 256.0,
             "chest_state": "tracked",
+            "suspects": [{"id": 5, "bearing": 0.25, "range_m": 3.5}],
         },
         "decider.verdict": {
             "depth": cells,

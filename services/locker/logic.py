@@ -169,7 +169,20 @@ def subject_body(body: dict | None, how: str, marker_visible: bool, distance, ce
         "marker_visible": bool(marker_visible),
         "cell": target_cell(body["pixel"][0], width, cells) if locked else None,
         "chest_state": body["chest_state"] if locked else None,
+        "suspects": [],
     }
+
+
+def suspects(bodies: list[dict], locked_id) -> list[dict]:
+    """Bodies other than the locked one whose chest the camera infers: a child behind a sofa
+    (head and shoulders in sight, her vest hidden) shows as one, so the state machine can
+    drive where her chest and vest would show. A body with its chest in sight and no vest
+    on it is somebody else."""
+    return [
+        {"id": b["id"], "bearing": float(b["bearing"]), "range_m": float(b["range_m"])}
+        for b in bodies
+        if b["chest_state"] == "inferred" and b["id"] != locked_id
+    ]
 
 
 def default_scale(p: dict) -> list[float]:
@@ -312,5 +325,8 @@ class Logic(ParamLogic):
         )
         if self.visible_marker(marker):
             blobs = marker.get("blobs") or ()
-            return {"locker/subject": self.lock_by_marker(marker["centroid"], bodies, t, blobs)}
-        return {"locker/subject": self.lock_by_hold(bodies, t)}
+            out = self.lock_by_marker(marker["centroid"], bodies, t, blobs)
+        else:
+            out = self.lock_by_hold(bodies, t)
+        out["suspects"] = suspects(bodies, out["id"])
+        return {"locker/subject": out}

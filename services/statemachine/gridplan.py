@@ -18,6 +18,8 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
+from services.common.gridsight import ray_reach, seen_cells
+
 LETHAL, UNKNOWN = 254, 255
 NEIGHBOURS = tuple((di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0))
 
@@ -233,11 +235,12 @@ def near_any(xy, points, radius_m: float) -> bool:
     return any(math.dist(xy, q) <= radius_m for q in points)
 
 
-def score(info_m2: float, distance_m: float, lead: bool, p: dict) -> float:
+def score(info_m2: float, distance_m: float, kind: str, p: dict) -> float:
     """A viewpoint's worth (m): unknown area near it, less the way there, and a bonus for
-    her own lead (her last place, where she was heading)."""
-    bonus = p["explore_lead_bonus_m"] if lead else 0.0
-    return p["explore_info_weight"] * info_m2 - distance_m + bonus
+    her own lead (her last place, where she was heading) or a standpoint that sees a body
+    whose chest is hidden (she may be behind the sofa)."""
+    bonus = {"lead": p["explore_lead_bonus_m"], "suspect": p["explore_suspect_bonus_m"]}
+    return p["explore_info_weight"] * info_m2 - distance_m + bonus.get(kind, 0.0)
 
 
 def standable(g: Coarse, xy) -> tuple[int, int] | None:
@@ -270,30 +273,58 @@ def reachable(g: Coarse, start) -> np.ndarray:
     return labels == labels[start[1], start[0]]
 
 
-def candidates(g: Coarse, robot_xy, leads, visited, p: dict) -> list:
-    """Viewpoints [(score, cell, kind)], best first: frontier cells, far sides of what could
-    hide her (within `explore_anchor_m` of seen floor), and her leads; none within
-    `explore_visit_radius_m` of a visited viewpoint nor nearer the robot than that."""
+def suspect_cells(g: Coarse, suspect_xy, zone_m: tuple[float, float], skip_m: float, rays=90):
+    """Cells the body may stand on, zone_m[0]..zone_m[1] from a body whose chest is hidden,
+    with a straight line to it that crosses no lethal cell (unknown ones may be floor; its
+    own body, within skip_m, is left out: the map holds no people): where its chest and
+    vest would show, were it hers."""
+    rows, cols = g.shape
+    jj, ii = np.mgrid[0:rows, 0:cols]
+    cx, cy = g.origin[0] + (ii + 0.5) * g.res, g.origin[1] + (jj + 0.5) * g.res
+    d = np.hypot(cx - suspect_xy[0], cy - suspect_xy[1])
+    ring = (d >= zone_m[0]) & (d <= zone_m[1]) & ~g.blocked
+    j, i = np.nonzero(ring)
+    if len(i) == 0:
+        return []
+    first = ray_reach(g.lethal, g.origin, g.res, suspect_xy, zone_m[1], skip_m, rays)
+    pts = np.stack([cx[j, i], cy[j, i]], axis=1)
+    seen = seen_cells(first, pts, suspect_xy, g.res)
+    return list(zip(i[seen].tolist(), j[seen].tolist(), strict=True))
+
+
+def raw_candidates(g: Coarse, robot_xy, leads, suspects, p: dict) -> list:
+    """[(cell, kind)]: frontier cells, far sides of what could hide her (within
+    `explore_anchor_m` of seen floor), her leads, and standpoints that see a body whose chest
+    is hidden (`suspect_cells`), one per lattice square of each kind."""
     lattice = max(1, int(round(p["explore_lattice_m"] / g.res)))
     raw = [(c, "frontier") for c in thin(frontier_cells(g), lattice)]
     beside = far_side_points(g, robot_xy, p["explore_beside_m"], p["explore_beyond_m"])
     far = thin([c for c in (standable(g, xy) for xy in beside) if c is not None], lattice)
     raw += [(c, "far side") for c in far if near_seen_floor(g, c, p["explore_anchor_m"])]
     raw += [(c, "lead") for c in (standable(g, xy) for xy in leads) if c is not None]
+    zone = (p["explore_suspect_near_m"], p["explore_suspect_far_m"])
+    for xy in suspects:
+        cells = suspect_cells(g, xy, zone, p["explore_suspect_skip_m"])
+        raw += [(c, "suspect") for c in thin(cells, lattice)]
+    return raw
+
+
+def candidates(g: Coarse, robot_xy, leads, visited, p: dict, suspects=()) -> list:
+    """Viewpoints [(score, cell, kind)], best first (`raw_candidates`); none within
+    `explore_visit_radius_m` of a visited viewpoint nor nearer the robot than that."""
     radius = p["explore_visit_radius_m"]
     out = []
-    for cell, kind in raw:
+    for cell, kind in raw_candidates(g, robot_xy, leads, suspects, p):
         xy = g.centre(cell)
         if near_any(xy, visited, radius) or math.dist(xy, robot_xy) <= radius:
             continue
         info = unknown_area(g, cell, p["explore_info_radius_m"])
-        worth = score(info, math.dist(xy, robot_xy), kind == "lead", p)
-        out.append((worth, cell, kind))
+        out.append((score(info, math.dist(xy, robot_xy), kind, p), cell, kind))
     out.sort(key=lambda c: -c[0])
     return out
 
 
-def plan(g: Coarse, robot_xy, leads, visited, p: dict):
+def plan(g: Coarse, robot_xy, leads, visited, p: dict, suspects=()):
     """The best viewpoint reachable on the grid: (goal xy, path of odom points, kind,
     the viewpoints found unreachable on the way [xy]); goal None when none is."""
     start = g.cell_of(robot_xy)
@@ -304,7 +335,7 @@ def plan(g: Coarse, robot_xy, leads, visited, p: dict):
     penalty = step_penalty(g, p["explore_unknown_cost"], p["explore_near_cost"])
     unreachable = []
     region = reachable(g, start)
-    found = candidates(g, robot_xy, leads, visited, p)
+    found = candidates(g, robot_xy, leads, visited, p, suspects)
     for _, cell, kind in [c for c in found if region[c[1][1], c[1][0]]][: p["explore_tries"]]:
         path = astar(blocked, start, cell, penalty)
         if path is not None:

@@ -10,7 +10,7 @@ from services.common import plausible
 from services.common.params import load_params
 
 from . import footprint, limits, sensing
-from .behaviours import view
+from .behaviours import explore, view
 from .behaviours.head import encounter_on
 from .behaviours.pathfinding import PathfindingMemory
 from .context import SIDE_NAME, Ctx, held_since
@@ -254,6 +254,7 @@ class Logic:
         if ctx.seen and m.subject_xy is not None:
             m.search.sighted(m.subject_xy, ctx.t, self.p["velocity_gap_s"])
         m.chest_hidden_t = view.chest_hidden_since(m.chest_hidden_t, ctx)
+        explore.remember_suspects(ctx)
 
     @staticmethod
     def record(loop: str, fired, ctx: Ctx) -> dict:

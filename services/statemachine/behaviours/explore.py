@@ -40,11 +40,13 @@ class ExploreMemory:
     marker_gaze: float | None = None  # rad, odom frame: the gaze when her marker last showed
     held_t: float | None = None  # since when the travel has wanted to drive and crawled
     echoes: list = field(default_factory=list)  # [(t, odom points)]: the ring's near echoes lately
+    suspects: list = field(default_factory=list)  # [(xy, t)]: bodies with a hidden chest lately
+    target: tuple[float, float] | None = None  # odom: the suspect a travel holds the gaze on
 
     def stop(self) -> None:
         """She is seen: the exploration ends; what was scanned from is forgotten."""
         self.phase, self.goal, self.path, self.visited = "", None, [], []
-        self.failed, self.bumps = [], []
+        self.failed, self.bumps, self.suspects, self.target = [], [], [], None
 
     def recent_failures(self, t: float, retry_s: float) -> list:
         """Viewpoints given up less than retry_s ago (the map has grown since an older one
@@ -54,6 +56,10 @@ class ExploreMemory:
     def excluded(self, t: float, retry_s: float) -> list:
         """Viewpoints not to drive to now: those scanned from and the recent failures."""
         return self.visited + self.recent_failures(t, retry_s)
+
+    def recent_suspects(self, t: float, keep_s: float) -> list:
+        """Bodies with a hidden chest reported less than keep_s ago (odom points)."""
+        return [xy for xy, t0 in self.suspects if t - t0 < keep_s]
 
     def obstacles(self, t: float, keep_s: float) -> list:
         """What the ring stopped a travel at, less than keep_s ago."""
@@ -228,7 +234,10 @@ def choose_next(ctx: Ctx) -> bool:
     if g is None:
         return False
     avoid = e.excluded(ctx.t, ctx.p["explore_retry_s"])
-    goal, path, kind, unreachable = gridplan.plan(g, ctx.pose[:2], leads(ctx), avoid, ctx.p)
+    suspects = e.recent_suspects(ctx.t, ctx.p["explore_suspect_keep_s"])
+    goal, path, kind, unreachable = gridplan.plan(
+        g, ctx.pose[:2], leads(ctx), avoid, ctx.p, suspects
+    )
     e.failed.extend((xy, ctx.t) for xy in unreachable)
     if goal is None:
         ctx.note = "explore: no viewpoint left, look again"
@@ -236,6 +245,7 @@ def choose_next(ctx: Ctx) -> bool:
         return False
     e.phase, e.goal, e.path, e.kind = "travel", goal, path, kind
     e.best_m, e.best_t, e.travel_t, e.checked_t = math.inf, ctx.t, ctx.t, ctx.t
+    e.target = min(suspects, key=lambda xy: math.dist(xy, goal)) if kind == "suspect" else None
     ctx.note = f"explore: to a {kind} viewpoint at ({goal[0]:.2f}, {goal[1]:.2f})"
     return True
 
@@ -333,6 +343,9 @@ def drive_path(ctx: Ctx) -> None:
     if e.kind == "marker":
         hold_gaze(ctx, e.marker_gaze)
         return
+    if e.kind == "suspect":
+        hold_gaze(ctx, math.atan2(e.target[1] - ctx.pose[1], e.target[0] - ctx.pose[0]))
+        return
     limit = e.head_dir * p["explore_head_rad"]
     if abs(ctx.head - limit) <= p["scan_limit_tol"]:
         e.head_dir = -e.head_dir
@@ -376,3 +389,19 @@ def hold_gaze(ctx: Ctx, gaze: float) -> None:
     p, limit = ctx.p, ctx.p["head_limit_rad"]
     ctx.head_target = max(-limit, min(limit, sensing.wrap(gaze - ctx.pose[2])))
     ctx.head_rate = p["scan_rate"]
+
+
+def remember_suspects(ctx: Ctx) -> None:
+    """The locker's bodies with a hidden chest (`locker/subject` `suspects`) as odom points:
+    a report within `explore_suspect_merge_m` of a remembered one moves it, others are
+    added; those not reported for `explore_suspect_keep_s` are forgotten."""
+    e, p = ctx.mem.explore, ctx.p
+    reports = (ctx.subject or {}).get("suspects") or []
+    if ctx.pose is None:
+        return
+    kept = [(xy, t0) for xy, t0 in e.suspects if ctx.t - t0 < p["explore_suspect_keep_s"]]
+    for s in reports:
+        xy = sensing.subject_world(ctx.pose, ctx.head, float(s["bearing"]), float(s["range_m"]))
+        kept = [(q, t0) for q, t0 in kept if math.dist(q, xy) > p["explore_suspect_merge_m"]]
+        kept.append((xy, ctx.t))
+    e.suspects = kept
