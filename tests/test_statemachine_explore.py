@@ -175,6 +175,12 @@ def test_the_far_side_of_a_rooms_wall_is_no_viewpoint_but_that_of_a_block_is():
     g = Coarse((0.0, 0.0), 0.1, lethal, unknown, gridplan.inflate(lethal, 2.5))
     far = gridplan.standable(g, (2.2, 1.5))  # 0.65 m beyond the wall
     assert far is not None and not gridplan.near_seen_floor(g, far, 0.5)
+    # a thin wall with the floor seen up to it: 0.35 m beyond, the floor lies within 0.5 m
+    # but across the wall, so it is no anchor
+    g = Coarse((0.0, 0.0), 0.1, lethal, unknown, gridplan.inflate(lethal, 0.5))
+    beyond = gridplan.standable(g, (1.95, 1.5))
+    assert beyond is not None and not gridplan.near_seen_floor(g, beyond, 0.5)
+    assert gridplan.near_seen_floor(g, gridplan.standable(g, (1.05, 1.5)), 0.5)
     # a block (0.3 m) in the seen floor, unknown only in its shadow: beside it lies floor
     lethal = np.zeros((30, 30), dtype=bool)
     unknown = np.zeros((30, 30), dtype=bool)

@@ -251,16 +251,24 @@ def standable(g: Coarse, xy) -> tuple[int, int] | None:
     return cell
 
 
-def near_seen_floor(g: Coarse, cell, radius_m: float) -> bool:
-    """A cell the body may stand on, seen, lies within radius_m of cell: the far side of a
-    block lies beside the floor seen round it; the far side of a room's wall (all unknown
-    beyond, no way there) does not."""
+def near_seen_floor(g: Coarse, cell, radius_m: float, rays: int = 32) -> bool:
+    """A cell the body may stand on, seen, lies within radius_m of cell with nothing lethal
+    on the straight line between: the far side of a block lies beside the floor seen round
+    it; the far side of a room's wall (all unknown beyond, no way there) does not, though the
+    floor on the wall's near side may lie within radius_m of it."""
     r = int(math.ceil(radius_m / g.res))
     rows, cols = g.shape
     i0, i1 = max(0, cell[0] - r), min(cols, cell[0] + r + 1)
     j0, j1 = max(0, cell[1] - r), min(rows, cell[1] + r + 1)
     floor = ~g.unknown[j0:j1, i0:i1] & ~g.blocked[j0:j1, i0:i1]
-    return bool(floor.any())
+    j, i = np.nonzero(floor)
+    if len(i) == 0:
+        return False
+    eye = g.centre(cell)
+    pts = np.stack([g.origin[0] + (i + i0 + 0.5) * g.res, g.origin[1] + (j + j0 + 0.5) * g.res], 1)
+    near = np.hypot(pts[:, 0] - eye[0], pts[:, 1] - eye[1]) <= radius_m
+    first = ray_reach(g.lethal, g.origin, g.res, eye, radius_m, 0.0, rays)
+    return bool((near & seen_cells(first, pts, eye, g.res)).any())
 
 
 def reachable(g: Coarse, start) -> np.ndarray:
