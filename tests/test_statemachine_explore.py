@@ -105,13 +105,30 @@ def test_far_side_points_beside_and_beyond_a_shadowed_edge():
     assert pts == [pytest.approx((3.0, 3.5)), pytest.approx((3.0, 1.5))]
 
 
-def test_unknown_area_and_thin():
-    unknown = np.zeros((5, 5), dtype=bool)
-    unknown[0:2, 0:2] = True
-    g = coarse_of(np.zeros((5, 5), dtype=bool), unknown, res=0.5)
-    assert gridplan.unknown_area(g, (0, 0), 0.5) == pytest.approx(4 * 0.25)
-    assert gridplan.unknown_area(g, (4, 4), 0.5) == 0.0
+def test_thin_keeps_the_first_cell_of_each_block():
     assert gridplan.thin([(0, 0), (1, 1), (2, 0), (3, 3)], 2) == [(0, 0), (2, 0), (3, 3)]
+
+
+def test_visible_unknown_counts_the_unknown_in_sight_only():
+    # 0.1 m cells, 4 x 4 m all unknown: within 1 m the rays' samples at 0.1..1.0 m are
+    # worth r dr dtheta each, 2 pi * 0.1 * (0.1 + ... + 1.0) = 2 pi * 0.55 m^2 in all
+    blank = np.zeros((40, 40), dtype=bool)
+    g = Coarse((0.0, 0.0), 0.1, blank, ~blank, blank)
+    [full] = gridplan.visible_unknown(g, [(20, 20)], 1.0)
+    assert full == pytest.approx(2 * math.pi * 0.55)
+    # a wall 0.45 m east of the eye: what lies past it is out of sight
+    lethal = blank.copy()
+    lethal[:, 25] = True
+    g = Coarse((0.0, 0.0), 0.1, lethal, ~blank, lethal)
+    [walled] = gridplan.visible_unknown(g, [(20, 20)], 1.0)
+    assert full / 2 < walled < full
+    # the unknown only beyond the wall: none in sight; without the wall, some
+    unknown = blank.copy()
+    unknown[:, 30:] = True
+    g = Coarse((0.0, 0.0), 0.1, lethal, unknown, lethal)
+    assert gridplan.visible_unknown(g, [(5, 20)], 3.0)[0] == 0.0
+    g = Coarse((0.0, 0.0), 0.1, blank, unknown, blank)
+    assert gridplan.visible_unknown(g, [(5, 20)], 3.0)[0] > 0.0
 
 
 def test_carrot_looks_ahead_along_the_path():
@@ -137,7 +154,7 @@ def room_with_an_unknown_east():
 
 def test_plan_drives_through_the_door_to_the_frontier_and_skips_the_visited():
     g = room_with_an_unknown_east()
-    p = {**PARAMS, "explore_lattice_m": 1.0, "explore_info_radius_m": 1.0}
+    p = {**PARAMS, "explore_lattice_m": 1.0}
     goal, path, kind, unreachable = gridplan.plan(g, (1.5, 5.5), [], [], p)
     assert kind == "frontier" and goal[0] == pytest.approx(6.5)
     assert (4.5, 5.5) in path and unreachable == []  # through the door
@@ -148,7 +165,7 @@ def test_plan_drives_through_the_door_to_the_frontier_and_skips_the_visited():
 
 def test_her_lead_outweighs_a_frontier():
     g = room_with_an_unknown_east()
-    p = {**PARAMS, "explore_lattice_m": 1.0, "explore_info_radius_m": 1.0}
+    p = {**PARAMS, "explore_lattice_m": 1.0}
     goal, _, kind, _ = gridplan.plan(g, (1.5, 5.5), [(2.5, 1.5)], [], p)
     assert kind == "lead" and goal == pytest.approx((2.5, 1.5))
 
@@ -160,7 +177,7 @@ def test_viewpoints_the_body_cannot_reach_are_not_planned_to():
     g.blocked[5, 4] = True  # the door shut: nothing east is reachable
     region = gridplan.reachable(g, g.cell_of((1.5, 5.5)))
     assert not region[5, 8] and not region[5, 4] and region[0, 0]
-    p = {**PARAMS, "explore_lattice_m": 1.0, "explore_info_radius_m": 1.0, "explore_tries": 3}
+    p = {**PARAMS, "explore_lattice_m": 1.0, "explore_tries": 3}
     assert gridplan.candidates(g, (1.5, 5.5), [], [], p)  # frontiers east of the wall ...
     goal, path, kind, unreachable = gridplan.plan(g, (1.5, 5.5), [], [], p)
     assert goal is None and path == [] and kind is None and unreachable == []  # ... no A*

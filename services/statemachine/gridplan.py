@@ -214,13 +214,28 @@ def far_side_points(g: Coarse, robot_xy, beside_m: float, beyond_m: float) -> li
     return out
 
 
-def unknown_area(g: Coarse, cell, radius_m: float) -> float:
-    """Unknown area (m^2) in the square of half-side radius_m round a cell."""
-    r = int(round(radius_m / g.res))
+def visible_unknown(g: Coarse, cells, view_m: float, rays: int = 64) -> np.ndarray:
+    """(K,) unknown area (m^2) each cell's eye would see within view_m: along each of `rays`
+    rays, the unknown samples (every cell's side) before the first lethal one, each worth
+    its ring's area r dr dtheta. Unknown behind a wall or a block is out of sight; the
+    shadow behind a block is in sight from beside it, the next room through its door."""
+    if len(cells) == 0:
+        return np.zeros(0)
+    eyes = np.array([g.centre(c) for c in cells])  # (K, 2)
+    theta = np.arange(rays) * (2.0 * math.pi / rays)
+    steps = np.arange(1, int(view_m / g.res) + 1) * g.res  # (S,)
+    xs = eyes[:, 0, None, None] + np.cos(theta)[None, :, None] * steps[None, None, :]
+    ys = eyes[:, 1, None, None] + np.sin(theta)[None, :, None] * steps[None, None, :]
+    i = np.floor((xs - g.origin[0]) / g.res).astype(np.int64)
+    j = np.floor((ys - g.origin[1]) / g.res).astype(np.int64)
     rows, cols = g.shape
-    i0, i1 = max(0, cell[0] - r), min(cols, cell[0] + r + 1)
-    j0, j1 = max(0, cell[1] - r), min(rows, cell[1] + r + 1)
-    return float(g.unknown[j0:j1, i0:i1].sum()) * g.res * g.res
+    inside = (i >= 0) & (i < cols) & (j >= 0) & (j < rows)
+    i, j = np.clip(i, 0, cols - 1), np.clip(j, 0, rows - 1)
+    hit = g.lethal[j, i] & inside
+    in_sight = np.cumsum(hit, axis=2) == 0
+    unknown = g.unknown[j, i] & inside & in_sight
+    area = steps * g.res * (2.0 * math.pi / rays)  # (S,): r dr dtheta
+    return (unknown * area[None, None, :]).sum(axis=(1, 2))
 
 
 def thin(cells, lattice: int) -> list[tuple[int, int]]:
@@ -321,13 +336,17 @@ def candidates(g: Coarse, robot_xy, leads, visited, p: dict, suspects=()) -> lis
     """Viewpoints [(score, cell, kind)], best first (`raw_candidates`); none within
     `explore_visit_radius_m` of a visited viewpoint nor nearer the robot than that."""
     radius = p["explore_visit_radius_m"]
-    out = []
-    for cell, kind in raw_candidates(g, robot_xy, leads, suspects, p):
-        xy = g.centre(cell)
-        if near_any(xy, visited, radius) or math.dist(xy, robot_xy) <= radius:
-            continue
-        info = unknown_area(g, cell, p["explore_info_radius_m"])
-        out.append((score(info, math.dist(xy, robot_xy), kind, p), cell, kind))
+    kept = [
+        (cell, kind)
+        for cell, kind in raw_candidates(g, robot_xy, leads, suspects, p)
+        if not near_any(g.centre(cell), visited, radius)
+        and math.dist(g.centre(cell), robot_xy) > radius
+    ]
+    info = visible_unknown(g, [c for c, _ in kept], p["explore_view_m"]).tolist()
+    out = [
+        (score(a, math.dist(g.centre(cell), robot_xy), kind, p), cell, kind)
+        for a, (cell, kind) in zip(info, kept, strict=True)
+    ]
     out.sort(key=lambda c: -c[0])
     return out
 
