@@ -1039,3 +1039,18 @@ def test_a_map_stop_held_for_map_blocked_s_sends_approach_round():
     logic.step(held, T + 1.0)
     assert (logic.fired[1].row.guard_name, logic.base.state) == ("blocked_ahead", "pathfinding")
     assert logic.mem.map_stop_t is None  # pathfinding stops: nothing forward is held
+
+
+def test_a_ring_echo_off_the_map_beside_the_sweep_stops_the_drive():
+    """A person the diagonal cone saw a moment ago at (0.4, 0.2) m, between the cones now and
+    left out of the map: the approach's sweep over 0.5 s (0.15 m at 0.3 m/s) brings the
+    body's disc within 0.32 m of it (radius 0.25 + margin 0.1 = 0.35); the drive stops and
+    turning stays allowed. Now no echo: it drives."""
+    logic = prime("approach", echoes=[(T - 0.5, np.array([[0.4, 0.2]]))])
+    out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)
+    assert out["statemachine/state"]["safety"].startswith("echo stop")
+    assert out["cmd/drive"]["v"] == 0.0
+    assert logic.mem.stop_t == T
+    logic = prime("approach", echoes=[(T - 2.5, np.array([[0.4, 0.2]]))])  # kept 2 s only
+    out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)
+    assert out["statemachine/state"]["safety"] is None and out["cmd/drive"]["v"] > 0.1

@@ -36,7 +36,13 @@ carries out the scan's turn, the creep or the exploration's drive: docs/search.m
 velocity while an input the state needs is stale (`safety` = `stale: <keys>`), and zero
 linear speed when an echo in the direction of motion (front three sensors when v > 0,
 back three when v < 0) is nearer than `stop_m` (turning in place stays allowed: the
-body is a disc).
+body is a disc). Then the map's swept stop (the body's disc over the next `map_horizon_s`
+of the command against the map's lethal cells, docs/mapper.md) and the **echo stop**: the
+same sweep against the ring's echoes of the last `echo_keep_s` (2 s) within `echo_near_m`
+(1 m) that the map does not explain (no lethal cell within `echo_mapped_m`), each spread
+`echo_spread_rad` across its cone, with the margin `echo_clear_m` (0.1 m; none while the
+paper's maneuver steers by the ring): people, whom the mapper leaves out, slip from a
+front cone into the gap beside it (`safety` = `echo stop: ...`).
 """
 
 PHASES = (

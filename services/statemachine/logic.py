@@ -166,6 +166,7 @@ class Logic:
         turntable = inputs.get("state/turntable")
         ctx.head = float(turntable["angle"]) if turntable else m.head_target
         self.read_odometry(ctx, inputs.get("state/odometry"))
+        self.read_echoes(ctx)
         ctx.seen = subject_seen(ctx.subject) and not implausible_hold(
             ctx.subject, ctx.pose, ctx.head, m.subject_xy, self.p["hold_jump_m"]
         )
@@ -178,6 +179,22 @@ class Logic:
             return
         ctx.ranges = np.asarray(ranges["ranges_m"], dtype=float)
         ctx.bearings = np.asarray(ranges["bearings"], dtype=float)
+
+    def read_echoes(self, ctx: Ctx) -> None:
+        """The ring's echoes within `echo_near_m` that the map does not explain (no lethal
+        cell within `echo_mapped_m`: people, whom the mapper leaves out), kept
+        `echo_keep_s` (odom points, each spread across its cone): what lies beside the body
+        between the cones now was in one of them a moment ago. Walls are left to the map's
+        swept stop: counted too, they held every travel along a wall."""
+        if ctx.pose is None:
+            return
+        p = self.p
+        now = footprint.echo_points(
+            ctx.pose, ctx.ranges, ctx.bearings, p["ring_radius_m"],
+            p["echo_spread_rad"], p["echo_near_m"],
+        )  # fmt: skip
+        now = footprint.unmapped(now, ctx.grid, p["echo_mapped_m"])
+        self.mem.keep_echoes(ctx.t, now, p["echo_keep_s"])
 
     def read_odometry(self, ctx: Ctx, odom: dict | None) -> None:
         if odom is None:
@@ -222,7 +239,7 @@ class Logic:
         reason = motion_stop_reason(ctx.v, ctx.ranges, self.p["stop_m"])
         map_reason = None if reason else self.map_stop(ctx, inputs.get("mapper/grid"))
         self.mem.map_stop_t = map_hold_start(self.mem.map_stop_t, map_reason, ctx.v, ctx.t)
-        reason = reason or map_reason
+        reason = reason or map_reason or self.echo_stop(ctx)
         self.mem.stop_t = map_hold_start(self.mem.stop_t, reason, ctx.v, ctx.t)
         if reason:
             ctx.v = 0.0
@@ -235,6 +252,23 @@ class Logic:
         return footprint.map_stop_reason(
             grid, pose, ctx.v, ctx.w, p["map_radius_m"], p["map_horizon_s"], self.map_margin()
         )
+
+    def echo_stop(self, ctx: Ctx) -> str | None:
+        """The body's disc swept by the command over `map_horizon_s` comes within the map's
+        margin (`echo_clear_m`) of a recent ring echo the map does not hold. The ring's stop
+        reads the front cones only and the map leaves people out: following a plan, the
+        body swung into a decoy that had slipped from the front cone into the gap beside it
+        (choice room 9106-9)."""
+        if ctx.pose is None or ctx.v <= 0.0:
+            return None
+        p = self.p
+        clear = 0.0 if self.base.state in RING_STEERED else p["echo_clear_m"]
+        points = self.mem.echo_points()
+        if footprint.arc_meets_points(
+            ctx.pose, ctx.v, ctx.w, p["map_radius_m"] + clear, p["map_horizon_s"], points
+        ):
+            return "echo stop: the sweep meets a ring echo off the map (a person)"
+        return None
 
     def map_margin(self) -> float:
         """The sweep's margin beyond the body: none while the paper's maneuver goes round.

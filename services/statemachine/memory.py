@@ -3,6 +3,8 @@ pose and commands, the committed side) and each behaviour's own memory."""
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .behaviours.escape import EscapeMemory
 from .behaviours.explore import ExploreMemory
 from .behaviours.follow_path import FollowPathMemory
@@ -32,6 +34,7 @@ class Memory:
     chest_hidden_t: float | None = None  # since when her chest has been reported inferred
     last_w: float = 0.0  # rad/s, last tick's body turn (fed forward to the head)
     head_target: float = 0.0  # rad, last tick's head command
+    echoes: list = field(default_factory=list)  # [(t, odom points)]: unmapped ring echoes lately
     side: int | None = None  # committed side for the current encounter
     scan: ScanMemory = field(default_factory=ScanMemory)
     search: SearchMemory = field(default_factory=SearchMemory)
@@ -42,6 +45,17 @@ class Memory:
     escape: EscapeMemory = field(default_factory=EscapeMemory)
     explore: ExploreMemory = field(default_factory=ExploreMemory)
     follow_path: FollowPathMemory = field(default_factory=FollowPathMemory)
+
+    def keep_echoes(self, t: float, points: np.ndarray, keep_s: float) -> None:
+        """This tick's unmapped near echoes added, those older than keep_s forgotten."""
+        self.echoes = [(t0, pts) for t0, pts in self.echoes if t - t0 < keep_s]
+        self.echoes.append((t, points))
+
+    def echo_points(self) -> np.ndarray:
+        """(K, 2) odom points of the echoes kept."""
+        if not self.echoes:
+            return np.zeros((0, 2))
+        return np.concatenate([pts for _, pts in self.echoes])
 
     def end_encounter(self) -> None:
         """Halted or arrived: no side is committed, and what went round it, peeked or

@@ -12,8 +12,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from .. import control, footprint, gridplan, sensing
 from ..context import LEFT, Ctx, front_range, held_since
 from .head import creep, sweep, track
@@ -39,7 +37,6 @@ class ExploreMemory:
     first_t: float | None = None  # the first tick a guard of this module saw
     marker_gaze: float | None = None  # rad, odom frame: the gaze when her marker last showed
     held_t: float | None = None  # since when the travel has wanted to drive and crawled
-    echoes: list = field(default_factory=list)  # [(t, odom points)]: the ring's near echoes lately
     suspects: list = field(default_factory=list)  # [(xy, t)]: bodies with a hidden chest lately
     target: tuple[float, float] | None = None  # odom: the suspect a travel holds the gaze on
 
@@ -353,33 +350,16 @@ def drive_path(ctx: Ctx) -> None:
     ctx.head_target, ctx.head_rate = limit, p["scan_rate"]
 
 
-def recent_echoes(ctx: Ctx):
-    """The ring's echoes within `explore_echo_near_m` that the map does not explain (no
-    lethal cell within `explore_echo_mapped_m`: people, whom the mapper leaves out), of this
-    tick and the last `explore_echo_keep_s` (odom points, each spread across its cone): what
-    lies beside the body between the cones now was in one of them a moment ago. Walls are
-    left to the map's swept stop: counted too, they held every travel along a wall."""
-    e, p = ctx.mem.explore, ctx.p
-    now = footprint.echo_points(
-        ctx.pose, ctx.ranges, ctx.bearings, p["ring_radius_m"],
-        p["explore_echo_spread_rad"], p["explore_echo_near_m"],
-    )  # fmt: skip
-    now = footprint.unmapped(now, ctx.grid, p["explore_echo_mapped_m"])
-    e.echoes = [(t, pts) for t, pts in e.echoes if ctx.t - t < p["explore_echo_keep_s"]]
-    e.echoes.append((ctx.t, now))
-    return np.concatenate([pts for _, pts in e.echoes])
-
-
 def arc_meets_echo(ctx: Ctx) -> bool:
-    """The arc the travel commands brings the body within `explore_echo_clear_m` of a
+    """The arc the travel commands brings the body within `echo_clear_m` of a
     recent ring echo over `map_horizon_s`: the ring's stop reads the front cones only and
     the map leaves people out, so an arc at 0.3 m/s swung the body into a decoy 70 deg off
     its heading, seen by the diagonal cone 1 s before (choice room 9103-3, with
     explore_info_weight 0.1)."""
     p = ctx.p
-    reach = p["explore_radius_m"] + p["explore_echo_clear_m"]
+    reach = p["explore_radius_m"] + p["echo_clear_m"]
     return footprint.arc_meets_points(
-        ctx.pose, ctx.scan_v, ctx.scan_w, reach, p["map_horizon_s"], recent_echoes(ctx)
+        ctx.pose, ctx.scan_v, ctx.scan_w, reach, p["map_horizon_s"], ctx.mem.echo_points()
     )
 
 
