@@ -150,6 +150,22 @@ BASE_CASES = [
         "pathfinding",
     ),
     (
+        "approach-settles-backed-against-a-jamb",  # 2.01 m: the zone, not its inner part;
+        "approach",  # a stop has held the drive back for 1 s
+        {"back_stop_t": T - 1.0},
+        {"range_m": 2.01, "ranges": [NAN, NAN, NAN, NAN, 0.1, NAN, NAN, NAN]},
+        "in_zone_held",
+        "idle",
+    ),
+    (
+        "approach-backs-off-while-the-stop-is-new",  # held 0.5 s only: it backs off again
+        "approach",
+        {"back_stop_t": T - 0.5},
+        {"range_m": 2.01},
+        "",
+        "approach",
+    ),
+    (
         "approach-stops-short-in-zone",
         "approach",
         {},

@@ -132,6 +132,9 @@ BEYOND = """\
   `retreat_clear_m`): approach turns until she is `retreat_angle_rad` off the body's axis,
   away from the roomier side, and drives forward at `retreat_v`, the head on her, until
   she is inside the zone (`retreat_due` / `retreat`).
+- Seen inside the follow zone but short of its inner part, and a stop (the ring's, the map's
+  or the echo stop) has held the drive back for `map_blocked_s`: approach settles in
+  `idle` there (`in_zone_held`); nothing behind lets the range open further.
 """
 
 

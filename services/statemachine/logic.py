@@ -241,6 +241,7 @@ class Logic:
         self.mem.map_stop_t = map_hold_start(self.mem.map_stop_t, map_reason, ctx.v, ctx.t)
         reason = reason or map_reason or self.echo_stop(ctx)
         self.mem.stop_t = map_hold_start(self.mem.stop_t, reason, ctx.v, ctx.t)
+        self.mem.back_stop_t = held_since(self.mem.back_stop_t, bool(reason) and ctx.v < 0, ctx.t)
         if reason:
             ctx.v = 0.0
         return reason

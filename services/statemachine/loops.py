@@ -56,6 +56,7 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, approach.halt) for s in
     Transition("idle", "sense", "idle", None, approach.hold_still),
     Transition("approach", "sense", "reset", approach.diverged, approach.realign),
     Transition("approach", "sense", "idle", approach.in_zone, approach.arrive),
+    Transition("approach", "sense", "idle", approach.in_zone_held, approach.arrive),
     Transition("approach", "sense", "approach", retreat.retreat_due, retreat.retreat),
     Transition("approach", "sense", "idle", approach.in_zone_blocked, approach.arrive),
     Transition("approach", "sense", "approach", peek.peek_due, peek.peek),

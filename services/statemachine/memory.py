@@ -31,6 +31,7 @@ class Memory:
     last_pose: tuple[float, float, float] | None = None
     map_stop_t: float | None = None  # since when the map's stop has held a forward command
     stop_t: float | None = None  # since when the ring's or the map's stop has held one
+    back_stop_t: float | None = None  # since when a stop has held a backward command
     chest_hidden_t: float | None = None  # since when her chest has been reported inferred
     last_w: float = 0.0  # rad/s, last tick's body turn (fed forward to the head)
     head_target: float = 0.0  # rad, last tick's head command

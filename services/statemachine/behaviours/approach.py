@@ -51,6 +51,19 @@ def in_zone_blocked(ctx: Ctx) -> bool:
     return p["follow_min_m"] + margin <= ctx.range_m <= p["follow_max_m"] - margin
 
 
+def in_zone_held(ctx: Ctx) -> bool:
+    """Seen inside the follow zone (not its inner part), her chest in view or no plan to
+    where it would be, and a stop has held the drive back for `map_blocked_s`: nothing
+    behind lets the range open further, and this is enough. Backed into a doorway 2.01 m
+    from her, the robot stood there with its back to the jamb for 190 s (choice room
+    9106-19)."""
+    p, since = ctx.p, ctx.mem.back_stop_t
+    if not seen_by_marker(ctx) or view_hidden(ctx) or since is None:
+        return False
+    held = ctx.t - since >= p["map_blocked_s"]
+    return held and p["follow_min_m"] <= ctx.range_m <= p["follow_max_m"]
+
+
 def out_of_zone(ctx: Ctx) -> bool:
     """Subject outside the follow zone (or no range at all)."""
     r = ctx.range_m
