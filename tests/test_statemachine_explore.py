@@ -243,6 +243,16 @@ def open_grid(unknown_east_of_m=None):
     return {"cells": cells, "origin": [-5.0, -5.0], "resolution": 0.05, "robot": [0, 0, 0]}
 
 
+def perfect_step(pose: list, head: float, drive: dict, turn: dict, dt: float = 0.1) -> float:
+    """A perfect body and head: they do in dt what they are told (pose moved in place; the
+    new head angle returned)."""
+    pose[2] += drive["w"] * dt
+    pose[0] += drive["v"] * dt * math.cos(pose[2])
+    pose[1] += drive["v"] * dt * math.sin(pose[2])
+    step = min(turn["rate"] * dt, abs(turn["angle"] - head))
+    return head + math.copysign(step, turn["angle"] - head)
+
+
 def test_never_seen_it_looks_round_a_full_circle_then_drives_to_a_frontier():
     logic = Logic()
     pose, head, t = [0.0, 0.0, 0.0], 0.0, 0.0
@@ -253,12 +263,7 @@ def test_never_seen_it_looks_round_a_full_circle_then_drives_to_a_frontier():
         drive, turn = out["cmd/drive"], out["cmd/turntable"]
         states.append(out["statemachine/state"]["head"])
         drives.append((drive["v"], drive["w"]))
-        # a perfect body and head: they do in 0.1 s what they are told
-        pose[2] += drive["w"] * 0.1
-        pose[0] += drive["v"] * 0.1 * math.cos(pose[2])
-        pose[1] += drive["v"] * 0.1 * math.sin(pose[2])
-        step = min(turn["rate"] * 0.1, abs(turn["angle"] - head))
-        head += math.copysign(step, turn["angle"] - head)
+        head = perfect_step(pose, head, drive, turn)
         t += 0.1
         e = logic.mem.explore
         if e.phase == "travel" and (not travels or travels[-1] != (e.kind, e.goal)):
@@ -477,11 +482,7 @@ def test_a_body_behind_a_sofa_draws_the_search_to_where_its_chest_shows():
     for _ in range(300):
         out = logic.step(suspect_tick(tuple(pose), head, grid, her), t)
         drive, turn = out["cmd/drive"], out["cmd/turntable"]
-        pose[2] += drive["w"] * 0.1
-        pose[0] += drive["v"] * 0.1 * math.cos(pose[2])
-        pose[1] += drive["v"] * 0.1 * math.sin(pose[2])
-        step = min(turn["rate"] * 0.1, abs(turn["angle"] - head))
-        head += math.copysign(step, turn["angle"] - head)
+        head = perfect_step(pose, head, drive, turn)
         t += 0.1
         e = logic.mem.explore
         if e.phase == "travel":
