@@ -122,7 +122,7 @@ def echo_points(
     spread_rad either side (the echo's surface may reach into the gap beside the cone)."""
     r = np.asarray(ranges_m, dtype=float)
     b = np.asarray(bearings, dtype=float)
-    keep = np.isfinite(r) & (r < within_m)
+    keep = np.isfinite(r) & (r >= 0.0) & (r < within_m) & np.isfinite(b)
     offsets = (0.0, -spread_rad, spread_rad) if spread_rad > 0 else (0.0,)
     reach = np.tile(ring_radius_m + r[keep], len(offsets))
     heading = np.concatenate([pose[2] + b[keep] + o for o in offsets])
@@ -151,10 +151,13 @@ def unmapped(points, grid: dict | None, near_m: float) -> np.ndarray:
     cells = np.asarray(grid["cells"])
     res, (ox, oy) = float(grid["resolution"]), grid["origin"]
     reach = int(math.ceil(near_m / res))
-    i = np.floor((pts[:, 0] - ox) / res).astype(int)
-    j = np.floor((pts[:, 1] - oy) / res).astype(int)
-    mapped = np.zeros(len(pts), dtype=bool)
     rows, cols = cells.shape
+    fi, fj = np.floor((pts[:, 0] - ox) / res), np.floor((pts[:, 1] - oy) / res)
+    # off the grid by more than the reach: no cell can explain it (and its index may not fit)
+    near = (fi >= -reach) & (fi < cols + reach) & (fj >= -reach) & (fj < rows + reach)
+    i = np.where(near, fi, -reach - 1).astype(int)
+    j = np.where(near, fj, -reach - 1).astype(int)
+    mapped = np.zeros(len(pts), dtype=bool)
     for dj in range(-reach, reach + 1):
         for di in range(-reach, reach + 1):
             ii, jj = i + di, j + dj
