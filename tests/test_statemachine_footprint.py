@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from services.statemachine import footprint as F
+from tests.grids import FREE, uniform_grid
 from tests.test_statemachine_logic import T, inputs, prime
 
 
@@ -158,3 +159,15 @@ def test_unmapped_echoes_are_those_no_lethal_cell_explains():
     left = F.unmapped(pts, grid, 0.1)
     assert left.tolist() == [[0.5, 0.5]]  # the wall's echoes are the map's; a person's is not
     assert F.unmapped(pts, None, 0.1).shape == (3, 2)
+
+
+def test_echoes_no_sensor_can_measure_are_left_out_without_a_warning():
+    """The fuzz's hostile ranges (-1e308 passes 'nearer than 1 m') and bearings: no point,
+    and no int cast of an index that cannot fit (the tests turn warnings into errors)."""
+    ranges = np.array([-1e308, 0.5, np.inf, 0.4, 1e308, 0.3, -0.1, np.nan])
+    bearings = np.array([0.0, 0.0, 0.0, np.inf, 0.0, np.nan, 0.0, 0.0])
+    pts = F.echo_points((0.0, 0.0, 0.0), ranges, bearings, 0.2, 0.0, 1.0)
+    assert pts.tolist() == [[0.7, 0.0]]  # only the 0.5 m echo dead ahead
+    grid = uniform_grid(FREE)
+    far = np.array([[1e300, 0.0], [0.7, 0.0], [-1e300, 1e300]])
+    assert F.unmapped(far, grid, 0.15).tolist() == far.tolist()  # none explained
