@@ -157,12 +157,10 @@ def unmapped(points, grid: dict | None, near_m: float) -> np.ndarray:
     near = (fi >= -reach) & (fi < cols + reach) & (fj >= -reach) & (fj < rows + reach)
     i = np.where(near, fi, -reach - 1).astype(int)
     j = np.where(near, fj, -reach - 1).astype(int)
-    mapped = np.zeros(len(pts), dtype=bool)
-    for dj in range(-reach, reach + 1):
-        for di in range(-reach, reach + 1):
-            ii, jj = i + di, j + dj
-            ok = (ii >= 0) & (ii < cols) & (jj >= 0) & (jj < rows)
-            hit = np.zeros(len(pts), dtype=bool)
-            hit[ok] = cells[jj[ok], ii[ok]] == LETHAL
-            mapped |= hit
-    return pts[~mapped]
+    offsets = np.arange(-reach, reach + 1)
+    di, dj = (a.ravel() for a in np.meshgrid(offsets, offsets))
+    ii, jj = i[:, None] + di[None, :], j[:, None] + dj[None, :]  # (K, window)
+    ok = (ii >= 0) & (ii < cols) & (jj >= 0) & (jj < rows)
+    hit = np.zeros(ii.shape, dtype=bool)
+    hit[ok] = cells[jj[ok], ii[ok]] == LETHAL
+    return pts[~hit.any(axis=1)]
