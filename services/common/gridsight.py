@@ -1,7 +1,7 @@
 """Sight on an occupancy grid: how far each ray from an eye runs before a blocked cell, and
 which points it sees (plain numpy, no state). The decider's map mode finds the follow zone's
-cells she sees with it; the state machine's search finds standpoints that would see a body
-whose chest is hidden."""
+cells she sees with it (`goal_cells`); the state machine's search finds standpoints that would
+see a body whose chest is hidden, and far-side points anchored by floor in sight."""
 
 from __future__ import annotations
 
@@ -37,3 +37,30 @@ def seen_cells(first: np.ndarray, cells_xy: np.ndarray, eye_xy, res: float) -> n
     dx, dy = cells_xy[:, 0] - eye_xy[0], cells_xy[:, 1] - eye_xy[1]
     ray = np.round(np.arctan2(dy, dx) / (2.0 * math.pi / rays)).astype(np.int64) % rays
     return np.hypot(dx, dy) < first[ray] - res / 2.0 + 1e-9
+
+
+def goal_cells(
+    occupied: np.ndarray,
+    lethal: np.ndarray,
+    origin,
+    res: float,
+    her_xy,
+    zone_m: tuple[float, float],
+    skip_end_m: float,
+    rays: int = 180,
+) -> np.ndarray:
+    """bool (h, w): cells whose centre is zone_m[0]..zone_m[1] from her, not lethal (the body
+    fits there), that she sees past the obstacles on the grid (`ray_reach`; her own body,
+    within skip_end_m, left out). The decider's goal for a plan; the search's standpoints
+    round a body whose chest is hidden."""
+    h, w = occupied.shape
+    jj, ii = np.mgrid[0:h, 0:w]
+    cx, cy = origin[0] + (ii + 0.5) * res, origin[1] + (jj + 0.5) * res
+    d = np.hypot(cx - her_xy[0], cy - her_xy[1])
+    ring = (d >= zone_m[0]) & (d <= zone_m[1]) & ~lethal
+    where = np.flatnonzero(ring)
+    if len(where):
+        first = ray_reach(occupied, origin, res, her_xy, zone_m[1], skip_end_m, rays)
+        pts = np.stack([cx.ravel()[where], cy.ravel()[where]], axis=1)
+        ring.ravel()[where[~seen_cells(first, pts, her_xy, res)]] = False
+    return ring

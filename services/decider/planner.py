@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from services.common.gridsight import ray_reach, seen_cells
+from services.common.gridsight import goal_cells
 
 LETHAL, UNKNOWN = 254, 255
 SQRT2 = math.sqrt(2.0)
@@ -188,32 +188,6 @@ def line_of_sight_on_grid(
     hit = np.zeros(i.shape, dtype=bool)
     hit[inside] = blocked[j[inside], i[inside]]
     return ~hit.any(axis=1)
-
-
-def goal_cells(
-    occupied: np.ndarray,
-    lethal: np.ndarray,
-    origin,
-    res: float,
-    her_xy,
-    zone_m: tuple[float, float],
-    skip_end_m: float,
-    rays: int = 180,
-) -> np.ndarray:
-    """bool (h, w): cells whose centre is zone_m[0]..zone_m[1] from her, not lethal (the body
-    fits there), that she sees past the obstacles on the grid (`ray_reach`; her own body,
-    within skip_end_m, left out)."""
-    h, w = occupied.shape
-    jj, ii = np.mgrid[0:h, 0:w]
-    cx, cy = origin[0] + (ii + 0.5) * res, origin[1] + (jj + 0.5) * res
-    d = np.hypot(cx - her_xy[0], cy - her_xy[1])
-    ring = (d >= zone_m[0]) & (d <= zone_m[1]) & ~lethal
-    where = np.flatnonzero(ring)
-    if len(where):
-        first = ray_reach(occupied, origin, res, her_xy, zone_m[1], skip_end_m, rays)
-        pts = np.stack([cx.ravel()[where], cy.ravel()[where]], axis=1)
-        ring.ravel()[where[~seen_cells(first, pts, her_xy, res)]] = False
-    return ring
 
 
 # ---------------------------------------------------------------- sides

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from services.common.gridsight import ray_reach, seen_cells
+from services.common.gridsight import goal_cells, ray_reach, seen_cells
 
 LETHAL, UNKNOWN = 254, 255
 NEIGHBOURS = tuple((di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0))
@@ -300,19 +300,10 @@ def suspect_cells(g: Coarse, suspect_xy, zone_m: tuple[float, float], skip_m: fl
     """Cells the body may stand on, zone_m[0]..zone_m[1] from a body whose chest is hidden,
     with a straight line to it that crosses no lethal cell (unknown ones may be floor; its
     own body, within skip_m, is left out: the map holds no people): where its chest and
-    vest would show, were it hers."""
-    rows, cols = g.shape
-    jj, ii = np.mgrid[0:rows, 0:cols]
-    cx, cy = g.origin[0] + (ii + 0.5) * g.res, g.origin[1] + (jj + 0.5) * g.res
-    d = np.hypot(cx - suspect_xy[0], cy - suspect_xy[1])
-    ring = (d >= zone_m[0]) & (d <= zone_m[1]) & ~g.blocked
+    vest would show, were it hers. The decider's goal cells, on the coarse grid."""
+    ring = goal_cells(g.lethal, g.blocked, g.origin, g.res, suspect_xy, zone_m, skip_m, rays)
     j, i = np.nonzero(ring)
-    if len(i) == 0:
-        return []
-    first = ray_reach(g.lethal, g.origin, g.res, suspect_xy, zone_m[1], skip_m, rays)
-    pts = np.stack([cx[j, i], cy[j, i]], axis=1)
-    seen = seen_cells(first, pts, suspect_xy, g.res)
-    return list(zip(i[seen].tolist(), j[seen].tolist(), strict=True))
+    return list(zip(i.tolist(), j.tolist(), strict=True))
 
 
 def raw_candidates(g: Coarse, robot_xy, leads, suspects, p: dict) -> list:
