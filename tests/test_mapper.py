@@ -166,6 +166,23 @@ def test_an_echo_marks_its_range_and_clears_before_it():
     assert ring[100, 100 - 86] == 0
 
 
+def test_a_far_echo_clears_up_to_it_and_marks_nothing():
+    """An echo 3 m from the front sensor (x 3.25 m): its arc is 0.8 m wide there, a doorway's
+    width; beyond ring_mark_max_m (2 m) it marks no cell, but clears the cone before it."""
+    assert P["ring_mark_max_m"] == 2.0
+    ranges = no_echo()
+    ranges["ranges_m"][0] = 3.0
+    mapper = M.Logic()
+    mapper.step(inputs(ranges=ranges), 0.0)
+    ring = mapper.grid.ring
+    assert ring.max() <= 0.0  # nothing marked anywhere
+    assert ring[100, 165] == 0  # x 3.25: the echo's cell, unknown
+    assert np.allclose(ring[100, 106:164], -P["l_free_ring"])  # x 0.3 .. 3.2: free
+    ranges["ranges_m"][0] = 1.9  # nearer than 2 m: marked
+    mapper.step(inputs(ranges=ranges), 0.1)
+    assert ring[100, 143] > 0  # x 2.15: cell 143
+
+
 # ---------------------------------------------------------------- people
 
 

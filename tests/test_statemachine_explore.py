@@ -286,6 +286,26 @@ def test_look_counts_gaze_turned_its_way_only():
     assert explore.gaze_turned(e, 2.9) == 0.0  # turned back: not counted
 
 
+def test_a_look_turns_the_way_the_head_has_travel_left_and_takes_two_seconds():
+    e = explore.ExploreMemory(direction=1)
+    explore.begin_look(e, 1.8)  # head far left: the gaze turns right (head back across)
+    assert e.direction == -1 and e.phase == "look" and e.turned == 0.0
+    explore.begin_look(e, -0.3)
+    assert e.direction == 1
+    # a look from a head at +1.8 rad (the scan's sweep): the head runs to -2.97 at 120 deg/s
+    # while the body turns the same way; 300 deg of gaze take under 2.2 s, not 5.6
+    logic = Logic()
+    logic.mem.explore.first_t = -10.0  # never seen for 10 s: exploring is due
+    pose, head, t, ticks = [0.0, 0.0, 0.0], 1.8, 0.0, 0
+    while logic.mem.explore.phase != "travel" and ticks < 100:
+        out = logic.step(tick_inputs(tuple(pose), head, open_grid(2.0)), t)
+        head = perfect_step(pose, head, out["cmd/drive"], out["cmd/turntable"])
+        t, ticks = t + 0.1, ticks + 1
+    assert logic.mem.explore.phase == "travel"
+    assert ticks * 0.1 <= 2.2
+    assert pose[2] < 0.0  # the body turned right with the head
+
+
 def travelling_east():
     """A machine exploring, 3 m from its viewpoint straight east, since t = 0."""
     logic = Logic()

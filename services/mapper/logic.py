@@ -514,7 +514,11 @@ class Grid:
         return self.index(x[keep], y[keep])
 
     def add_ring(self, pose, ranges_m, bearings, people) -> None:
-        """Free up to each echo across its cone (to ring_max_m without one), occupied at it."""
+        """Free up to each echo across its cone (to ring_max_m without one), occupied at it
+        when the echo is nearer than `ring_mark_max_m`. A far echo says only that something
+        lies on an arc as wide as a door (1 m at 3.8 m), which the depth camera sees whole at
+        that range: marked, the arc of a jamb's echo shut a 0.8 m doorway for good while the
+        robot looked round in front of it (choice room hidden-start-9106-19)."""
         p = self.p
         ox, oy, angle = ring_rays(pose, bearings, p["ring_radius_m"], self.spread)
         echo = np.repeat(echo_ranges(ranges_m, p["ring_max_m"]), self.spread.size)  # per ray
@@ -523,7 +527,7 @@ class Grid:
         cos_a, sin_a = np.cos(angle), np.sin(angle)
         ray, k = prefix_samples(self.ring_d, np.minimum(echo, p["ring_max_m"]) - self.res / 2)
         free = along(ox[ray], oy[ray], self.ring_d[k], cos_a[ray], sin_a[ray])
-        s = np.isfinite(echo)
+        s = np.isfinite(echo) & (echo < p["ring_mark_max_m"])
         hits = self.hit_index(*along(ox[s], oy[s], echo[s], cos_a[s], sin_a[s]), people)
         add_once(self.ring, free_not_hit(self.n, self.index(*free), hits), self.ring_change[1])
         add_once(self.ring, hits, self.ring_change[2])

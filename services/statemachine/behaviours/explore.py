@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, field
 
 from .. import control, footprint, gridplan, sensing
-from ..context import LEFT, Ctx, front_range, held_since
+from ..context import LEFT, RIGHT, Ctx, front_range, held_since
 from .head import creep, sweep, track
 
 
@@ -90,8 +90,7 @@ def start_explore(ctx: Ctx) -> None:
     """Begin with a look round from where it stands (the head's sweep alone does not see
     behind the body)."""
     e = ctx.mem.explore
-    e.direction = ctx.mem.scan.direction
-    begin_look(e)
+    begin_look(e, ctx.head)
     ctx.note = "explore: look round"
     explore_step(ctx)
 
@@ -164,8 +163,13 @@ def explore_step(ctx: Ctx) -> None:
 # ---------------------------------------------------------------- look round
 
 
-def begin_look(e: ExploreMemory) -> None:
+def begin_look(e: ExploreMemory, head: float) -> None:
+    """A look turns the gaze the way the head has more travel left: from one limit the head
+    alone sweeps 340 deg at 120 deg/s, with the body's turn added; turned toward the limit
+    it nearly sat at, the body alone turned the gaze, at 46 deg/s (a look took 5.6 s, not 2;
+    choice room 9106-7)."""
     e.phase, e.turned, e.last_gaze = "look", 0.0, None
+    e.direction = RIGHT if head > 0 else LEFT
 
 
 def gaze_turned(e: ExploreMemory, gaze: float) -> float:
@@ -184,11 +188,10 @@ def look(ctx: Ctx) -> None:
     e.last_gaze = gaze
     if e.turned >= p["explore_look_rad"]:
         e.visited.append(ctx.pose[:2])
-        e.direction = -e.direction  # the head sits at its limit: come back the other way
         if choose_next(ctx):
             travel(ctx)
             return
-        begin_look(e)
+        begin_look(e, ctx.head)
     ctx.head_target, ctx.head_rate = e.direction * p["head_limit_rad"], p["explore_look_rate"]
     ctx.scan_v, ctx.scan_w = 0.0, e.direction * p["explore_look_w"]
 
@@ -254,7 +257,7 @@ def give_up_goal(ctx: Ctx, why: str) -> None:
     e.failed.append((e.goal, ctx.t))
     e.held_t = None
     ctx.note = f"explore: viewpoint given up ({why})"
-    begin_look(e)
+    begin_look(e, ctx.head)
     look(ctx)
 
 
@@ -264,7 +267,7 @@ def travel(ctx: Ctx) -> None:
     after `explore_travel_s`) is given up."""
     e, p, xy = ctx.mem.explore, ctx.p, ctx.pose[:2]
     if math.dist(xy, e.goal) <= p["explore_goal_tol_m"]:
-        begin_look(e)
+        begin_look(e, ctx.head)
         look(ctx)
         return
     if stop_held(ctx):
