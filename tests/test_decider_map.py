@@ -116,11 +116,25 @@ def test_first_blocked_skips_the_start_run():
     lethal = np.zeros((10, 10), bool)
     lethal[5, 0:2] = True  # the robot starts inside inflation
     lethal[5, 6] = True
-    hit = P.first_blocked(lethal, ORIGIN, RES, (0.05, 0.55), (0.95, 0.55))
+    free = np.zeros((10, 10), bool)
+    hit = P.first_blocked(lethal, free, ORIGIN, RES, (0.05, 0.55), (0.95, 0.55), 0.25)
     assert hit is not None and 0.6 <= hit[0] < 0.65
-    assert (
-        P.first_blocked(np.zeros((10, 10), bool), ORIGIN, RES, (0.05, 0.55), (0.95, 0.55)) is None
-    )
+    assert P.first_blocked(free, free, ORIGIN, RES, (0.05, 0.55), (0.95, 0.55), 0.25) is None
+
+
+def test_first_blocked_counts_an_occupied_cell_in_the_start_run():
+    """The robot stands in a box's inflation (cells 0-4 lethal), the box itself in cells 3-4:
+    the line to her over it is obstructed at the box's first cell, 0.3 m on; a mark within
+    the body's radius (cell 1, 0.1 m on) is the robot's own place and counts not."""
+    lethal = np.zeros((10, 10), bool)
+    lethal[5, 0:5] = True
+    occupied = np.zeros((10, 10), bool)
+    occupied[5, 3:5] = True
+    hit = P.first_blocked(lethal, occupied, ORIGIN, RES, (0.05, 0.55), (0.95, 0.55), 0.25)
+    assert hit is not None and 0.3 <= hit[0] <= 0.35 + 1e-9
+    occupied[5, 3:5] = False
+    occupied[5, 1] = True
+    assert P.first_blocked(lethal, occupied, ORIGIN, RES, (0.05, 0.55), (0.95, 0.55), 0.25) is None
 
 
 def test_wall_direction_left_plan_shuts_the_right():

@@ -193,16 +193,23 @@ def line_of_sight_on_grid(
 # ---------------------------------------------------------------- sides
 
 
-def first_blocked(lethal: np.ndarray, origin, res: float, a, b) -> tuple[float, float] | None:
+def first_blocked(
+    lethal: np.ndarray, occupied: np.ndarray, origin, res: float, a, b, body_m: float
+) -> tuple[float, float] | None:
     """The first point of the straight line a -> b (sampled every res / 2) in a lethal cell,
-    after the run of lethal cells a starts in (the robot may start inside the inflation);
-    None when the line is clear."""
+    after the run of lethal cells a starts in (the robot may start inside the inflation),
+    or in an occupied cell farther than body_m from a, wherever it lies: standing beside a
+    low box, the robot's run of inflation took the box in, and the line to her over it
+    counted as clear while it hid her chest (choice room hidden-start-9106-32); None when
+    the line is clear."""
     h, w = lethal.shape
     started_free = False
     for x, y in segment_samples(a, b, res / 2.0):
         i, j = int(math.floor((x - origin[0]) / res)), int(math.floor((y - origin[1]) / res))
         if not (0 <= i < w and 0 <= j < h):
             continue
+        if occupied[j, i] and math.dist(a, (x, y)) > body_m:
+            return float(x), float(y)
         if not lethal[j, i]:
             started_free = True
         elif started_free:
@@ -522,7 +529,7 @@ def plan_both_sides(grid: dict, robot_xy, her_xy, pp: PlanParams, track=None) ->
     if not goals.any():
         return no_plan("no goal cell")
     h_m = heuristic(cost.shape, g.origin, g.res, her_xy, pp.zone_m[1], pp.heuristic_weight)
-    blocked_at = first_blocked(lethal, g.origin, g.res, robot_xy, her_xy)
+    blocked_at = first_blocked(lethal, g.occupied, g.origin, g.res, robot_xy, her_xy, pp.radius_m)
 
     search = prepare_search(cost, goals, h_m)
 
