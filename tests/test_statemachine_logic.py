@@ -132,6 +132,31 @@ BASE_CASES = [
         "approach",
     ),
     ("approach-too-near-backs-off", "approach", {}, {"range_m": 1.7}, "", "approach"),
+    # too near, backing off and the retreat held (the body still 2 s): map mode's plan out
+    (
+        "approach-crowded-takes-the-plan",
+        "approach",
+        {"still_t": T - 2.0},
+        {**MAP, "range_m": 1.9, "ranges": [NAN, NAN, NAN, NAN, 0.25, NAN, NAN, NAN]},
+        "crowded",
+        "pathfinding",
+    ),
+    (
+        "approach-crowded-briefly-retreats",  # still 1 s only: the retreat goes on
+        "approach",
+        {"still_t": T - 1.0},
+        {**MAP, "range_m": 1.9, "ranges": [NAN, NAN, NAN, NAN, 0.25, NAN, NAN, NAN]},
+        "retreat_due",
+        "approach",
+    ),
+    (
+        "approach-crowded-without-a-plan-retreats",  # the paper's robot has no plan
+        "approach",
+        {"still_t": T - 2.0},
+        {"range_m": 1.9, "ranges": [NAN, NAN, NAN, NAN, 0.25, NAN, NAN, NAN]},
+        "retreat_due",
+        "approach",
+    ),
     # 3.1 m away, the echo 0.5 m ahead: creeping to 0.3 m short of it gains 0.2 m -> 2.9 m
     (
         "approach-creeps-not-round",

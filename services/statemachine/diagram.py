@@ -135,6 +135,9 @@ BEYOND = """\
 - Seen inside the follow zone but short of its inner part, and a stop (the ring's, the map's
   or the echo stop) has held the drive back for `map_blocked_s`: approach settles in
   `idle` there (`in_zone_held`); nothing behind lets the range open further.
+- Nearer than the zone, the body has neither moved nor turned for `crowded_s` (backing off
+  and the retreat both held: a door's jamb behind, the wall beside it ahead) and map mode
+  has a plan to the zone: approach takes it (`crowded` / `decide`, then `follow_path`).
 """
 
 

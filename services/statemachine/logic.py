@@ -11,6 +11,7 @@ from services.common.params import load_params
 
 from . import footprint, limits, sensing
 from .behaviours import explore, view
+from .behaviours.follow_path import MOVED_M, TURNED_RAD
 from .behaviours.head import encounter_on
 from .behaviours.pathfinding import PathfindingMemory
 from .context import SIDE_NAME, Ctx, held_since
@@ -204,6 +205,8 @@ class Logic:
         if last is not None:
             ctx.moved = math.dist(ctx.pose[:2], last[:2])
             ctx.turned = sensing.wrap(ctx.pose[2] - last[2])
+        still = ctx.moved <= MOVED_M and abs(ctx.turned) <= TURNED_RAD
+        self.mem.still_t = held_since(self.mem.still_t, still, ctx.t)
 
     def locate_subject(self, ctx: Ctx) -> None:
         """Subject direction and range: from the locker when seen, else by dead reckoning."""

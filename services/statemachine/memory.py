@@ -32,6 +32,7 @@ class Memory:
     map_stop_t: float | None = None  # since when the map's stop has held a forward command
     stop_t: float | None = None  # since when the ring's or the map's stop has held one
     back_stop_t: float | None = None  # since when a stop has held a backward command
+    still_t: float | None = None  # since when the body has neither moved nor turned
     chest_hidden_t: float | None = None  # since when her chest has been reported inferred
     last_w: float = 0.0  # rad/s, last tick's body turn (fed forward to the head)
     head_target: float = 0.0  # rad, last tick's head command

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from .. import control, sensing
 from ..context import LEFT, RIGHT, SIDE_NAME, Ctx, front_range, side_echoes
 from .approach import seen_by_marker
+from .view import map_path
 
 
 @dataclass
@@ -38,6 +39,17 @@ def retreat_due(ctx: Ctx) -> bool:
     near_edge = p["follow_min_m"] + p["blocked_zone_margin_m"]
     stopped = front_range(ctx) < p["obstacle_m"] and ctx.range_m >= near_edge
     return ctx.range_m < control.inner_zone(p)[0] and not stopped
+
+
+def crowded(ctx: Ctx) -> bool:
+    """She is seen nearer than the follow zone, the body has neither moved nor turned for
+    `crowded_s`, and map mode plans a way to the zone: backing off and the retreat are both
+    held (a door's jamb behind, the wall beside it ahead). Choice room 9106-35 stood in a
+    doorway 1.93 m from her for 180 s; the plan then leads out (pathfinding, follow_path)."""
+    p, since = ctx.p, ctx.mem.still_t
+    if not seen_by_marker(ctx) or ctx.range_m >= p["follow_min_m"] or since is None:
+        return False
+    return ctx.t - since >= p["crowded_s"] and len(map_path(ctx)) > 0
 
 
 def roomier_side(ranges_m) -> int:
