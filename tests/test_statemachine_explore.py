@@ -269,7 +269,7 @@ def test_never_seen_it_looks_round_a_full_circle_then_drives_to_a_frontier():
         if e.phase == "travel" and (not travels or travels[-1] != (e.kind, e.goal)):
             travels.append((e.kind, e.goal))
     first = states.index("explore")
-    assert first == pytest.approx(20, abs=1)  # explore_first_s = 2 s of the sweep first
+    assert first == pytest.approx(5, abs=1)  # explore_first_s = 0.5 s of the sweep first
     e = logic.mem.explore
     assert e.visited[0] == pytest.approx((0.0, 0.0), abs=1e-6)  # the look from the start
     kind, goal = travels[0]  # the first travel after the look
@@ -516,3 +516,20 @@ def test_a_body_behind_a_sofa_draws_the_search_to_where_its_chest_shows():
     for _, _, gaze, p in first[len(first) // 2 :]:
         want = math.atan2(her[1] - p[1], her[0] - p[0])
         assert abs(math.atan2(math.sin(gaze - want), math.cos(gaze - want))) < math.radians(20)
+
+
+def test_a_suspects_standpoint_given_up_leads_to_the_next_at_once():
+    """Travelling to a standpoint round a body whose chest is hidden (at (3, 2)), no
+    progress for explore_stuck_s: the next standpoint round it is driven to on that tick,
+    no look round first; any other kind of viewpoint given up starts a look."""
+    for kind, phase in (("suspect", "travel"), ("frontier", "look")):
+        logic, e = travelling_east()
+        logic.mem.last_seen_t = None
+        e.kind, e.suspects = kind, [((3.0, 2.0), 8.0)]
+        e.target = (3.0, 2.0) if kind == "suspect" else None
+        logic.step(tick_inputs((0.0, 0.0, 0.0), 0.0, open_grid()), 8.5)
+        assert e.failed[0] == ((3.0, 0.0), 8.5)
+        assert e.phase == phase, kind
+        if kind == "suspect":
+            assert e.kind == "suspect" and e.goal != (3.0, 0.0)
+            assert 1.2 <= math.dist(e.goal, (3.0, 2.0)) <= 3.0 + 0.1

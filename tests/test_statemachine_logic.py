@@ -524,16 +524,16 @@ HEAD_CASES = [
         "scan",
     ),
     (
-        "scan-never-seen-explores",  # unseen 2 s since the trial began
+        "scan-never-seen-explores",  # unseen 0.5 s since the trial began
         "scan",
-        {"last_seen_t": None, "explore": {"first_t": T - 2.0}},
+        {"last_seen_t": None, "explore": {"first_t": T - 0.5}},
         {"locked": False},
         "explore",
     ),
     (
         "scan-never-seen-sweeps-first",
         "scan",
-        {"last_seen_t": None, "explore": {"first_t": T - 1.5}},
+        {"last_seen_t": None, "explore": {"first_t": T - 0.3}},
         {"locked": False},
         "scan",
     ),

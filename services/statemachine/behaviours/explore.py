@@ -252,11 +252,17 @@ def choose_next(ctx: Ctx) -> bool:
 
 def give_up_goal(ctx: Ctx, why: str) -> None:
     """The goal cannot be reached now: not tried again for `explore_retry_s`; look round
-    here."""
+    here. A suspect's standpoint given up is followed by the next one at once: the body
+    whose chest is hidden is still where it was, and a look round finds nothing new there
+    (choice room 9106-29 looked round three times on its way to one)."""
     e = ctx.mem.explore
     e.failed.append((e.goal, ctx.t))
     e.held_t = None
     ctx.note = f"explore: viewpoint given up ({why})"
+    if e.kind == "suspect" and choose_next(ctx):
+        ctx.note = f"explore: viewpoint given up ({why}), on to a {e.kind} viewpoint"
+        drive_path(ctx)  # not travel(): a stop that still holds would give this one up too
+        return
     begin_look(e, ctx.head)
     look(ctx)
 
