@@ -348,14 +348,8 @@ def test_a_stop_holding_the_travel_gives_the_viewpoint_up_and_remembers_what_the
         t = round(t + 0.1, 6)
     assert t - 0.1 == pytest.approx(PARAMS["explore_held_s"], abs=0.11)
     assert e.failed and e.failed[0][0] == (3.0, 0.0)
-    # the echo the map does not explain, on the cone's axis and 0.35 rad either side, and
-    # the front echo where it crawled
-    *echoes, (bump, _) = e.bumps
+    ((bump, _),) = e.bumps
     assert bump == pytest.approx((PARAMS["explore_radius_m"] + 0.10, 0.0))
-    spread = PARAMS["echo_spread_rad"]
-    reach = PARAMS["ring_radius_m"] + 0.10
-    want = [(reach * math.cos(a), reach * math.sin(a)) for a in (0.0, -spread, spread)]
-    assert np.allclose([xy for xy, _ in echoes], want)
     # plans keep off it: the cells round it are blocked on the grid planned on
     g = explore.coarse(logic.context(inputs, t))
     assert g.blocked[g.cell_of(bump)[1], g.cell_of(bump)[0]]

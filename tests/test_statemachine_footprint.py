@@ -161,24 +161,6 @@ def test_unmapped_echoes_are_those_no_lethal_cell_explains():
     assert F.unmapped(pts, None, 0.1).shape == (3, 2)
 
 
-def test_an_echo_the_map_explains_on_its_axis_is_dropped_with_its_spread_copies():
-    """A wall cell on the left diagonal's axis 0.85 m out (an echo at 0.6 m from the sensor
-    on the 0.25 m ring): the map explains that echo, and its copies 0.35 rad either side,
-    off the wall, go with it; the right diagonal's echo at 0.3 m has no cell near: kept."""
-    cells = np.zeros((40, 40), dtype=np.uint8)
-    axis = (0.25 + 0.6) * np.array([math.cos(math.pi / 4), math.sin(math.pi / 4)])  # (0.60, 0.60)
-    cells[int((axis[1] + 1.0) / 0.05), int((axis[0] + 1.0) / 0.05)] = F.LETHAL
-    grid = {"cells": cells, "origin": [-1.0, -1.0], "resolution": 0.05}
-    bearings = np.arange(8) * (np.pi / 4)
-    ranges = np.full(8, np.nan)
-    ranges[1], ranges[6] = 0.6, 0.3  # the wall on the left diagonal; a person on the right
-    left = F.unexplained_ranges((0.0, 0.0, 0.0), ranges, bearings, 0.25, grid, 0.15)
-    assert np.isnan(left[1]) and left[6] == 0.3
-    spread = F.echo_points((0.0, 0.0, 0.0), ranges, bearings, 0.25, 0.35, 1.0)
-    assert len(F.unmapped(spread, grid, 0.15)) == 5  # point by point, two copies stayed
-    assert F.unexplained_ranges((0, 0, 0), ranges, bearings, 0.25, None, 0.15)[1] == 0.6
-
-
 def test_echoes_no_sensor_can_measure_are_left_out_without_a_warning():
     """The fuzz's hostile ranges (-1e308 passes 'nearer than 1 m') and bearings: no point,
     and no int cast of an index that cannot fit (the tests turn warnings into errors)."""

@@ -146,30 +146,8 @@ def unmapped(points, grid: dict | None, near_m: float) -> np.ndarray:
     """The points (K, 2) with no lethal cell of the grid within near_m (by cell centres):
     echoes of what the mapper left out, people. Without a grid, all of them."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    return pts[unmapped_mask(pts, grid, near_m)]
-
-
-def unexplained_ranges(pose, ranges_m, bearings, ring_radius_m: float, grid, near_m: float):
-    """The ring's ranges with every echo the map explains (a lethal cell within near_m of
-    the point on the sensor's axis) set to nan. Judged on the axis only: the copies of an
-    echo spread across its cone lie off an oblique wall, and counted one by one they held
-    every travel along a wall 0.2 m beside the diagonal cone (choice room 9106-59)."""
-    r = np.array(ranges_m, dtype=float)
-    b = np.asarray(bearings, dtype=float)
-    echo = np.flatnonzero(np.isfinite(r) & (r >= 0.0) & np.isfinite(b))
-    if grid is None or echo.size == 0:
-        return r
-    reach = ring_radius_m + r[echo]
-    heading = pose[2] + b[echo]
-    axis = np.stack([pose[0] + reach * np.cos(heading), pose[1] + reach * np.sin(heading)], 1)
-    r[echo[~unmapped_mask(axis, grid, near_m)]] = np.nan
-    return r
-
-
-def unmapped_mask(pts: np.ndarray, grid: dict | None, near_m: float) -> np.ndarray:
-    """bool (K,): which of the points (K, 2) have no lethal cell within near_m."""
     if grid is None or pts.size == 0:
-        return np.ones(len(pts), dtype=bool)
+        return pts
     cells = np.asarray(grid["cells"])
     res, (ox, oy) = float(grid["resolution"]), grid["origin"]
     reach = int(math.ceil(near_m / res))
@@ -185,4 +163,4 @@ def unmapped_mask(pts: np.ndarray, grid: dict | None, near_m: float) -> np.ndarr
     ok = (ii >= 0) & (ii < cols) & (jj >= 0) & (jj < rows)
     hit = np.zeros(ii.shape, dtype=bool)
     hit[ok] = cells[jj[ok], ii[ok]] == LETHAL
-    return ~hit.any(axis=1)
+    return pts[~hit.any(axis=1)]

@@ -190,13 +190,11 @@ class Logic:
         if ctx.pose is None:
             return
         p = self.p
-        ranges = footprint.unexplained_ranges(
-            ctx.pose, ctx.ranges, ctx.bearings, p["ring_radius_m"], ctx.grid, p["echo_mapped_m"]
-        )
         now = footprint.echo_points(
-            ctx.pose, ranges, ctx.bearings, p["ring_radius_m"],
+            ctx.pose, ctx.ranges, ctx.bearings, p["ring_radius_m"],
             p["echo_spread_rad"], p["echo_near_m"],
         )  # fmt: skip
+        now = footprint.unmapped(now, ctx.grid, p["echo_mapped_m"])
         self.mem.keep_echoes(ctx.t, now, p["echo_keep_s"])
 
     def read_odometry(self, ctx: Ctx, odom: dict | None) -> None:

@@ -306,19 +306,14 @@ def crawl_range(p: dict) -> float:
 
 
 def remember_bump(ctx: Ctx) -> None:
-    """A front echo where the travel crawls, and this tick's near echoes the map does not
-    explain (`Logic.read_echoes`): something the map does not hold (a person) is there;
-    plans keep off them for `explore_bump_s`. With the front echo alone, a decoy standing
-    in a gap between two boxes, met by a diagonal cone, held seven travels in a row through
-    that gap (choice room 9106-59)."""
-    front, p, e = front_range(ctx), ctx.p, ctx.mem.explore
-    if ctx.mem.echoes:
-        e.bumps.extend((tuple(xy), ctx.t) for xy in ctx.mem.echoes[-1][1].tolist())
+    """A front echo where the travel crawls: something the map does not hold (a person)
+    is there; plans keep off it for `explore_bump_s`."""
+    front, p = front_range(ctx), ctx.p
     if not front < crawl_range(p):
         return
     reach = p["explore_radius_m"] + front
     x, y, yaw = ctx.pose
-    e.bumps.append(((x + reach * math.cos(yaw), y + reach * math.sin(yaw)), ctx.t))
+    ctx.mem.explore.bumps.append(((x + reach * math.cos(yaw), y + reach * math.sin(yaw)), ctx.t))
 
 
 def recheck_path(ctx: Ctx) -> bool:
