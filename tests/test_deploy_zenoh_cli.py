@@ -7,6 +7,7 @@ place it is used, and it must not enter the project's environment.
 import base64
 import json
 import select
+import signal
 import subprocess
 import sys
 import time
@@ -87,7 +88,10 @@ def test_zenoh_cli_monitor_receives_a_message_that_decodes_per_schema(router):
         with client(router, *SERVICES) as services:
             line = first_line(proc, lambda: services.put(STATE_KEY, payload))
     finally:
-        stop(proc)
+        # SIGTERM, not SIGINT: the subscriber's exit status says nothing here, and zenoh-cli
+        # blocked in its session sometimes ignored SIGINT for the 10 s stop() waits (two
+        # clean-clone runs failed in the cleanup after the line had arrived)
+        stop(proc, signal.SIGTERM)
     key, value = line.split()
     msg = codec.decode(base64.b64decode(value), "statemachine.state")
     assert key == STATE_KEY
