@@ -252,9 +252,10 @@ def choose_next(ctx: Ctx) -> bool:
 
 def give_up_goal(ctx: Ctx, why: str) -> None:
     """The goal cannot be reached now: not tried again for `explore_retry_s`; look round
-    here. A suspect's standpoint given up is followed by the next one at once: the body
-    whose chest is hidden is still where it was, and a look round finds nothing new there
-    (choice room 9106-29 looked round three times on its way to one)."""
+    here. A suspect's standpoint given up is followed at once by the next best viewpoint
+    (most often another standpoint round that body, worth `explore_suspect_bonus_m`), with
+    no look round: the body whose chest is hidden is still where it was, and a look finds
+    nothing new there (choice room 9106-29 looked round three times on its way to one)."""
     e = ctx.mem.explore
     e.failed.append((e.goal, ctx.t))
     e.held_t = None
