@@ -163,6 +163,51 @@ def test_path_length_resample_and_simplify():
     assert len(P.simplify(bend, lethal, ORIGIN, RES)) >= 3
 
 
+def test_near_band_is_the_cells_just_beyond_lethal():
+    occupied = np.zeros((1, 12), bool)
+    occupied[0, 0] = True
+    infl = P.inflate(occupied, RES, radius_m=0.25, margin_m=0.4, scaling=3.0)
+    band = P.near_band(infl, 3.0, 0.1)
+    # lethal below 0.30 m (cells 0-2), the band 0.30-0.40 m (cells 3), free from cell 4 on
+    assert (~np.isfinite(infl)).tolist()[0][:5] == [True, True, True, False, False]
+    assert band.tolist()[0][:6] == [False, False, False, True, False, False]
+    assert P.near_band(infl, 3.0, 0.0) is None
+
+
+def test_roomy_sight_refuses_a_graze_but_not_leaving_or_arriving():
+    lethal = np.zeros((10, 10), bool)
+    band = np.zeros((10, 10), bool)
+    band[5, 2:8] = True  # a row of band cells across the middle
+
+    def clear(a, b):
+        return bool(P.roomy_sight(lethal, band, ORIGIN, RES, [a], b)[0])
+
+    assert clear([0.25, 0.55], [0.75, 0.55])  # along row 5: starts and ends in the band
+    assert not clear([0.45, 0.15], [0.45, 0.95])  # across the band row: it grazes it
+    assert clear([0.45, 0.55], [0.45, 0.95])  # from inside the band out: its start run is left
+    lethal[8, 4] = True  # a lethal cell on the way stays a block
+    assert not clear([0.45, 0.55], [0.45, 0.95])
+
+
+def test_simplify_with_a_band_keeps_the_corner_wider():
+    lethal = np.zeros((30, 30), bool)
+    lethal[0:15, 10:12] = True  # a post from the bottom up to y = 1.5 m
+    band = np.zeros_like(lethal)
+    band[15, 9:13] = True  # the band just above its top
+    path = np.array([[0.55, 0.55], [0.55, 1.65], [0.95, 1.65], [1.35, 1.65], [1.75, 1.65],
+                     [1.75, 0.55]])  # fmt: skip
+    plain = P.simplify(path, lethal, ORIGIN, RES)
+    roomy = P.simplify(path, lethal, ORIGIN, RES, band)
+
+    def grazes(pts):
+        return [not P.roomy_sight(lethal, band, ORIGIN, RES, [a], b)[0]
+                for a, b in zip(pts[:-1], pts[1:], strict=True)]  # fmt: skip
+
+    # string pulled on lethal alone, the first leg cuts across the band over the post's top
+    assert plain[1].tolist() == [0.95, 1.65] and any(grazes(plain))
+    assert roomy[1].tolist() == [0.55, 1.65] and not any(grazes(roomy))
+
+
 def box_grid(x0, x1, y0, y1) -> dict:
     """A 10 x 10 m mapper grid (5 cm) centred on the robot at the origin, walls round it,
     one lethal box."""

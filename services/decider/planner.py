@@ -154,6 +154,14 @@ def inflate(
     return np.where(d < lethal, np.inf, cost)
 
 
+def near_band(inflation: np.ndarray, scaling: float, clearance_m: float) -> np.ndarray | None:
+    """The cells less than `clearance_m` beyond the lethal distance (read off `inflate`'s
+    cost, exp(-scaling * d) there); None when clearance_m is 0."""
+    if clearance_m <= 0.0:
+        return None
+    return np.isfinite(inflation) & (inflation > math.exp(-scaling * clearance_m))
+
+
 # ---------------------------------------------------------------- her and the goal
 
 
@@ -170,10 +178,20 @@ def line_of_sight_on_grid(
     """bool (k,): the segment from each of `points` (k, 2) to `target` crosses no blocked
     cell (sampled every res / 2; cells off the grid are clear), leaving out the last
     `skip_end_m` before the target (her own body may be on the map there)."""
+    hits = segment_hits(blocked, origin, res, points, target, skip_end_m)
+    return ~hits.any(axis=1)
+
+
+def segment_hits(
+    mask: np.ndarray, origin, res: float, points, target, skip_end_m: float = 0.0
+) -> np.ndarray:
+    """bool (k, s): whether each of the s samples (every res / 2 or less, from the point to
+    `target`) of the segment from each of `points` (k, 2) lies in a cell of `mask` (off the
+    grid, and within `skip_end_m` of the target: False)."""
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     target = np.asarray(target, dtype=float)
     if len(points) == 0:
-        return np.zeros(0, dtype=bool)
+        return np.zeros((0, 1), dtype=bool)
     span = target - points  # (k, 2)
     length = np.hypot(span[:, 0], span[:, 1])
     samples = int(math.ceil(float(length.max()) / (res / 2.0))) + 1
@@ -183,11 +201,25 @@ def line_of_sight_on_grid(
     ys = points[:, 1:2] + frac * span[:, 1:2]
     i = np.floor((xs - origin[0]) / res).astype(np.int64)
     j = np.floor((ys - origin[1]) / res).astype(np.int64)
-    h, w = blocked.shape
+    h, w = mask.shape
     inside = keep & (i >= 0) & (i < w) & (j >= 0) & (j < h)
     hit = np.zeros(i.shape, dtype=bool)
-    hit[inside] = blocked[j[inside], i[inside]]
-    return ~hit.any(axis=1)
+    hit[inside] = mask[j[inside], i[inside]]
+    return hit
+
+
+def roomy_sight(lethal: np.ndarray, band: np.ndarray, origin, res: float, points, target):
+    """bool (k,): the segment from each of `points` to `target` crosses no lethal cell, and
+    no cell of `band` (the lethal cells' near band) except in the runs it starts and ends in:
+    a point already near an obstacle may leave it, or arrive at one, but the straight line
+    between does not graze it."""
+    if len(np.asarray(points).reshape(-1, 2)) == 0:
+        return np.zeros(0, dtype=bool)
+    in_band = segment_hits(band, origin, res, points, target)
+    starts = np.logical_and.accumulate(in_band, axis=1)
+    ends = np.logical_and.accumulate(in_band[:, ::-1], axis=1)[:, ::-1]
+    grazes = (in_band & ~starts & ~ends).any(axis=1)
+    return line_of_sight_on_grid(lethal, origin, res, points, target) & ~grazes
 
 
 # ---------------------------------------------------------------- sides
@@ -417,16 +449,20 @@ def path_length(points) -> float:
     return float(np.hypot(*np.diff(p, axis=0).T).sum())
 
 
-def simplify(points, lethal: np.ndarray, origin, res: float) -> np.ndarray:
+def simplify(points, lethal: np.ndarray, origin, res: float, band=None) -> np.ndarray:
     """String pulling: from each kept point, the farthest later point in a straight clear
-    line (no lethal cell on it) is the next one kept. Ends are kept."""
+    line (no lethal cell on it; with `band`, none of its cells either but where the line
+    starts or ends: roomy_sight) is the next one kept. Ends are kept."""
     p = np.asarray(points, dtype=float).reshape(-1, 2)
     if len(p) <= 2:
         return p
     kept, a = [0], 0
     while a < len(p) - 1:
         later = p[a + 1 :]
-        clear = line_of_sight_on_grid(lethal, origin, res, later, p[a])
+        if band is None:
+            clear = line_of_sight_on_grid(lethal, origin, res, later, p[a])
+        else:
+            clear = roomy_sight(lethal, band, origin, res, later, p[a])
         # the first blocked one bounds the reach: the farthest clear point before it
         blocked = np.flatnonzero(~clear)
         last = (blocked[0] - 1) if len(blocked) else len(later) - 1
@@ -466,6 +502,7 @@ class PlanParams:
     start_escape_m: float
     detour_m: float
     heuristic_weight: float = 1.0
+    clearance_m: float = 0.0
 
     @classmethod
     def from_params(cls, p: dict) -> PlanParams:
@@ -482,6 +519,7 @@ class PlanParams:
             start_escape_m=p["start_escape_m"],
             detour_m=p["detour_m"],
             heuristic_weight=p["heuristic_weight"],
+            clearance_m=p["clearance_m"],
         )
 
 
@@ -519,6 +557,7 @@ def plan_both_sides(grid: dict, robot_xy, her_xy, pp: PlanParams, track=None) ->
     g = plan_grid(grid, pp.plan_resolution_m, window_corners(robot_xy, her_xy, pp), 0.0)
     inflation = inflate(g.occupied, g.res, pp.radius_m, pp.inflation_margin_m, pp.cost_scaling)
     lethal = ~np.isfinite(inflation)
+    band = near_band(inflation, pp.cost_scaling, pp.clearance_m)
     cost = step_costs(inflation, g.unknown, g.cost, pp.w_inflation, pp.unknown_cost, pp.w_map)
     start = nearest_passable(
         cost, cell_of(robot_xy, g.origin, g.res), int(math.ceil(pp.start_escape_m / g.res))
@@ -537,7 +576,7 @@ def plan_both_sides(grid: dict, robot_xy, her_xy, pp: PlanParams, track=None) ->
         cells = astar(search if extra_wall is None else with_wall(search, extra_wall), start, g.res)
         if cells is None:
             return None
-        pts = simplify(cell_path_points(cells, g, robot_xy), lethal, g.origin, g.res)
+        pts = simplify(cell_path_points(cells, g, robot_xy), lethal, g.origin, g.res, band)
         goal = tuple(float(v) for v in pts[-1])
         return Plan(path_length(pts), pts, goal)
 
