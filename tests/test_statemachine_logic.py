@@ -104,6 +104,7 @@ MAP = {"mode": "map", "path": PLAN}
 def following(age=0.1):
     """Memory of a path following begun 1 s ago, its newest path `age` s old."""
     path = {"path": np.array(PLAN), "t": T - age, "t0": T - 1.0, "moving_t": T - 0.1}
+    path["moved_t"] = T - 0.1
     return {"side": 1, "follow_path": path}
 
 
@@ -115,6 +116,10 @@ BASE_CASES = [
     ("halted-in-zone", "halted", {}, {"range_m": 2.5}, "in_zone", "idle"),
     ("halted-far", "halted", {}, {}, "", "approach"),
     ("idle-too-far", "idle", {}, {"range_m": 3.3}, "out_of_zone", "approach"),
+    # on the zone's near edge (within zone_edge_tol_m 0.01): a range read 2 mm long is out
+    ("idle-on-the-edge", "idle", {}, {"range_m": 2.005}, "out_of_zone", "approach"),
+    ("idle-just-inside", "idle", {}, {"range_m": 2.02}, "", "idle"),
+    ("idle-on-the-far-edge", "idle", {}, {"range_m": 2.995}, "out_of_zone", "approach"),
     ("idle-stays", "idle", {}, {"range_m": 2.9}, "", "idle"),
     ("approach-120", "approach", {}, {"head": math.radians(125)}, "diverged", "reset"),
     ("approach-arrives", "approach", {}, {"range_m": 2.7}, "in_zone", "idle"),
@@ -282,6 +287,22 @@ BASE_CASES = [
         MAP,
         "path_stuck",
         "maneuver",
+    ),
+    (
+        "follow-only-turning",  # turned, never moved, for 10.5 s > path_turning_s
+        "follow_path",
+        {"side": 1, "follow_path": {**following()["follow_path"], "moved_t": T - 10.5}},
+        MAP,
+        "path_stuck",
+        "maneuver",
+    ),
+    (
+        "follow-turning-a-while",  # turned, never moved, for 9 s: a long turn goes on
+        "follow_path",
+        {"side": 1, "follow_path": {**following()["follow_path"], "moved_t": T - 9.0}},
+        MAP,
+        "",
+        "follow_path",
     ),
     (
         "maneuver-mid-step-keeps-on",  # a plan, but not at a standpoint: the step goes on

@@ -154,7 +154,8 @@ lethal cell of the grid. It ends in `idle` (`in_zone`), in `approach` at the pat
 (`path_done`, within `path_goal_tol_m`), or in the paper's `maneuver` on the committed side
 when no path came for `path_hold_s` (`path_gone`: the decider has no plan and gave the
 paper's verdict) or the body stood still for `path_stuck_s` (`path_stuck`: a safety stop
-holds it); the maneuver hands back to a plan at its next standpoint (`plan_at_standpoint`).
+holds it) or only turned for `path_turning_s` (one way and back at a corner); the maneuver
+hands back to a plan at its next standpoint (`plan_at_standpoint`).
 The 120 deg reset rule is not applied while following a path (the head stays on her, the
 path may lead the body far from her line); the abort and the escape are
 not needed (a new plan goes round what blocked the old one). In every other mode, and in

@@ -61,13 +61,21 @@ def in_zone_held(ctx: Ctx) -> bool:
     if not seen_by_marker(ctx) or view_hidden(ctx) or since is None:
         return False
     held = ctx.t - since >= p["map_blocked_s"]
-    return held and p["follow_min_m"] <= ctx.range_m <= p["follow_max_m"]
+    return held and within_zone_edges(ctx.range_m, p)
+
+
+def within_zone_edges(range_m: float, p: dict) -> bool:
+    """The range lies in the follow zone by `zone_edge_tol_m` at least: a range read on the
+    zone's very edge may be just outside it (she stopped 1.9999 m from the camera, read as
+    2.0017 m; the robot idled there to the time limit, fresh room 9507-20)."""
+    tol = p["zone_edge_tol_m"]
+    return p["follow_min_m"] + tol <= range_m <= p["follow_max_m"] - tol
 
 
 def out_of_zone(ctx: Ctx) -> bool:
-    """Subject outside the follow zone (or no range at all)."""
+    """Subject outside the follow zone (or no range at all), or on its edge (within_zone_edges)."""
     r = ctx.range_m
-    return r is None or not ctx.p["follow_min_m"] <= r <= ctx.p["follow_max_m"]
+    return r is None or not within_zone_edges(r, ctx.p)
 
 
 def diverged(ctx: Ctx) -> bool:

@@ -38,6 +38,7 @@ class FollowPathMemory:
     shut: bool = False  # the held path (none came this tick) met a lethal cell
     turn_dir: int = 0  # last tick's turn in place (+1 left, -1 right, 0 none)
     moving_t: float = 0.0  # the last tick the body moved or turned
+    moved_t: float = 0.0  # the last tick the body moved
 
     def stop(self) -> None:
         self.path, self.t, self.shut, self.turn_dir = None, None, False, 0
@@ -74,9 +75,12 @@ def path_gone(ctx: Ctx) -> bool:
 def path_stuck(ctx: Ctx) -> bool:
     """The body has neither moved nor turned for `path_stuck_s`: a safety stop holds it (the
     ring's stop in nonuniform-scatter-right, 0.07 m beside a block the plan hugged) while the
-    path still leads on. The paper's maneuver, which reads the ring, takes over; a plan comes
-    back at its next standpoint (`plan_at_standpoint`)."""
-    return ctx.t - ctx.mem.follow_path.moving_t > ctx.p["path_stuck_s"]
+    path still leads on; or it has only turned for `path_turning_s`, longer than a full turn
+    takes (it turned one way and back at a corner every arc off which met the map's stop).
+    The paper's maneuver, which reads the ring, takes over; a plan comes back at its next
+    standpoint (`plan_at_standpoint`)."""
+    m, p = ctx.mem.follow_path, ctx.p
+    return ctx.t - m.moving_t > p["path_stuck_s"] or ctx.t - m.moved_t > p["path_turning_s"]
 
 
 def plan_at_standpoint(ctx: Ctx) -> bool:
@@ -98,7 +102,8 @@ def start_path(ctx: Ctx) -> None:
     chosen, length = plan.get("chosen"), None
     if chosen in ("left", "right"):
         length = plan.get(f"{chosen}_m")
-    ctx.mem.follow_path.t0 = ctx.mem.follow_path.moving_t = ctx.t
+    m = ctx.mem.follow_path
+    m.t0 = m.moving_t = m.moved_t = ctx.t
     ctx.note = f"plan {chosen or '?'}" + (f" {length:.2f} m" if length is not None else "")
     drive_path(ctx)
 
@@ -108,6 +113,8 @@ def drive_path(ctx: Ctx) -> None:
     m = ctx.mem.follow_path
     if ctx.moved > MOVED_M or abs(ctx.turned) > TURNED_RAD:
         m.moving_t = ctx.t
+    if ctx.moved > MOVED_M:
+        m.moved_t = ctx.t
     path = map_path(ctx) if takes_newest(ctx) else np.zeros((0, 2))
     if len(path):
         m.path, m.t = path, ctx.t
