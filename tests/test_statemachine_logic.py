@@ -836,6 +836,23 @@ def test_too_near_with_a_wall_behind_turns_away_from_the_nearer_side_and_drives(
     assert (out["statemachine/state"]["base"], logic.mem.retreat.side) == ("idle", None)
 
 
+def test_a_retreat_blocked_ahead_just_inside_the_zone_settles_there():
+    # the retreat drives away from her and meets a wall 2.014 m from her: short of the inner
+    # zone, but in the zone by more than zone_edge_tol_m; nothing lets the range open further
+    logic = prime("approach")
+    logic.step(inputs(range_m=1.5, ranges=WALL_BEHIND), T)
+    assert logic.mem.retreat.side == LEFT
+    ahead = [0.1, NAN, NAN, NAN, NAN, NAN, NAN, NAN]  # the wall 0.1 m ahead
+    out = logic.step(inputs(range_m=2.014, ranges=ahead, head=math.radians(-110)), T + 0.1)
+    assert logic.fired[1].row.guard_name == "in_zone_blocked"
+    assert out["statemachine/state"]["base"] == "idle"
+    # 2.005 m is on the zone's edge: the retreat goes on, held by the wall
+    logic = prime("approach")
+    logic.step(inputs(range_m=1.5, ranges=WALL_BEHIND), T)
+    logic.step(inputs(range_m=2.005, ranges=ahead, head=math.radians(-110)), T + 0.1)
+    assert logic.fired[1].row.guard_name == "retreat_due"
+
+
 def test_roomier_side_reads_the_side_sensors():
     assert retreat.roomier_side(np.array(WALL_BEHIND)) == LEFT
     assert retreat.roomier_side(np.array([NAN, NAN, 0.3, 0.1, NAN, 0.1, 1.0, NAN])) == RIGHT

@@ -42,13 +42,16 @@ def within_creep_reach(ctx: Ctx) -> bool:
 
 
 def in_zone_blocked(ctx: Ctx) -> bool:
-    """Seen inside the follow zone (the margin inside either edge) with an obstruction within
-    `obstacle_m` ahead: the inner zone cannot be reached straight on, and this is enough."""
+    """Seen inside the follow zone (`zone_edge_tol_m` inside its near edge, where a retreat
+    ends, `blocked_zone_margin_m` inside its far edge) with an obstruction within
+    `obstacle_m` ahead: the inner zone cannot be reached straight on, and this is enough. A
+    retreat whose way ahead was blocked 2.014 m from her, short of the 2.05 m this asked for
+    on the near edge too, stood there to the time limit (room 9507-5)."""
     p = ctx.p
     if not seen_by_marker(ctx) or front_range(ctx) >= p["obstacle_m"] or view_hidden(ctx):
         return False
-    margin = p["blocked_zone_margin_m"]
-    return p["follow_min_m"] + margin <= ctx.range_m <= p["follow_max_m"] - margin
+    near = p["follow_min_m"] + p["zone_edge_tol_m"]
+    return near <= ctx.range_m <= p["follow_max_m"] - p["blocked_zone_margin_m"]
 
 
 def in_zone_held(ctx: Ctx) -> bool:

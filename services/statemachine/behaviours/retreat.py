@@ -36,7 +36,7 @@ def retreat_due(ctx: Ctx) -> bool:
         return False
     if ctx.mem.retreat.side is None:
         return ctx.range_m < p["follow_min_m"] and back_blocked(ctx)
-    near_edge = p["follow_min_m"] + p["blocked_zone_margin_m"]
+    near_edge = p["follow_min_m"] + p["zone_edge_tol_m"]  # where in_zone_blocked takes over
     stopped = front_range(ctx) < p["obstacle_m"] and ctx.range_m >= near_edge
     return ctx.range_m < control.inner_zone(p)[0] and not stopped
 
