@@ -161,6 +161,16 @@ def test_unmapped_echoes_are_those_no_lethal_cell_explains():
     assert F.unmapped(pts, None, 0.1).shape == (3, 2)
 
 
+def test_seen_cells_are_the_known_cells_of_the_grid():
+    cells = np.full((40, 40), 255, dtype=np.uint8)
+    cells[10, 10] = 0  # (0.52, 0.52) on 5 cm cells from (0, 0): seen free
+    cells[20, 30] = F.LETHAL  # (1.52, 1.02)
+    grid = {"cells": cells, "origin": [0.0, 0.0], "resolution": 0.05}
+    pts = [(0.52, 0.52), (1.52, 1.02), (0.9, 0.9), (-0.1, 0.5), (2.1, 0.5), (1e300, 0.0)]
+    assert F.seen_cells(pts, grid).tolist() == [True, True, False, False, False, False]
+    assert F.seen_cells(pts, None).tolist() == [False] * 6
+
+
 def test_echoes_no_sensor_can_measure_are_left_out_without_a_warning():
     """The fuzz's hostile ranges (-1e308 passes 'nearer than 1 m') and bearings: no point,
     and no int cast of an index that cannot fit (the tests turn warnings into errors)."""

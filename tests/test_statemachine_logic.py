@@ -21,7 +21,7 @@ from services.statemachine.logic import (
 )
 from services.statemachine.loops import BASE_TABLE, HEAD_TABLE
 from services.statemachine.tables import InvalidEvent
-from tests.grids import FREE, uniform_grid
+from tests.grids import FREE, UNKNOWN, uniform_grid
 
 NAN = math.nan
 CLEAR = [NAN] * 8  # no echo anywhere
@@ -1125,11 +1125,34 @@ def test_a_ring_echo_off_the_map_beside_the_sweep_stops_the_drive():
     left out of the map: the approach's sweep over 0.5 s (0.15 m at 0.3 m/s) brings the
     body's disc within 0.32 m of it (radius 0.25 + margin 0.1 = 0.35); the drive stops and
     turning stays allowed. Now no echo: it drives."""
-    logic = prime("approach", echoes=[(T - 0.5, np.array([[0.4, 0.2]]))])
+    logic = prime("approach", echoes=[(T - 0.5, np.array([[0.4, 0.2]]), np.array([0.1]))])
     out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)
     assert out["statemachine/state"]["safety"].startswith("echo stop")
     assert out["cmd/drive"]["v"] == 0.0
     assert logic.mem.stop_t == T
-    logic = prime("approach", echoes=[(T - 2.5, np.array([[0.4, 0.2]]))])  # kept 2 s only
-    out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)
+    logic = prime("approach", echoes=[(T - 2.5, np.array([[0.4, 0.2]]), np.array([0.1]))])
+    out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)  # kept 2 s only
     assert out["statemachine/state"]["safety"] is None and out["cmd/drive"]["v"] > 0.1
+
+
+def test_an_echo_in_seen_space_keeps_a_childs_radius_off_and_one_in_unseen_space_less():
+    """The sweep ends at (0.15, 0); an echo at (0.4, 0.29) is 0.383 m from there: within
+    0.25 + 0.15 (a child's radius, where the map has seen the place and left it free), not
+    within 0.25 + 0.1 (a place the map has not seen, where a wall may stand)."""
+    point = np.array([[0.4, 0.29]])
+    for margin, stops in ((0.15, True), (0.1, False)):
+        logic = prime("approach", echoes=[(T - 0.5, point, np.array([margin]))])
+        out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)
+        assert (out["statemachine/state"]["safety"] or "").startswith("echo stop") == stops
+
+
+def test_an_echo_is_kept_with_the_margin_of_the_cell_it_lies_in():
+    """The left diagonal cone reads 0.3 m: its echo (and its spread copies) are kept with
+    0.15 m on a grid that saw the place free, with 0.1 m on an unknown grid."""
+    ranges = list(CLEAR)
+    ranges[1] = 0.3
+    for grid, margin in ((FREE_GRID, 0.15), (uniform_grid(UNKNOWN), 0.1)):
+        logic = prime("approach")
+        logic.step({**inputs(ranges=ranges), "mapper/grid": grid}, T)
+        points, margins = logic.mem.echo_points()
+        assert len(points) == 3 and margins.tolist() == [margin] * 3

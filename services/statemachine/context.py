@@ -38,12 +38,11 @@ class Ctx:
     base: str = "halted"  # loop 2's state as this tick begins
     subject: dict | None = None
     verdict: dict | None = None
-    grid: dict | None = None  # mapper/grid of this tick
     ranges: np.ndarray = field(default_factory=lambda: np.full(8, np.nan))
     bearings: np.ndarray = field(default_factory=lambda: np.arange(8) * (np.pi / 4))
     head: float = 0.0
     pose: tuple[float, float, float] | None = None
-    grid: dict | None = None  # mapper/grid, for the path follower's own sweep check
+    grid: dict | None = None  # mapper/grid of this tick
     seen: bool = False
     theta: float | None = None  # subject direction, body frame (seen or dead-reckoned)
     range_m: float | None = None

@@ -22,6 +22,7 @@ import math
 import numpy as np
 
 LETHAL = 254
+UNKNOWN = 255
 # m: nearer than this along the sweep counts as coming nearer (float noise on a pass)
 APPROACH_M = 1e-4
 
@@ -129,9 +130,10 @@ def echo_points(
     return np.stack([pose[0] + reach * np.cos(heading), pose[1] + reach * np.sin(heading)], axis=1)
 
 
-def arc_meets_points(pose, v: float, w: float, radius_m: float, horizon_s: float, points) -> bool:
+def arc_meets_points(pose, v: float, w: float, radius_m, horizon_s: float, points) -> bool:
     """The body's disc carried along the arc of (v, w) for horizon_s comes within radius_m
-    of a point it is not already within and comes nearer to (as swept_hits, for points)."""
+    (one for all, or one per point) of a point it is not already within and comes nearer to
+    (as swept_hits, for points)."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     centres = arc_poses(pose, v, w, horizon_s, 0.025)
     if centres.size == 0 or pts.size == 0:
@@ -140,6 +142,21 @@ def arc_meets_points(pose, v: float, w: float, radius_m: float, horizon_s: float
     d = np.hypot(pts[:, None, 0] - centres[None, :, 0], pts[:, None, 1] - centres[None, :, 1])
     nearest = d.min(axis=1)
     return bool(((nearest <= radius_m) & (nearest < now - APPROACH_M)).any())
+
+
+def seen_cells(points, grid: dict | None) -> np.ndarray:
+    """(K,) bool: the point's cell is on the grid and known (free or any cost, not unknown).
+    Without a grid, none."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    if grid is None or pts.size == 0:
+        return np.zeros(len(pts), dtype=bool)
+    cells = np.asarray(grid["cells"])
+    res, (ox, oy) = float(grid["resolution"]), grid["origin"]
+    rows, cols = cells.shape
+    fi, fj = np.floor((pts[:, 0] - ox) / res), np.floor((pts[:, 1] - oy) / res)
+    on = (fi >= 0) & (fi < cols) & (fj >= 0) & (fj < rows)
+    i, j = np.where(on, fi, 0).astype(int), np.where(on, fj, 0).astype(int)
+    return on & (cells[j, i] != UNKNOWN)
 
 
 def unmapped(points, grid: dict | None, near_m: float) -> np.ndarray:

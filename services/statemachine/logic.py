@@ -195,7 +195,9 @@ class Logic:
             p["echo_spread_rad"], p["echo_near_m"],
         )  # fmt: skip
         now = footprint.unmapped(now, ctx.grid, p["echo_mapped_m"])
-        self.mem.keep_echoes(ctx.t, now, p["echo_keep_s"])
+        seen = footprint.seen_cells(now, ctx.grid)
+        margins = np.where(seen, p["echo_clear_m"], p["echo_clear_unseen_m"])
+        self.mem.keep_echoes(ctx.t, now, margins, p["echo_keep_s"])
 
     def read_odometry(self, ctx: Ctx, odom: dict | None) -> None:
         if odom is None:
@@ -259,15 +261,16 @@ class Logic:
 
     def echo_stop(self, ctx: Ctx) -> str | None:
         """The body's disc swept by the command over `map_horizon_s` comes within the map's
-        margin (`echo_clear_m`) of a recent ring echo the map does not hold. The ring's stop
+        margin (`echo_clear_m`, or `echo_clear_unseen_m` where the map has seen nothing) of a
+        recent ring echo the map does not hold. The ring's stop
         reads the front cones only and the map leaves people out: following a plan, the
         body swung into a decoy that had slipped from the front cone into the gap beside it
         (choice room 9106-9)."""
         if ctx.pose is None or ctx.v <= 0.0:
             return None
         p = self.p
-        clear = 0.0 if self.base.state in RING_STEERED else p["echo_clear_m"]
-        points = self.mem.echo_points()
+        points, margins = self.mem.echo_points()
+        clear = 0.0 if self.base.state in RING_STEERED else margins
         if footprint.arc_meets_points(
             ctx.pose, ctx.v, ctx.w, p["map_radius_m"] + clear, p["map_horizon_s"], points
         ):

@@ -36,7 +36,7 @@ class Memory:
     chest_hidden_t: float | None = None  # since when her chest has been reported inferred
     last_w: float = 0.0  # rad/s, last tick's body turn (fed forward to the head)
     head_target: float = 0.0  # rad, last tick's head command
-    echoes: list = field(default_factory=list)  # [(t, odom points)]: unmapped ring echoes lately
+    echoes: list = field(default_factory=list)  # [(t, odom points, margins)]: unmapped echoes
     side: int | None = None  # committed side for the current encounter
     scan: ScanMemory = field(default_factory=ScanMemory)
     search: SearchMemory = field(default_factory=SearchMemory)
@@ -48,16 +48,18 @@ class Memory:
     explore: ExploreMemory = field(default_factory=ExploreMemory)
     follow_path: FollowPathMemory = field(default_factory=FollowPathMemory)
 
-    def keep_echoes(self, t: float, points: np.ndarray, keep_s: float) -> None:
-        """This tick's unmapped near echoes added, those older than keep_s forgotten."""
-        self.echoes = [(t0, pts) for t0, pts in self.echoes if t - t0 < keep_s]
-        self.echoes.append((t, points))
+    def keep_echoes(self, t: float, points: np.ndarray, margins: np.ndarray, keep_s: float):
+        """This tick's unmapped near echoes (and each one's margin) added, those older than
+        keep_s forgotten."""
+        self.echoes = [e for e in self.echoes if t - e[0] < keep_s]
+        self.echoes.append((t, points, margins))
 
-    def echo_points(self) -> np.ndarray:
-        """(K, 2) odom points of the echoes kept."""
+    def echo_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """(K, 2) odom points of the echoes kept and (K,) the margin each asks for."""
         if not self.echoes:
-            return np.zeros((0, 2))
-        return np.concatenate([pts for _, pts in self.echoes])
+            return np.zeros((0, 2)), np.zeros(0)
+        pts = np.concatenate([e[1] for e in self.echoes])
+        return pts, np.concatenate([e[2] for e in self.echoes])
 
     def end_encounter(self) -> None:
         """Halted or arrived: no side is committed, and what went round it, peeked or

@@ -361,15 +361,16 @@ def drive_path(ctx: Ctx) -> None:
 
 
 def arc_meets_echo(ctx: Ctx) -> bool:
-    """The arc the travel commands brings the body within `echo_clear_m` of a
+    """The arc the travel commands brings the body within its margin of a
     recent ring echo over `map_horizon_s`: the ring's stop reads the front cones only and
     the map leaves people out, so an arc at 0.3 m/s swung the body into a decoy 70 deg off
     its heading, seen by the diagonal cone 1 s before (choice room 9103-3, with
     explore_info_weight 0.1)."""
     p = ctx.p
-    reach = p["explore_radius_m"] + p["echo_clear_m"]
+    points, margins = ctx.mem.echo_points()
+    reach = p["explore_radius_m"] + margins
     return footprint.arc_meets_points(
-        ctx.pose, ctx.scan_v, ctx.scan_w, reach, p["map_horizon_s"], ctx.mem.echo_points()
+        ctx.pose, ctx.scan_v, ctx.scan_w, reach, p["map_horizon_s"], points
     )
 
 
