@@ -1147,12 +1147,14 @@ def test_an_echo_in_seen_space_keeps_a_childs_radius_off_and_one_in_unseen_space
 
 
 def test_an_echo_is_kept_with_the_margin_of_the_cell_it_lies_in():
-    """The left diagonal cone reads 0.3 m: its echo (and its spread copies) are kept with
-    0.15 m on a grid that saw the place free, with 0.1 m on an unknown grid."""
+    """The left diagonal cone reads 0.3 m: its echo on the axis is kept with 0.15 m on a grid
+    that saw the place free, with 0.1 m on an unknown grid; its spread copies (her width
+    across the cone already) with 0.1 m on both."""
     ranges = list(CLEAR)
     ranges[1] = 0.3
     for grid, margin in ((FREE_GRID, 0.15), (uniform_grid(UNKNOWN), 0.1)):
         logic = prime("approach")
         logic.step({**inputs(ranges=ranges), "mapper/grid": grid}, T)
         points, margins = logic.mem.echo_points()
-        assert len(points) == 3 and margins.tolist() == [margin] * 3
+        assert len(points) == 3 and margins.tolist() == [margin, 0.1, 0.1]
+        assert np.hypot(*points[0]) == pytest.approx(0.25 + 0.3)  # the axis point first

@@ -120,7 +120,8 @@ def echo_points(
 ) -> np.ndarray:
     """Odom points (K, 2) of the ring's finite echoes nearer than within_m: each sensor's
     range from the ring along its bearing (body frame) and, with spread_rad, at that range
-    spread_rad either side (the echo's surface may reach into the gap beside the cone)."""
+    spread_rad either side (the echo's surface may reach into the gap beside the cone); the
+    axis points first, then the copies at -spread_rad, then those at +spread_rad."""
     r = np.asarray(ranges_m, dtype=float)
     b = np.asarray(bearings, dtype=float)
     keep = np.isfinite(r) & (r >= 0.0) & (r < within_m) & np.isfinite(b)
@@ -163,8 +164,14 @@ def unmapped(points, grid: dict | None, near_m: float) -> np.ndarray:
     """The points (K, 2) with no lethal cell of the grid within near_m (by cell centres):
     echoes of what the mapper left out, people. Without a grid, all of them."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    return pts[unmapped_mask(pts, grid, near_m)]
+
+
+def unmapped_mask(points, grid: dict | None, near_m: float) -> np.ndarray:
+    """(K,) bool: the point has no lethal cell of the grid within near_m (as `unmapped`)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
     if grid is None or pts.size == 0:
-        return pts
+        return np.ones(len(pts), dtype=bool)
     cells = np.asarray(grid["cells"])
     res, (ox, oy) = float(grid["resolution"]), grid["origin"]
     reach = int(math.ceil(near_m / res))
@@ -180,4 +187,4 @@ def unmapped(points, grid: dict | None, near_m: float) -> np.ndarray:
     ok = (ii >= 0) & (ii < cols) & (jj >= 0) & (jj < rows)
     hit = np.zeros(ii.shape, dtype=bool)
     hit[ok] = cells[jj[ok], ii[ok]] == LETHAL
-    return pts[~hit.any(axis=1)]
+    return ~hit.any(axis=1)

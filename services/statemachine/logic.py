@@ -194,10 +194,23 @@ class Logic:
             ctx.pose, ctx.ranges, ctx.bearings, p["ring_radius_m"],
             p["echo_spread_rad"], p["echo_near_m"],
         )  # fmt: skip
-        now = footprint.unmapped(now, ctx.grid, p["echo_mapped_m"])
-        seen = footprint.seen_cells(now, ctx.grid)
-        margins = np.where(seen, p["echo_clear_m"], p["echo_clear_unseen_m"])
-        self.mem.keep_echoes(ctx.t, now, margins, p["echo_keep_s"])
+        keep = footprint.unmapped_mask(now, ctx.grid, p["echo_mapped_m"])
+        margins = self.echo_margins(now, ctx.grid)
+        self.mem.keep_echoes(ctx.t, now[keep], margins[keep], p["echo_keep_s"])
+
+    def echo_margins(self, points: np.ndarray, grid: dict | None) -> np.ndarray:
+        """Each echo point's margin (`footprint.echo_points` order: the axis points first,
+        then their spread copies): `echo_clear_m`, a child's radius, for an echo on its
+        sensor's axis in a cell the map has seen; `echo_clear_unseen_m` for the rest. A
+        spread copy already stands for her width across the cone, and beside a wardrobe's
+        corner the copies of its echo fell in seen free space 0.18 m off it: a radius
+        there held every travel past it (choice room 9106-33). Where the map has seen
+        nothing a wall may stand, and a radius held a U's arm (the ring alone)."""
+        p = self.p
+        spread = 3 if p["echo_spread_rad"] > 0 else 1
+        on_axis = np.arange(len(points)) < len(points) // spread
+        seen = footprint.seen_cells(points, grid)
+        return np.where(on_axis & seen, p["echo_clear_m"], p["echo_clear_unseen_m"])
 
     def read_odometry(self, ctx: Ctx, odom: dict | None) -> None:
         if odom is None:
