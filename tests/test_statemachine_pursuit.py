@@ -148,6 +148,28 @@ def test_a_refused_arc_turns_onto_the_path_not_toward_the_block():
     assert cmd.note == "turn in place: every arc met a lethal cell"
 
 
+def test_beside_a_jamb_an_arc_of_the_fan_turns_away_from_it():
+    # a door's jamb 0.30 m off, 66 deg to the left (the cell centred at (0.125, 0.275)): the
+    # straight arcs along the path pass 0.275 m from it, inside the 0.25 m disc and its
+    # 0.04 m margin; aligned with the path already, the turn in place turns nothing
+    pose, grid = (0.0, 0.0, 0.0), grid_with((0.125, 0.3))
+    held = pursuit.follow(pose, STRAIGHT, math.inf, grid, {**P, "path_fan": 0})
+    assert (held.v, held.w) == (0.0, 0.0) and held.note.startswith("turn in place")
+    cmd = pursuit.follow(pose, STRAIGHT, math.inf, grid, P)
+    assert cmd.note == "an arc of the fan" and cmd.point == (0.5, 0.0)
+    assert cmd.v == 0.15 and cmd.w < 0.0  # half speed, turning away from the jamb
+    assert not pursuit.sweep_hits(grid, pose, cmd.v, cmd.w, P)
+    end = footprint.arc_poses(pose, cmd.v, cmd.w, P["map_horizon_s"], 0.05)[-1]
+    assert math.dist(end, (0.5, 0.0)) < 0.5 - P["path_fan_gain_m"]  # nearer the point
+
+
+def test_the_fan_drives_only_toward_the_lookahead_point():
+    # every arc that comes nearer the point (0.5 m ahead) meets the cell 0.275 m ahead; the
+    # arcs that miss it turn off the way: none is taken, the body turns in place
+    cmd = pursuit.follow((0.0, 0.0, 0.0), STRAIGHT, math.inf, grid_with((0.275, 0.0)), P)
+    assert (cmd.v, cmd.w) == (0.0, 0.0) and cmd.note.startswith("turn in place")
+
+
 def test_path_end_distance():
     assert pursuit.path_end_distance((1.0, 1.0, 0.0), STRAIGHT) == pytest.approx(math.sqrt(2))
     assert pursuit.path_end_distance((0.0, 0.0, 0.0), np.zeros((0, 2))) == math.inf

@@ -12,8 +12,10 @@ more than `path_rotate_rad` off the body's axis is turned to in place first.
 
 The arc is checked against the mapper's lethal cells as the map safety stop checks it
 (footprint.swept_hits): an arc that would enter one is replaced by the arc to a nearer point
-(half the lookahead, which hugs the path where it bends round a corner), else by a turn in
-place toward the path; the follower never commands a motion into a lethal cell it knows.
+(half the lookahead, which hugs the path where it bends round a corner), else by the best arc
+of a fan of turn rates that comes nearer the lookahead point (a door's jamb beside the body),
+else by a turn in place toward the path; the follower never commands a motion into a lethal
+cell it knows.
 """
 
 from __future__ import annotations
@@ -175,6 +177,9 @@ def follow(pose, path: np.ndarray, front_m: float, grid, p: dict, turn_dir: int 
                 return PathCommand(v * share, w * share, (float(point[0]), float(point[1])), note)
             if v == 0.0:
                 break
+    fan = fan_command(pose, path, front_m, grid, p)
+    if fan is not None:
+        return fan
     here = point_at(path, *closest_point(path, xy))
     return PathCommand(
         0.0,
@@ -182,6 +187,29 @@ def follow(pose, path: np.ndarray, front_m: float, grid, p: dict, turn_dir: int 
         (float(here[0]), float(here[1])),
         "turn in place: every arc met a lethal cell",
     )
+
+
+def fan_command(pose, path: np.ndarray, front_m: float, grid, p: dict) -> PathCommand | None:
+    """The arc of a fan of `path_fan` turn rates (-w_max..w_max) at half the path's speed
+    that brings the body nearest the lookahead point without meeting a lethal cell, when one
+    comes nearer to it at all; else None. Pure pursuit's arcs all bend toward the path, and
+    where the body stood beside a door's jamb every one of them met the jamb's corner while
+    an arc turning away from it passed: the turn in place onto the path, aligned already,
+    held it there (choice room hidden-start-9106-38)."""
+    xy = np.asarray(pose[:2], dtype=float)
+    point = lookahead_point(path, xy, p["path_lookahead_m"])
+    v = min(0.5 * p["path_v"], control.obstacle_speed_cap(front_m, p))
+    if v <= 0.0 or p["path_fan"] < 2:
+        return None
+    best, nearest = None, math.dist(xy, point) - p["path_fan_gain_m"]
+    for w in np.linspace(-p["w_max"], p["w_max"], int(p["path_fan"])):
+        end = footprint.arc_poses(pose, v, float(w), p["map_horizon_s"], 0.05)[-1]
+        d = math.dist(end, point)
+        if d < nearest and not sweep_hits(grid, pose, v, float(w), p):
+            best, nearest = float(w), d
+    if best is None:
+        return None
+    return PathCommand(v, best, (float(point[0]), float(point[1])), "an arc of the fan")
 
 
 def path_end_distance(pose, path: np.ndarray) -> float:
