@@ -54,3 +54,18 @@ def wait_subscribers(session, key_expr: str, timeout: float = 5.0) -> bool:
         return wait_until(lambda: pub.matching_status.matching, timeout) or ok.is_set()
     finally:
         pub.undeclare()
+
+
+def run_once(scenario, processes: bool = False):
+    """One trial of the scenario, no alternate, on every service brought up for it (in this
+    process or as processes): the referee's run and the services' exit codes."""
+    from services.referee import runner
+    from services.referee.engine import Engine
+    from services.referee.local import services_up
+
+    with services_up(processes) as (session, codes):
+        engine = Engine(session)
+        engine.wait_ready(scenario)
+        run = runner.run_scenario(engine, scenario, runner.RunOptions(trials=1, alternate=False))
+        engine.close()
+    return run, codes

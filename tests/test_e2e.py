@@ -12,18 +12,13 @@ from services.referee import runner
 from services.referee.engine import Engine
 from services.referee.local import services_up
 from services.referee.scenario import load_scenario
+from tests.busutil import run_once
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "services" / "referee" / "scenarios"
 
 
 def run_empty(processes: bool):
-    scenario = load_scenario(SCENARIOS / "empty.toml")
-    with services_up(processes) as (session, codes):
-        engine = Engine(session)
-        engine.wait_ready(scenario)
-        run = runner.run_scenario(engine, scenario, runner.RunOptions(trials=1, alternate=False))
-        engine.close()
-    return run, codes
+    return run_once(load_scenario(SCENARIOS / "empty.toml"), processes)
 
 
 def trajectory(run) -> list[str]:

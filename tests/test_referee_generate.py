@@ -250,18 +250,13 @@ outcome = "success"
 
 
 def test_a_subject_that_can_never_be_reached_is_refused_yet_runs_to_timeout():
-    from services.referee import homes, runner
-    from services.referee.engine import Engine
-    from services.referee.local import services_up
+    from services.referee import homes
+    from tests.busutil import run_once
 
     sc = parse_scenario(UNREACHABLE)  # a full-height wall of furniture, no way round
     assert not homes.reachable(sc)
     assert not homes.acceptable(sc, "hidden-start", "block")
-    with services_up(False) as (session, _):
-        engine = Engine(session)
-        engine.wait_ready(sc)
-        run = runner.run_scenario(engine, sc, runner.RunOptions(trials=1, alternate=False))
-        engine.close()
+    run, _ = run_once(sc)
     trial = run.result["trials"][0]
     assert trial["outcome"] == "timeout" and "message" not in trial
     assert trial["oracle_m"] is None and trial["found_s"] is None

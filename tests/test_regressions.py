@@ -6,10 +6,9 @@ byte), so the test runs what the measurement ran. docs/search.md tells each room
 
 import pytest
 
-from services.referee import generate, runner
-from services.referee.engine import Engine
-from services.referee.local import services_up
+from services.referee import generate
 from services.referee.scenario import parse_scenario
+from tests.busutil import run_once
 
 # (seed, index, category): exploring past a decoy the side sensor had read 0.15-0.22 m off,
 # the body met another point of her at 68.4 s (-113) and 174.2 s (-187) with a 0.1 m margin
@@ -19,11 +18,7 @@ DECOY_GRAZES = [(9110, 113, "hidden-start"), (9110, 187, "hidden-start")]
 @pytest.mark.parametrize(("seed", "index", "category"), DECOY_GRAZES)
 def test_exploring_past_a_decoy_does_not_touch_her(seed, index, category):
     scenario = parse_scenario(generate.draw_room(seed, index, category))
-    with services_up(False) as (session, _):
-        engine = Engine(session)
-        engine.wait_ready(scenario)
-        run = runner.run_scenario(engine, scenario, runner.RunOptions(trials=1, alternate=False))
-        engine.close()
+    run, _ = run_once(scenario)
     trial = run.result["trials"][0]
     assert trial["outcome"] in ("success", "timeout"), trial["outcome"]
     assert trial["collisions"] == 0 and trial["min_clearance_m"] > 0.0
