@@ -533,3 +533,18 @@ def test_a_suspects_standpoint_given_up_leads_to_the_next_at_once():
         if kind == "suspect":
             assert e.kind == "suspect" and e.goal != (3.0, 0.0)
             assert 1.2 <= math.dist(e.goal, (3.0, 2.0)) <= 3.0 + 0.1
+
+
+def test_a_travel_arc_turns_in_place_before_an_echo_within_its_margin():
+    """Travelling at 0.3 m/s straight on, the body's disc (0.25 m) is carried to (0.15, 0) in
+    the 0.5 s horizon; an echo at (0.4, 0.29) is then 0.383 m off: within 0.25 + 0.15 (an
+    axis echo where the map has seen the place), not within 0.25 + 0.1 (a spread copy)."""
+    from services.statemachine.context import Ctx
+
+    logic = Logic()
+    point = np.array([[0.4, 0.29]])
+    for margin, meets in ((0.15, True), (0.1, False)):
+        ctx = Ctx(t=1.0, p=logic.p, mem=logic.mem, pose=(0.0, 0.0, 0.0))
+        ctx.scan_v, ctx.scan_w = 0.3, 0.0
+        ctx.mem.echoes = [(0.5, point, np.array([margin]))]
+        assert explore.arc_meets_echo(ctx) is meets
