@@ -548,3 +548,25 @@ def test_a_travel_arc_turns_in_place_before_an_echo_within_its_margin():
         ctx.scan_v, ctx.scan_w = 0.3, 0.0
         ctx.mem.echoes = [(0.5, point, np.array([margin]))]
         assert explore.arc_meets_echo(ctx) is meets
+
+
+def test_a_travel_blocked_by_an_echo_takes_the_arc_of_the_fan_that_passes_it():
+    """An echo 0.493 m off at (0.4, 0.29), left ahead: the straight arc to the carrot at
+    (1, 0) at 0.3 m/s ends at (0.15, 0), 0.383 m from it, inside the body's 0.25 m and the
+    echo's 0.15 m; the fan at half speed (0.15 m/s) ends its straight arc at (0.075, 0),
+    0.436 m off, and that arc comes nearest the carrot. With the echo dead ahead no arc
+    comes nearer the carrot and passes it: a turn in place."""
+    from services.statemachine.context import Ctx
+
+    logic = Logic()
+    for echo, moves in (((0.4, 0.29), True), ((0.3, 0.0), False)):
+        ctx = Ctx(t=1.0, p=logic.p, mem=logic.mem, pose=(0.0, 0.0, 0.0))
+        ctx.scan_v, ctx.scan_w = 0.3, 0.0
+        ctx.mem.echoes = [(0.5, np.array([echo]), np.array([0.15]))]
+        assert explore.arc_meets_echo(ctx)
+        explore.pass_echoes(ctx, (1.0, 0.0))
+        if moves:
+            assert (ctx.scan_v, ctx.scan_w) == (0.15, 0.0)
+            assert not explore.arc_meets(ctx, ctx.scan_v, ctx.scan_w)
+        else:
+            assert (ctx.scan_v, ctx.scan_w) == (0.0, 0.0)

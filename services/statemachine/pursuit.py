@@ -190,26 +190,32 @@ def follow(pose, path: np.ndarray, front_m: float, grid, p: dict, turn_dir: int 
 
 
 def fan_command(pose, path: np.ndarray, front_m: float, grid, p: dict) -> PathCommand | None:
-    """The arc of a fan of `path_fan` turn rates (-w_max..w_max) at half the path's speed
-    that brings the body nearest the lookahead point without meeting a lethal cell, when one
-    comes nearer to it at all; else None. Pure pursuit's arcs all bend toward the path, and
-    where the body stood beside a door's jamb every one of them met the jamb's corner while
-    an arc turning away from it passed: the turn in place onto the path, aligned already,
-    held it there (choice room hidden-start-9106-38)."""
-    xy = np.asarray(pose[:2], dtype=float)
-    point = lookahead_point(path, xy, p["path_lookahead_m"])
+    """The arc of the fan (`fan_turn`) at half the path's speed toward the lookahead point,
+    among those that meet no lethal cell; else None. Pure pursuit's arcs all bend toward
+    the path, and where the body stood beside a door's jamb every one of them met the
+    jamb's corner while an arc turning away from it passed: the turn in place onto the path,
+    aligned already, held it there (choice room hidden-start-9106-38)."""
+    point = lookahead_point(path, np.asarray(pose[:2], dtype=float), p["path_lookahead_m"])
     v = min(0.5 * p["path_v"], control.obstacle_speed_cap(front_m, p))
+    w = fan_turn(pose, point, v, lambda v, w: sweep_hits(grid, pose, v, w, p), p)
+    if w is None:
+        return None
+    return PathCommand(v, w, (float(point[0]), float(point[1])), "an arc of the fan")
+
+
+def fan_turn(pose, aim, v: float, meets, p: dict) -> float | None:
+    """Of `path_fan` turn rates from -w_max to w_max at speed v, the one whose arc's end
+    after `map_horizon_s` lies nearest `aim` among those `meets(v, w)` refuses not, when it
+    is at least `path_fan_gain_m` nearer than the body is now; else None."""
     if v <= 0.0 or p["path_fan"] < 2:
         return None
-    best, nearest = None, math.dist(xy, point) - p["path_fan_gain_m"]
+    best, nearest = None, math.dist(pose[:2], aim) - p["path_fan_gain_m"]
     for w in np.linspace(-p["w_max"], p["w_max"], int(p["path_fan"])):
         end = footprint.arc_poses(pose, v, float(w), p["map_horizon_s"], 0.05)[-1]
-        d = math.dist(end, point)
-        if d < nearest and not sweep_hits(grid, pose, v, float(w), p):
+        d = math.dist(end, aim)
+        if d < nearest and not meets(v, float(w)):
             best, nearest = float(w), d
-    if best is None:
-        return None
-    return PathCommand(v, best, (float(point[0]), float(point[1])), "an arc of the fan")
+    return best
 
 
 def path_end_distance(pose, path: np.ndarray) -> float:

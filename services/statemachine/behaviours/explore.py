@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .. import control, footprint, gridplan, sensing
+from .. import control, footprint, gridplan, pursuit, sensing
 from ..context import LEFT, RIGHT, Ctx, front_range, held_since
 from .head import creep, sweep, track
 
@@ -344,7 +344,7 @@ def drive_path(ctx: Ctx) -> None:
     ctx.scan_v = min(want, control.obstacle_speed_cap(front_range(ctx), p))
     ctx.scan_w = control.turn_rate(bearing, p)
     if arc_meets_echo(ctx):
-        ctx.scan_v = 0.0  # turn in place first: a disc turning on the spot meets nothing
+        pass_echoes(ctx, aim)
     crawling = want > p["explore_crawl_v"] and ctx.scan_v < p["explore_crawl_v"]
     e.held_t = held_since(e.held_t, crawling, ctx.t)
     if e.kind == "marker":
@@ -360,18 +360,39 @@ def drive_path(ctx: Ctx) -> None:
     ctx.head_target, ctx.head_rate = limit, p["scan_rate"]
 
 
+def pass_echoes(ctx: Ctx, aim) -> None:
+    """The travel's arc meets a recent echo: the arc of the fan (pursuit.fan_turn) at half
+    the speed that comes nearer the carrot and meets neither an echo nor a lethal cell;
+    else a turn in place (a disc turning on the spot meets nothing). Beside a wardrobe the
+    copies of its corner's echo, spread across the cone, lay in seen free space beside the
+    way: turning in place toward the carrot gained nothing, a stop held for
+    `explore_held_s` gave the viewpoint up, and so did the next eight (choice room
+    hidden-start-9106-33, found at 81.9 s)."""
+    p = ctx.p
+    v = 0.5 * ctx.scan_v
+
+    def meets(v: float, w: float) -> bool:
+        return arc_meets(ctx, v, w) or pursuit.sweep_hits(ctx.grid, ctx.pose, v, w, p)
+
+    w = pursuit.fan_turn(ctx.pose, aim, v, meets, p)
+    ctx.scan_v, ctx.scan_w = (v, w) if w is not None else (0.0, ctx.scan_w)
+
+
 def arc_meets_echo(ctx: Ctx) -> bool:
     """The arc the travel commands brings the body within its margin of a
     recent ring echo over `map_horizon_s`: the ring's stop reads the front cones only and
     the map leaves people out, so an arc at 0.3 m/s swung the body into a decoy 70 deg off
     its heading, seen by the diagonal cone 1 s before (choice room 9103-3, with
     explore_info_weight 0.1)."""
-    p = ctx.p
+    return arc_meets(ctx, ctx.scan_v, ctx.scan_w)
+
+
+def arc_meets(ctx: Ctx, v: float, w: float) -> bool:
+    """The arc of (v, w) over `map_horizon_s` brings the body within its margin of a kept
+    echo (arc_meets_echo)."""
     points, margins = ctx.mem.echo_points()
-    reach = p["explore_radius_m"] + margins
-    return footprint.arc_meets_points(
-        ctx.pose, ctx.scan_v, ctx.scan_w, reach, p["map_horizon_s"], points
-    )
+    reach = ctx.p["explore_radius_m"] + margins
+    return footprint.arc_meets_points(ctx.pose, v, w, reach, ctx.p["map_horizon_s"], points)
 
 
 def hold_gaze(ctx: Ctx, gaze: float) -> None:
