@@ -836,6 +836,20 @@ def test_too_near_with_a_wall_behind_turns_away_from_the_nearer_side_and_drives(
     assert (out["statemachine/state"]["base"], logic.mem.retreat.side) == ("idle", None)
 
 
+def test_in_the_zone_with_the_map_stop_holding_the_drive_it_settles_there():
+    """2.83 m from her, beyond the inner zone, with nothing in the ring's cones: the map's
+    stop held the last forward command (a low box below the beams) and the approach settles
+    in the zone (choice room 9106-3 went round by a plan 0.00 m long and back for 180 s).
+    Without that hold it drives on."""
+    logic = prime("approach", map_stop_t=T - 0.1)
+    out = logic.step(inputs(range_m=2.83), T)
+    assert logic.fired[1].row.guard_name == "in_zone_blocked"
+    assert out["statemachine/state"]["base"] == "idle"
+    logic = prime("approach")
+    out = logic.step(inputs(range_m=2.83), T)
+    assert out["statemachine/state"]["base"] == "approach" and out["cmd/drive"]["v"] > 0.0
+
+
 def test_a_retreat_blocked_ahead_just_inside_the_zone_settles_there():
     # the retreat drives away from her and meets a wall 2.014 m from her: short of the inner
     # zone, but in the zone by more than zone_edge_tol_m; nothing lets the range open further

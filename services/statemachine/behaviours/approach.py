@@ -44,11 +44,14 @@ def within_creep_reach(ctx: Ctx) -> bool:
 def in_zone_blocked(ctx: Ctx) -> bool:
     """Seen inside the follow zone (`zone_edge_tol_m` inside its near edge, where a retreat
     ends, `blocked_zone_margin_m` inside its far edge) with an obstruction within
-    `obstacle_m` ahead: the inner zone cannot be reached straight on, and this is enough. A
-    retreat whose way ahead was blocked 2.014 m from her, short of the 2.05 m this asked for
-    on the near edge too, stood there to the time limit (room 9507-5)."""
+    `obstacle_m` ahead or the map's stop holding the drive forward: the inner zone cannot be
+    reached straight on, and this is enough. A retreat whose way ahead was blocked 2.014 m
+    from her, short of the 2.05 m this asked for on the near edge too, stood there to the
+    time limit (room 9507-5); 2.83 m from her, a low box below the ring's beams before it,
+    the approach went round by a plan 0.00 m long and back, for 180 s (choice room 9106-3)."""
     p = ctx.p
-    if not seen_by_marker(ctx) or front_range(ctx) >= p["obstacle_m"] or view_hidden(ctx):
+    ahead = front_range(ctx) < p["obstacle_m"] or ctx.mem.map_stop_t is not None
+    if not seen_by_marker(ctx) or not ahead or view_hidden(ctx):
         return False
     near = p["follow_min_m"] + p["zone_edge_tol_m"]
     return near <= ctx.range_m <= p["follow_max_m"] - p["blocked_zone_margin_m"]
