@@ -161,14 +161,22 @@ def test_unmapped_echoes_are_those_no_lethal_cell_explains():
     assert F.unmapped(pts, None, 0.1).shape == (3, 2)
 
 
-def test_seen_cells_are_the_known_cells_of_the_grid():
+def test_known_cells_are_those_of_the_grid_not_unknown():
     cells = np.full((40, 40), 255, dtype=np.uint8)
     cells[10, 10] = 0  # (0.52, 0.52) on 5 cm cells from (0, 0): seen free
     cells[20, 30] = F.LETHAL  # (1.52, 1.02)
     grid = {"cells": cells, "origin": [0.0, 0.0], "resolution": 0.05}
     pts = [(0.52, 0.52), (1.52, 1.02), (0.9, 0.9), (-0.1, 0.5), (2.1, 0.5), (1e300, 0.0)]
-    assert F.seen_cells(pts, grid).tolist() == [True, True, False, False, False, False]
-    assert F.seen_cells(pts, None).tolist() == [False] * 6
+    assert F.known_cells(pts, grid).tolist() == [True, True, False, False, False, False]
+    assert F.known_cells(pts, None).tolist() == [False] * 6
+
+
+def test_the_axis_points_come_first_in_echo_points():
+    pts = F.echo_points((0.0, 0.0, 0.0), [0.5, 0.7], [0.0, math.pi / 2], 0.25, 0.3)
+    axis = F.on_axis(len(pts), 0.3)
+    assert axis.tolist() == [True, True, False, False, False, False]
+    assert pts[axis] == pytest.approx(np.array([[0.75, 0.0], [0.0, 0.95]]))
+    assert F.on_axis(2, 0.0).tolist() == [True, True]  # no spread: every point is an axis point
 
 
 def test_echoes_no_sensor_can_measure_are_left_out_without_a_warning():

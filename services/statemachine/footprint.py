@@ -131,6 +131,13 @@ def echo_points(
     return np.stack([pose[0] + reach * np.cos(heading), pose[1] + reach * np.sin(heading)], axis=1)
 
 
+def on_axis(count: int, spread_rad: float) -> np.ndarray:
+    """(count,) bool: which of `echo_points`' points (in its order) lie on their sensor's
+    axis, not spread across the cone."""
+    copies = 3 if spread_rad > 0 else 1
+    return np.arange(count) < count // copies
+
+
 def arc_meets_points(pose, v: float, w: float, radius_m, horizon_s: float, points) -> bool:
     """The body's disc carried along the arc of (v, w) for horizon_s comes within radius_m
     (one for all, or one per point) of a point it is not already within and comes nearer to
@@ -145,16 +152,22 @@ def arc_meets_points(pose, v: float, w: float, radius_m, horizon_s: float, point
     return bool(((nearest <= radius_m) & (nearest < now - APPROACH_M)).any())
 
 
-def seen_cells(points, grid: dict | None) -> np.ndarray:
+def cell_floors(pts: np.ndarray, grid: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The grid's cells and the column and row of each point (K, 2), kept as floats: a
+    hostile point's index (1e300 m) does not fit an int until it is known to be near."""
+    cells = np.asarray(grid["cells"])
+    res, (ox, oy) = float(grid["resolution"]), grid["origin"]
+    return cells, np.floor((pts[:, 0] - ox) / res), np.floor((pts[:, 1] - oy) / res)
+
+
+def known_cells(points, grid: dict | None) -> np.ndarray:
     """(K,) bool: the point's cell is on the grid and known (free or any cost, not unknown).
     Without a grid, none."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     if grid is None or pts.size == 0:
         return np.zeros(len(pts), dtype=bool)
-    cells = np.asarray(grid["cells"])
-    res, (ox, oy) = float(grid["resolution"]), grid["origin"]
+    cells, fi, fj = cell_floors(pts, grid)
     rows, cols = cells.shape
-    fi, fj = np.floor((pts[:, 0] - ox) / res), np.floor((pts[:, 1] - oy) / res)
     on = (fi >= 0) & (fi < cols) & (fj >= 0) & (fj < rows)
     i, j = np.where(on, fi, 0).astype(int), np.where(on, fj, 0).astype(int)
     return on & (cells[j, i] != UNKNOWN)
@@ -172,11 +185,9 @@ def unmapped_mask(points, grid: dict | None, near_m: float) -> np.ndarray:
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     if grid is None or pts.size == 0:
         return np.ones(len(pts), dtype=bool)
-    cells = np.asarray(grid["cells"])
-    res, (ox, oy) = float(grid["resolution"]), grid["origin"]
-    reach = int(math.ceil(near_m / res))
+    cells, fi, fj = cell_floors(pts, grid)
+    reach = int(math.ceil(near_m / float(grid["resolution"])))
     rows, cols = cells.shape
-    fi, fj = np.floor((pts[:, 0] - ox) / res), np.floor((pts[:, 1] - oy) / res)
     # off the grid by more than the reach: no cell can explain it (and its index may not fit)
     near = (fi >= -reach) & (fi < cols + reach) & (fj >= -reach) & (fj < rows + reach)
     i = np.where(near, fi, -reach - 1).astype(int)

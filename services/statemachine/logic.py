@@ -207,10 +207,9 @@ class Logic:
         there held every travel past it (choice room 9106-33). Where the map has seen
         nothing a wall may stand, and a radius held a U's arm (the ring alone)."""
         p = self.p
-        spread = 3 if p["echo_spread_rad"] > 0 else 1
-        on_axis = np.arange(len(points)) < len(points) // spread
-        seen = footprint.seen_cells(points, grid)
-        return np.where(on_axis & seen, p["echo_clear_m"], p["echo_clear_unseen_m"])
+        axis = footprint.on_axis(len(points), p["echo_spread_rad"])
+        seen = footprint.known_cells(points, grid)
+        return np.where(axis & seen, p["echo_clear_m"], p["echo_clear_unseen_m"])
 
     def read_odometry(self, ctx: Ctx, odom: dict | None) -> None:
         if odom is None:
