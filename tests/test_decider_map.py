@@ -7,7 +7,16 @@ import numpy as np
 import pytest
 
 from services.decider import planner as P
-from services.decider.logic import Force, Logic, choose_side, force_after, her_position
+from services.decider.logic import (
+    HIDDEN_NOTE,
+    Force,
+    Logic,
+    Sighting,
+    choose_side,
+    force_after,
+    her_position,
+    sighting_after,
+)
 
 pytestmark = pytest.mark.unit
 
@@ -348,8 +357,39 @@ def test_map_mode_tie_and_fallbacks_take_the_papers_verdict():
     assert v["plan"]["left_m"] is None and v["plan"]["right_m"] is None
     assert v["plan"]["reason"] == "no path: paper's verdict" and v["verdict"] == paper
     lost = {**inputs_with(grid), "locker/subject": {"locked": False, "cell": None}}
-    v = logic.step(lost, 0.0)["decider/verdict"]
+    v = Logic({"mode": "map"}).step(lost, 0.0)["decider/verdict"]  # never seen: no plan
     assert v["verdict"] is None and v["plan"]["reason"] == "no subject"
+
+
+def test_map_mode_plans_to_her_last_place_while_she_is_hidden():
+    # seen at (4.5, 0) past the box that reaches 0.9 m left and 0.3 m right; then lost: the
+    # plans go on to the zone round where she was, on the side chosen then, for
+    # hidden_plan_s (2 s here) after the last lock, never renewed by a plan while hidden
+    grid = box_grid(0.8, 1.2, -0.3, 0.9)
+    logic = Logic({"mode": "map", "hidden_plan_s": 2.0})
+    seen = logic.step(inputs_at(grid, (0.0, 0.0), (4.5, 0.0)), 0.0)["decider/verdict"]
+    assert seen["verdict"] == "right" and logic.last.xy == pytest.approx((4.5, 0.0))
+    lost = {**inputs_at(grid, (0.2, -0.1), (4.5, 0.0)), "locker/subject": {"locked": False}}
+    v = logic.step(lost, 1.0)["decider/verdict"]
+    assert v["verdict"] == "right" and v["plan"]["reason"].endswith(HIDDEN_NOTE)
+    assert v["path"][0].tolist() == pytest.approx([0.2, -0.1]) and (v["path"][:, 1] < 0.05).all()
+    goal = np.asarray(v["plan"]["goal"])
+    assert 2.0 <= np.hypot(*(goal - (4.5, 0.0))) <= 3.0  # in the zone round her last place
+    assert logic.last.t == 0.0  # a plan while hidden does not renew the sighting
+    v = logic.step(lost, 2.5)["decider/verdict"]  # 2.5 s after the last lock: given up
+    assert v["verdict"] is None and v["plan"]["reason"] == "no subject"
+    assert logic.last is None
+
+
+def test_sighting_after_keeps_the_last_lock_for_its_hold():
+    last = Sighting((1.0, 2.0), "left", 3.0)
+    assert sighting_after(last, (4.0, 5.0), "right", 4.0, 10.0) == Sighting(
+        (4.0, 5.0), "right", 4.0
+    )
+    assert sighting_after(last, None, None, 13.0, 10.0) is last  # 10 s old: kept
+    assert sighting_after(last, None, None, 13.1, 10.0) is None
+    assert sighting_after(None, None, "left", 1.0, 10.0) is None  # no place: nothing kept
+    assert sighting_after(last, (4.0, 5.0), None, 4.0, 0.0) is None  # no side, 0 s hold
 
 
 def test_map_mode_refuses_inputs_no_sensor_can_measure_and_counts_them():

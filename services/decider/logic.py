@@ -34,6 +34,7 @@ from . import planner
 
 MODES = ("paper", "always-left", "always-right", "target-only", "map")
 NO_PATH = np.zeros((0, 2))
+HIDDEN_NOTE = " (hidden: to her last place)"  # a plan's reason while she is not locked
 
 
 def target_distance(cells: int, p: float) -> np.ndarray:
@@ -185,19 +186,52 @@ def force_after(force: Force, plans: dict) -> Force:
     return Force(force.side, plans["blocked_at"])
 
 
+@dataclass(frozen=True)
+class Sighting:
+    """Where she was when last locked (odometry frame), the side then chosen, and when."""
+
+    xy: tuple[float, float]
+    side: str
+    t: float
+
+
+def sighting_after(
+    last: Sighting | None, her, side: str | None, t: float, hold_s: float
+) -> Sighting | None:
+    """The sighting kept after this tick: this tick's where she is placed and a side is
+    chosen; else the last one while it is at most `hold_s` old (0: none kept)."""
+    if her is not None and side in ("left", "right"):
+        return Sighting((float(her[0]), float(her[1])), side, t)
+    if last is None or t - last.t > hold_s:
+        return None
+    return last
+
+
 def map_verdict(
-    inputs: dict, paper_side: str | None, p: dict, force: Force = Force()
+    inputs: dict,
+    paper_side: str | None,
+    p: dict,
+    force: Force = Force(),
+    last: Sighting | None = None,
 ) -> tuple[str | None, dict, np.ndarray, Force]:
-    """(verdict, plan, path, force after this tick) of map mode for one tick."""
-    if paper_side is None:
+    """(verdict, plan, path, force after this tick) of map mode for one tick. Without a
+    lock, a recent `last` sighting stands in for her (the plan goes to the zone round her
+    last place, on the side then chosen): the state machine goes on along the plan while
+    she is hidden behind what it goes round."""
+    hidden = paper_side is None and last is not None
+    if paper_side is None and not hidden:
         return None, plan_record(None, None, None, "no subject", None), NO_PATH, force
+    paper_side = last.side if hidden else paper_side
     grid = inputs.get("mapper/grid")
     side = force.side or paper_side
     if grid is None:
         plan = plan_record(None, None, side, "no grid: paper's verdict", None)
         return side, plan, NO_PATH, force
     pose = robot_pose(inputs.get("state/odometry"), grid)
-    her = her_position(inputs.get("locker/subject"), inputs.get("state/turntable"), pose)
+    if hidden:
+        her = last.xy
+    else:
+        her = her_position(inputs.get("locker/subject"), inputs.get("state/turntable"), pose)
     if her is None:
         why = "no head angle" if inputs.get("state/turntable") is None else "no range"
         plan = plan_record(None, None, side, f"{why}: paper's verdict", None)
@@ -218,6 +252,7 @@ def map_verdict(
     chosen = plans[side]
     path = planner.resample(chosen.path, p["path_spacing_m"]) if chosen else NO_PATH
     goal = chosen.goal if chosen else None
+    reason += HIDDEN_NOTE if hidden else ""
     return side, plan_record(left_m, right_m, side, reason, goal), path, force
 
 
@@ -240,6 +275,7 @@ class Logic(ParamLogic):
                 f"decider: force_side must be left, right or empty, not {self.p['force_side']!r}"
             )
         self.force = Force(self.p["force_side"] or None)
+        self.last: Sighting | None = None  # her last place while locked (map mode)
 
     def weights(self) -> tuple[float, float, float, float]:
         """(w_D, w_R, w_P, c_T) for the current mode."""
@@ -280,9 +316,21 @@ class Logic(ParamLogic):
         if self.p["mode"] == "map":
             paper_side = self.paper_side(out, inputs.get("locker/subject"), cells)
             inputs = self.plausible_inputs(inputs)
-            side, plan, path, self.force = map_verdict(inputs, paper_side, self.p, self.force)
+            self.last = sighting_after(self.last, None, None, t, self.p["hidden_plan_s"])
+            side, plan, path, self.force = map_verdict(
+                inputs, paper_side, self.p, self.force, self.last
+            )
+            self.last = self.sighting(inputs, paper_side and side, t)
             out["verdict"], out["plan"], out["path"] = side, plan, path
         return {"decider/verdict": out}
+
+    def sighting(self, inputs: dict, side: str | None, t: float) -> Sighting | None:
+        """The sighting to plan by while she is hidden (`hidden_plan_s`; kept only while
+        she is locked and placed, so a plan while hidden never renews it)."""
+        grid = inputs.get("mapper/grid")
+        pose = robot_pose(inputs.get("state/odometry"), grid) if side else None
+        her = her_position(inputs.get("locker/subject"), inputs.get("state/turntable"), pose)
+        return sighting_after(self.last, her, side, t, self.p["hidden_plan_s"])
 
     def plausible_inputs(self, inputs: dict) -> dict:
         """The inputs with each message no sensor can have measured replaced by None (the
