@@ -447,3 +447,27 @@ def test_choose_side_rules():
     assert choose_side(None, 2.0, "left", 0.25, None) == ("right", "no path on the left")
     assert choose_side(None, None, "right", 0.25, None) == ("right", "no path: paper's verdict")
     assert choose_side(2.0, 3.0, "left", 0.25, "right") == ("right", "forced")
+
+
+def test_plan_sides_plans_a_passage_the_coarse_grid_shuts_at_the_grids_own_cells(monkeypatch):
+    # a wall across x 1.0-1.3 m with a 0.6 m gap, free 5 cm rows 95-106 (y -0.25 to 0.35).
+    # At 10 cm the jambs' blocks 47 and 53 are lethal (centres y -0.25 and 0.35) and no block
+    # centre lies more than 0.30 m (radius + half a block) from both: no path either side.
+    # At 5 cm the jamb cells' centres are y -0.275 and 0.375, and rows 100-101 (centres
+    # 0.025, 0.075) lie more than 0.275 m from both: the straight line through the gap
+    grid = box_grid(1.0, 1.3, -5.0, 5.0)
+    grid["cells"][95:107, 4:-4] = 0  # the room's own walls stay
+    pp = P.PlanParams.from_params(Logic({"mode": "map"}).p)
+    coarse = P.plan_both_sides(grid, (0.0, 0.0), (4.5, 0.0), pp)
+    assert coarse["left"] is None and coarse["right"] is None
+    plans = P.plan_sides(grid, (0.0, 0.0), (4.5, 0.0), pp)
+    assert plans["left"] is not None and plans["left"] is plans["right"]  # no obstruction
+    path = plans["left"].path
+    assert np.all(np.abs(path[:, 1]) < 0.1) and path[-1, 0] >= 1.7  # through the gap
+    calls = []
+    real = P.plan_both_sides
+    monkeypatch.setattr(P, "plan_both_sides", lambda *a: calls.append(a[3]) or real(*a))
+    P.plan_sides(box_grid(0.8, 1.2, -0.6, 0.6), (0.0, 0.0), (4.5, 0.0), pp)
+    assert [c.plan_resolution_m for c in calls] == [0.1]  # both sides planned: no second pass
+    P.plan_sides(grid, (0.0, 0.0), (4.5, 0.0), pp)
+    assert [c.plan_resolution_m for c in calls[1:]] == [0.1, 0.05]

@@ -237,7 +237,7 @@ def map_verdict(
         plan = plan_record(None, None, side, f"{why}: paper's verdict", None)
         return side, plan, NO_PATH, force
     pp = planner.PlanParams.from_params(p)
-    plans = planner.plan_both_sides(grid, pose[:2], her, pp, force.at if force.side else None)
+    plans = planner.plan_sides(grid, pose[:2], her, pp, force.at if force.side else None)
     force = force_after(force, plans)
     forced = force.side
     if plans["reason"]:

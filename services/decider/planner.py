@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -596,6 +596,28 @@ def plan_both_sides(grid: dict, robot_xy, her_xy, pp: PlanParams, track=None) ->
             same_obstruction(lethal, g.origin, g.res, track, robot_xy, reach=0)
         )
     return {**plans, "obstructed": True, "reason": None, "blocked_at": blocked_at, "same": same}
+
+
+def plan_sides(grid: dict, robot_xy, her_xy, pp: PlanParams, track=None) -> dict:
+    """plan_both_sides at `plan_resolution_m`; when that finds no path on a side, both
+    sides again at the grid's own resolution, taken if it finds more paths. A 10 cm block
+    is lethal when any of its cells is, so a jamb's edge grows by up to a block: the 0.88 m
+    passage of choice room passage-9602-4 (the body is 0.5 m wide) had no path on either
+    side from t = 5 s, and the paper's maneuver wandered till the timeout. The finer plan
+    costs about twice as much, and only on those ticks."""
+    plans = plan_both_sides(grid, robot_xy, her_xy, pp, track)
+    fine_m = float(grid["resolution"])
+    if plans["reason"] or fine_m >= pp.plan_resolution_m - 1e-9:
+        return plans
+    if plans["left"] is not None and plans["right"] is not None:
+        return plans
+    fine = plan_both_sides(grid, robot_xy, her_xy, replace(pp, plan_resolution_m=fine_m), track)
+    return fine if plan_count(fine) > plan_count(plans) else plans
+
+
+def plan_count(plans: dict) -> int:
+    """How many sides have a path."""
+    return (plans["left"] is not None) + (plans["right"] is not None)
 
 
 def no_plan(reason: str) -> dict:
