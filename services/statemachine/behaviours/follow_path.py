@@ -58,9 +58,9 @@ def current_path(ctx: Ctx) -> np.ndarray:
 def path_gone(ctx: Ctx) -> bool:
     """The decider has no plan any more, so the paper's maneuver goes round on the committed
     side: no path for longer than `path_hold_s` while she is seen (the decider had her and
-    found no way), or, while she is hidden (the decider plans only with her locked), for
-    longer than `path_hidden_hold_s` or once the held path is shut by a lethal cell; at once
-    without a pose or a path."""
+    found no way), or, while she is hidden (the decider plans to her last place for its
+    `hidden_plan_s`, then not), for longer than `path_hidden_hold_s` or once the held path
+    is shut by a lethal cell; at once without a pose or a path."""
     m, p = ctx.mem.follow_path, ctx.p
     if ctx.pose is None or m.path is None:
         return True
