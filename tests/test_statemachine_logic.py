@@ -79,6 +79,7 @@ def prime(base="halted", head="locked", **memory):
     logic.head.state, logic.base.state = head, base
     logic.mem.last_seen_t = T - 0.1
     logic.mem.last_pose = (0.0, 0.0, 0.0)
+    logic.mem.echo_clock = logic.mem.echo_t = T  # echoes primed at T - a aged a s of motion
     for key, value in memory.items():
         owner = getattr(logic.mem, key)
         if dataclasses.is_dataclass(owner):
@@ -1145,8 +1146,22 @@ def test_a_ring_echo_off_the_map_beside_the_sweep_stops_the_drive():
     assert out["cmd/drive"]["v"] == 0.0
     assert logic.mem.stop_t == T
     logic = prime("approach", echoes=[(T - 2.5, np.array([[0.4, 0.2]]), np.array([0.1]))])
-    out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)  # kept 2 s only
+    out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)  # kept 2 s of motion only
     assert out["statemachine/state"]["safety"] is None and out["cmd/drive"]["v"] > 0.1
+
+
+def test_echoes_age_only_while_the_body_moves():
+    """Seen 0.5 s of motion ago, the echo is kept through 3 s of standing still (the cones
+    sweep nothing new: what sits between two of them stays unseen), then forgotten after
+    1.6 s more of driving (2 s of motion in all)."""
+    logic = prime("approach", echoes=[(T - 0.5, np.array([[0.4, 0.2]]), np.array([0.1]))])
+    mem, none = logic.mem, (np.zeros((0, 2)), np.zeros(0))
+    mem.keep_echoes(T + 3.0, False, *none, 2.0)
+    assert mem.echo_clock == T and len(mem.echo_points()[0]) == 1
+    mem.keep_echoes(T + 4.0, True, *none, 2.0)  # 1 s of motion: 1.5 s old
+    assert len(mem.echo_points()[0]) == 1
+    mem.keep_echoes(T + 4.6, True, *none, 2.0)  # 2.1 s old
+    assert mem.echo_clock == pytest.approx(T + 1.6) and len(mem.echo_points()[0]) == 0
 
 
 def test_an_echo_in_seen_space_keeps_a_childs_radius_off_and_one_in_unseen_space_less():

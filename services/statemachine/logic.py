@@ -184,7 +184,7 @@ class Logic:
     def read_echoes(self, ctx: Ctx) -> None:
         """The ring's echoes within `echo_near_m` that the map does not explain (no lethal
         cell within `echo_mapped_m`: people, whom the mapper leaves out), kept
-        `echo_keep_s` (odom points, each spread across its cone): what lies beside the body
+        `echo_keep_s` of motion (odom points, each spread across its cone): what lies beside the body
         between the cones now was in one of them a moment ago. Walls are left to the map's
         swept stop: counted too, they held every travel along a wall."""
         if ctx.pose is None:
@@ -196,7 +196,8 @@ class Logic:
         )  # fmt: skip
         keep = footprint.unmapped_mask(now, ctx.grid, p["echo_mapped_m"])
         margins = self.echo_margins(now, ctx.grid)
-        self.mem.keep_echoes(ctx.t, now[keep], margins[keep], p["echo_keep_s"])
+        moving = ctx.moved > MOVED_M or abs(ctx.turned) > TURNED_RAD
+        self.mem.keep_echoes(ctx.t, moving, now[keep], margins[keep], p["echo_keep_s"])
 
     def echo_margins(self, points: np.ndarray, grid: dict | None) -> np.ndarray:
         """Each echo point's margin (`footprint.echo_points` order: the axis points first,

@@ -36,7 +36,9 @@ class Memory:
     chest_hidden_t: float | None = None  # since when her chest has been reported inferred
     last_w: float = 0.0  # rad/s, last tick's body turn (fed forward to the head)
     head_target: float = 0.0  # rad, last tick's head command
-    echoes: list = field(default_factory=list)  # [(t, odom points, margins)]: unmapped echoes
+    echoes: list = field(default_factory=list)  # [(clock, odom points, margins)]: unmapped echoes
+    echo_clock: float = 0.0  # s the body has moved or turned (the echoes age by it)
+    echo_t: float | None = None  # the last tick's time
     side: int | None = None  # committed side for the current encounter
     scan: ScanMemory = field(default_factory=ScanMemory)
     search: SearchMemory = field(default_factory=SearchMemory)
@@ -48,11 +50,19 @@ class Memory:
     explore: ExploreMemory = field(default_factory=ExploreMemory)
     follow_path: FollowPathMemory = field(default_factory=FollowPathMemory)
 
-    def keep_echoes(self, t: float, points: np.ndarray, margins: np.ndarray, keep_s: float):
-        """This tick's unmapped near echoes (and each one's margin) added, those older than
-        keep_s forgotten."""
-        self.echoes = [e for e in self.echoes if t - e[0] < keep_s]
-        self.echoes.append((t, points, margins))
+    def keep_echoes(
+        self, t: float, moving: bool, points: np.ndarray, margins: np.ndarray, keep_s: float
+    ):
+        """This tick's unmapped near echoes (and each one's margin) added, those that have
+        aged keep_s forgotten. They age only while the body moves or turns: standing, the
+        cones sweep nothing new, so what sits in a gap between two of them stays unseen
+        however long the wait (choice room 9106-9: held by an echo stop for 2 s, the decoy's
+        echoes forgotten, the body drove on into the decoy in the gap beside the front cone)."""
+        if moving and self.echo_t is not None:
+            self.echo_clock += t - self.echo_t
+        self.echo_t = t
+        self.echoes = [e for e in self.echoes if self.echo_clock - e[0] < keep_s]
+        self.echoes.append((self.echo_clock, points, margins))
 
     def echo_points(self) -> tuple[np.ndarray, np.ndarray]:
         """(K, 2) odom points of the echoes kept and (K,) the margin each asks for."""
