@@ -183,10 +183,10 @@ class Logic:
 
     def read_echoes(self, ctx: Ctx) -> None:
         """The ring's echoes within `echo_near_m` that the map does not explain (no lethal
-        cell within `echo_mapped_m`: people, whom the mapper leaves out), kept
-        `echo_keep_s` of motion (odom points, each spread across its cone): what lies beside the body
-        between the cones now was in one of them a moment ago. Walls are left to the map's
-        swept stop: counted too, they held every travel along a wall."""
+        cell within `echo_mapped_m`: people, whom the mapper leaves out), kept for
+        `echo_keep_s` of motion (odom points, each spread across its cone): what lies beside
+        the body between the cones now was in one of them a moment ago. Walls are left to
+        the map's swept stop: counted too, they held every travel along a wall."""
         if ctx.pose is None:
             return
         p = self.p
