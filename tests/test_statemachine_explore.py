@@ -546,7 +546,7 @@ def test_a_travel_arc_turns_in_place_before_an_echo_within_its_margin():
     for margin, meets in ((0.15, True), (0.1, False)):
         ctx = Ctx(t=1.0, p=logic.p, mem=logic.mem, pose=(0.0, 0.0, 0.0))
         ctx.scan_v, ctx.scan_w = 0.3, 0.0
-        ctx.mem.echoes = [(0.5, point, np.array([margin]))]
+        ctx.mem.echoes = [(0.5, 0.5, point, np.array([margin]), np.zeros(1, bool))]
         assert explore.arc_meets_echo(ctx) is meets
 
 
@@ -562,7 +562,7 @@ def test_a_travel_blocked_by_an_echo_takes_the_arc_of_the_fan_that_passes_it():
     for echo, moves in (((0.4, 0.29), True), ((0.3, 0.0), False)):
         ctx = Ctx(t=1.0, p=logic.p, mem=logic.mem, pose=(0.0, 0.0, 0.0))
         ctx.scan_v, ctx.scan_w = 0.3, 0.0
-        ctx.mem.echoes = [(0.5, np.array([echo]), np.array([0.15]))]
+        ctx.mem.echoes = [(0.5, 0.5, np.array([echo]), np.array([0.15]), np.zeros(1, bool))]
         assert explore.arc_meets_echo(ctx)
         explore.pass_echoes(ctx, (1.0, 0.0))
         if moves:

@@ -79,7 +79,7 @@ def prime(base="halted", head="locked", **memory):
     logic.head.state, logic.base.state = head, base
     logic.mem.last_seen_t = T - 0.1
     logic.mem.last_pose = (0.0, 0.0, 0.0)
-    logic.mem.echo_clock = logic.mem.echo_t = T  # echoes primed at T - a aged a s of motion
+    logic.mem.echo_clock = logic.mem.echo_t = T  # the motion clock reads T, as the wall clock
     for key, value in memory.items():
         owner = getattr(logic.mem, key)
         if dataclasses.is_dataclass(owner):
@@ -89,6 +89,12 @@ def prime(base="halted", head="locked", **memory):
         else:
             setattr(logic.mem, key, value)
     return logic
+
+
+def echo_entry(t, points, margins, by_motion=False):
+    """A memory echo entry seen at t (and at the motion clock's t), aged by the clock."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    return (t, t, pts, np.asarray(margins, dtype=float), np.full(len(pts), by_motion))
 
 
 def front(r):
@@ -1140,28 +1146,34 @@ def test_a_ring_echo_off_the_map_beside_the_sweep_stops_the_drive():
     left out of the map: the approach's sweep over 0.5 s (0.15 m at 0.3 m/s) brings the
     body's disc within 0.32 m of it (radius 0.25 + margin 0.1 = 0.35); the drive stops and
     turning stays allowed. Now no echo: it drives."""
-    logic = prime("approach", echoes=[(T - 0.5, np.array([[0.4, 0.2]]), np.array([0.1]))])
+    logic = prime("approach", echoes=[echo_entry(T - 0.5, [[0.4, 0.2]], [0.1])])
     out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)
     assert out["statemachine/state"]["safety"].startswith("echo stop")
     assert out["cmd/drive"]["v"] == 0.0
     assert logic.mem.stop_t == T
-    logic = prime("approach", echoes=[(T - 2.5, np.array([[0.4, 0.2]]), np.array([0.1]))])
+    logic = prime("approach", echoes=[echo_entry(T - 2.5, [[0.4, 0.2]], [0.1])])
     out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)  # kept 2 s of motion only
     assert out["statemachine/state"]["safety"] is None and out["cmd/drive"]["v"] > 0.1
 
 
-def test_echoes_age_only_while_the_body_moves():
-    """Seen 0.5 s of motion ago, the echo is kept through 3 s of standing still (the cones
-    sweep nothing new: what sits between two of them stays unseen), then forgotten after
-    1.6 s more of driving (2 s of motion in all)."""
-    logic = prime("approach", echoes=[(T - 0.5, np.array([[0.4, 0.2]]), np.array([0.1]))])
-    mem, none = logic.mem, (np.zeros((0, 2)), np.zeros(0))
-    mem.keep_echoes(T + 3.0, False, *none, 2.0)
-    assert mem.echo_clock == T and len(mem.echo_points()[0]) == 1
-    mem.keep_echoes(T + 4.0, True, *none, 2.0)  # 1 s of motion: 1.5 s old
+def test_a_persons_echoes_age_only_while_the_body_moves():
+    """Seen 0.5 s ago, a person's echo (kept by motion) stays through 3 s of standing still
+    (the cones sweep nothing new: she stays unseen between two of them) and is forgotten
+    after 1.6 s more of driving (2 s of motion in all); a wall's echo (by the clock) seen
+    with it is forgotten during the wait."""
+    logic = prime("approach")
+    mem, pts, margins = logic.mem, np.array([[0.4, 0.2], [0.5, -0.3]]), np.array([0.15, 0.1])
+    mem.echo_clock, mem.echo_t = 0.0, None
+    mem.keep_echoes(T - 0.5, True, pts, margins, 2.0, np.array([True, False]))
+    none = (np.zeros((0, 2)), np.zeros(0), 2.0, np.zeros(0, bool))
+    mem.keep_echoes(T, True, *none)
+    assert len(mem.echo_points()[0]) == 2
+    mem.keep_echoes(T + 3.0, False, *none)
+    assert mem.echo_points()[0].tolist() == [[0.4, 0.2]] and mem.echo_clock == 0.5
+    mem.keep_echoes(T + 4.0, True, *none)  # 1.5 s of motion since she was seen
     assert len(mem.echo_points()[0]) == 1
-    mem.keep_echoes(T + 4.6, True, *none, 2.0)  # 2.1 s old
-    assert mem.echo_clock == pytest.approx(T + 1.6) and len(mem.echo_points()[0]) == 0
+    mem.keep_echoes(T + 4.6, True, *none)  # 2.1 s
+    assert len(mem.echo_points()[0]) == 0
 
 
 def test_an_echo_in_seen_space_keeps_a_childs_radius_off_and_one_in_unseen_space_less():
@@ -1170,7 +1182,7 @@ def test_an_echo_in_seen_space_keeps_a_childs_radius_off_and_one_in_unseen_space
     within 0.25 + 0.1 (a place the map has not seen, where a wall may stand)."""
     point = np.array([[0.4, 0.29]])
     for margin, stops in ((0.15, True), (0.1, False)):
-        logic = prime("approach", echoes=[(T - 0.5, point, np.array([margin]))])
+        logic = prime("approach", echoes=[echo_entry(T - 0.5, point, [margin])])
         out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)
         assert (out["statemachine/state"]["safety"] or "").startswith("echo stop") == stops
 

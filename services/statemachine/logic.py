@@ -195,22 +195,25 @@ class Logic:
             p["echo_spread_rad"], p["echo_near_m"],
         )  # fmt: skip
         keep = footprint.unmapped_mask(now, ctx.grid, p["echo_mapped_m"])
-        margins = self.echo_margins(now, ctx.grid)
+        person = self.person_echoes(now, ctx.grid)
+        margins = np.where(person, p["echo_clear_m"], p["echo_clear_unseen_m"])
         moving = ctx.moved > MOVED_M or abs(ctx.turned) > TURNED_RAD
-        self.mem.keep_echoes(ctx.t, moving, now[keep], margins[keep], p["echo_keep_s"])
+        self.mem.keep_echoes(
+            ctx.t, moving, now[keep], margins[keep], p["echo_keep_s"], person[keep]
+        )
 
-    def echo_margins(self, points: np.ndarray, grid: dict | None) -> np.ndarray:
-        """Each echo point's margin (`footprint.echo_points` order: the axis points first,
-        then their spread copies): `echo_clear_m`, a child's radius, for an echo on its
-        sensor's axis in a cell the map has seen; `echo_clear_unseen_m` for the rest. A
-        spread copy already stands for her width across the cone, and beside a wardrobe's
-        corner the copies of its echo fell in seen free space 0.18 m off it: a radius
-        there held every travel past it (choice room 9106-33). Where the map has seen
-        nothing a wall may stand, and a radius held a U's arm (the ring alone)."""
-        p = self.p
-        axis = footprint.on_axis(len(points), p["echo_spread_rad"])
-        seen = footprint.known_cells(points, grid)
-        return np.where(axis & seen, p["echo_clear_m"], p["echo_clear_unseen_m"])
+    def person_echoes(self, points: np.ndarray, grid: dict | None) -> np.ndarray:
+        """(K,) bool: which echo points (`footprint.echo_points` order: the axis points
+        first, then their spread copies) lie on their sensor's axis in a cell the map has
+        seen, so most likely on a person: they keep `echo_clear_m`, a child's radius, and age
+        only while the body moves; the rest keep `echo_clear_unseen_m` and age by the clock.
+        A spread copy already stands for her width across the cone, and beside a wardrobe's
+        corner the copies of its echo fell in seen free space 0.18 m off it: a radius there
+        held every travel past it (choice room 9106-33). Where the map has seen nothing a
+        wall may stand, and a radius held a U's arm (the ring alone); all of them kept while
+        standing held the body beside a passage's jambs (choice room passage-9602-9)."""
+        axis = footprint.on_axis(len(points), self.p["echo_spread_rad"])
+        return axis & footprint.known_cells(points, grid)
 
     def read_odometry(self, ctx: Ctx, odom: dict | None) -> None:
         if odom is None:

@@ -36,7 +36,7 @@ class Memory:
     chest_hidden_t: float | None = None  # since when her chest has been reported inferred
     last_w: float = 0.0  # rad/s, last tick's body turn (fed forward to the head)
     head_target: float = 0.0  # rad, last tick's head command
-    echoes: list = field(default_factory=list)  # [(clock, odom points, margins)]: unmapped echoes
+    echoes: list = field(default_factory=list)  # [(t, clock, points, margins, by motion)]
     echo_clock: float = 0.0  # s the body has moved or turned (the echoes age by it)
     echo_t: float | None = None  # the last tick's time
     side: int | None = None  # committed side for the current encounter
@@ -51,25 +51,37 @@ class Memory:
     follow_path: FollowPathMemory = field(default_factory=FollowPathMemory)
 
     def keep_echoes(
-        self, t: float, moving: bool, points: np.ndarray, margins: np.ndarray, keep_s: float
+        self,
+        t: float,
+        moving: bool,
+        points: np.ndarray,
+        margins: np.ndarray,
+        keep_s: float,
+        by_motion: np.ndarray | None = None,
     ):
         """This tick's unmapped near echoes (and each one's margin) added, those that have
-        aged keep_s forgotten. They age only while the body moves or turns: standing, the
-        cones sweep nothing new, so what sits in a gap between two of them stays unseen
-        however long the wait (choice room 9106-9: held by an echo stop for 2 s, the decoy's
-        echoes forgotten, the body drove on into the decoy in the gap beside the front cone)."""
+        aged keep_s forgotten. Those of `by_motion` (a person's, most likely) age only while
+        the body moves or turns: standing, the cones sweep nothing new, so she stays unseen
+        in the gap between two of them however long the wait (choice room 9106-9: held 2 s by
+        an echo stop, the decoy's echoes forgotten, the body drove on into the decoy in the
+        gap beside the front cone); the rest age by the clock."""
         if moving and self.echo_t is not None:
             self.echo_clock += t - self.echo_t
         self.echo_t = t
-        self.echoes = [e for e in self.echoes if self.echo_clock - e[0] < keep_s]
-        self.echoes.append((self.echo_clock, points, margins))
+        kept = []
+        for e in self.echoes:
+            young = np.where(e[4], self.echo_clock - e[1], t - e[0]) < keep_s
+            if young.any():
+                kept.append((e[0], e[1], e[2][young], e[3][young], e[4][young]))
+        held = np.zeros(len(points), bool) if by_motion is None else np.asarray(by_motion, bool)
+        self.echoes = kept + [(t, self.echo_clock, points, margins, held)]
 
     def echo_points(self) -> tuple[np.ndarray, np.ndarray]:
         """(K, 2) odom points of the echoes kept and (K,) the margin each asks for."""
         if not self.echoes:
             return np.zeros((0, 2)), np.zeros(0)
-        pts = np.concatenate([e[1] for e in self.echoes])
-        return pts, np.concatenate([e[2] for e in self.echoes])
+        pts = np.concatenate([e[2] for e in self.echoes])
+        return pts, np.concatenate([e[3] for e in self.echoes])
 
     def end_encounter(self) -> None:
         """Halted or arrived: no side is committed, and what went round it, peeked or
