@@ -41,13 +41,13 @@ of the command against the map's lethal cells, docs/mapper.md) and the **echo st
 same sweep against the ring's echoes of the last `echo_keep_s` (2 s; those kept a child's
 radius off age only while the body moves or turns: standing, the cones sweep nothing new)
 within `echo_near_m` (1 m) that the map does not explain (no lethal cell within
-`echo_mapped_m`), each spread `echo_spread_rad` across its cone, with the margin `echo_clear_m` (0.15 m, a child's
-radius: the echo is one point of her) round an echo on its sensor's axis in a cell the map
-has seen, and `echo_clear_unseen_m` (0.1 m) round its spread copies (her width across the
-cone already) and round an echo the map has not seen the place of (a wall may stand
-there); none while the paper's maneuver steers by the ring): people, whom the
-mapper leaves out, slip from a front cone into the gap beside it (`safety` = `echo stop:
-...`).
+`echo_mapped_m`), each spread `echo_spread_rad` across its cone, with the margin
+`echo_clear_m` (0.15 m, a child's radius: the echo is one point of her) round an echo on its
+sensor's axis in a cell the map has seen, and `echo_clear_unseen_m` (0.1 m) round its spread
+copies (her width across the cone already) and round an echo the map has not seen the place
+of (a wall may stand there); none while the paper's maneuver steers by the ring): people,
+whom the mapper leaves out, slip from a front cone into the gap beside it (`safety` = `echo
+stop: ...`).
 """
 
 PHASES = (
