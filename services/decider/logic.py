@@ -320,7 +320,7 @@ class Logic(ParamLogic):
             side, plan, path, self.force = map_verdict(
                 inputs, paper_side, self.p, self.force, self.last
             )
-            self.last = self.sighting(inputs, paper_side and side, t)
+            self.last = self.sighting(inputs, side if paper_side else None, t)
             out["verdict"], out["plan"], out["path"] = side, plan, path
         return {"decider/verdict": out}
 

@@ -11,7 +11,7 @@ from services.common.params import load_params
 
 from . import footprint, limits, sensing
 from .behaviours import explore, view
-from .behaviours.follow_path import MOVED_M, TURNED_RAD
+from .behaviours.follow_path import body_moving
 from .behaviours.head import encounter_on
 from .behaviours.pathfinding import PathfindingMemory
 from .context import SIDE_NAME, Ctx, held_since
@@ -197,9 +197,8 @@ class Logic:
         keep = footprint.unmapped_mask(now, ctx.grid, p["echo_mapped_m"])
         person = self.person_echoes(now, ctx.grid)
         margins = np.where(person, p["echo_clear_m"], p["echo_clear_unseen_m"])
-        moving = ctx.moved > MOVED_M or abs(ctx.turned) > TURNED_RAD
         self.mem.keep_echoes(
-            ctx.t, moving, now[keep], margins[keep], p["echo_keep_s"], person[keep]
+            ctx.t, body_moving(ctx), now[keep], margins[keep], p["echo_keep_s"], person[keep]
         )
 
     def person_echoes(self, points: np.ndarray, grid: dict | None) -> np.ndarray:
@@ -223,7 +222,7 @@ class Logic:
         if last is not None:
             ctx.moved = math.dist(ctx.pose[:2], last[:2])
             ctx.turned = sensing.wrap(ctx.pose[2] - last[2])
-        still = ctx.moved <= MOVED_M and abs(ctx.turned) <= TURNED_RAD
+        still = not body_moving(ctx)
         self.mem.still_t = held_since(self.mem.still_t, still, ctx.t)
 
     def locate_subject(self, ctx: Ctx) -> None:

@@ -57,7 +57,7 @@ class Memory:
         points: np.ndarray,
         margins: np.ndarray,
         keep_s: float,
-        by_motion: np.ndarray | None = None,
+        by_motion: np.ndarray,
     ):
         """This tick's unmapped near echoes (and each one's margin) added, those that have
         aged keep_s forgotten. Those of `by_motion` (a person's, most likely) age only while
@@ -73,8 +73,7 @@ class Memory:
             young = np.where(e[4], self.echo_clock - e[1], t - e[0]) < keep_s
             if young.any():
                 kept.append((e[0], e[1], e[2][young], e[3][young], e[4][young]))
-        held = np.zeros(len(points), bool) if by_motion is None else np.asarray(by_motion, bool)
-        self.echoes = kept + [(t, self.echo_clock, points, margins, held)]
+        self.echoes = kept + [(t, self.echo_clock, points, margins, np.asarray(by_motion, bool))]
 
     def echo_points(self) -> tuple[np.ndarray, np.ndarray]:
         """(K, 2) odom points of the echoes kept and (K,) the margin each asks for."""

@@ -30,6 +30,11 @@ from .view import map_path
 MOVED_M, TURNED_RAD = 0.005, 0.005  # per tick: less is standing still (0.05 m/s, rad/s at 10 Hz)
 
 
+def body_moving(ctx: Ctx) -> bool:
+    """The body moved or turned since the last tick (by odometry)."""
+    return ctx.moved > MOVED_M or abs(ctx.turned) > TURNED_RAD
+
+
 @dataclass
 class FollowPathMemory:
     path: np.ndarray | None = None  # the newest non-empty path, odometry frame
@@ -111,7 +116,7 @@ def start_path(ctx: Ctx) -> None:
 def drive_path(ctx: Ctx) -> None:
     """One tick of pure pursuit along the newest path, the head left to loop 1."""
     m = ctx.mem.follow_path
-    if ctx.moved > MOVED_M or abs(ctx.turned) > TURNED_RAD:
+    if body_moving(ctx):
         m.moving_t = ctx.t
     if ctx.moved > MOVED_M:
         m.moved_t = ctx.t
