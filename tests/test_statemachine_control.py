@@ -109,6 +109,8 @@ def test_obstacle_cap_and_alignment():
     assert control.obstacle_speed_cap(0.15, P) == 0.0
     assert control.obstacle_speed_cap(0.4, P) == pytest.approx(0.2)  # 0.8 * 0.25
     assert control.obstacle_speed_cap(5.0, P) == P["v_max"]
+    assert control.obstacle_speed_cap(5.0, P, 0.4) == 0.4  # another top speed
+    assert control.obstacle_speed_cap(0.4, P, 0.4) == pytest.approx(0.2)  # the same ramp
     assert control.alignment_factor(0.0, P) == 1.0
     assert control.alignment_factor(math.radians(29), P) == pytest.approx(
         math.cos(math.radians(29))

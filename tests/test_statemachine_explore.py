@@ -275,6 +275,7 @@ def test_never_seen_it_looks_round_a_full_circle_then_drives_to_a_frontier():
     kind, goal = travels[0]  # the first travel after the look
     assert kind == "frontier" and goal[0] > 1.0  # toward the unknown east
     assert max(v for v, _ in drives) <= PARAMS["explore_v"] + 1e-9
+    assert max(v for v, _ in drives) > PARAMS["v_max"]  # open floor: faster than an approach
     assert math.hypot(pose[0], pose[1]) > 0.5  # it drove
 
 

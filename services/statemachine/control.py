@@ -37,9 +37,11 @@ def turn_rate(error: float, p: dict) -> float:
     return clip(p["turn_gain"] * error, -p["w_max"], p["w_max"])
 
 
-def obstacle_speed_cap(front_m: float, p: dict) -> float:
-    """Top forward speed that still stops before `stop_m` (a linear ramp down)."""
-    return clip(p["slow_gain"] * (front_m - p["stop_m"]), 0.0, p["v_max"])
+def obstacle_speed_cap(front_m: float, p: dict, top: float | None = None) -> float:
+    """Top forward speed that still stops before `stop_m` (a linear ramp down), at most
+    `top` (default `v_max`)."""
+    top = p["v_max"] if top is None else top
+    return clip(p["slow_gain"] * (front_m - p["stop_m"]), 0.0, top)
 
 
 def inner_zone(p: dict) -> tuple[float, float]:

@@ -355,7 +355,7 @@ def drive_path(ctx: Ctx) -> None:
     aim = gridplan.carrot(e.path, ctx.pose[:2], p["explore_lookahead_m"])
     dist, bearing = sensing.polar_from(ctx.pose, aim)
     want = min(p["explore_v"], dist) * control.alignment_factor(bearing, p)
-    ctx.scan_v = min(want, control.obstacle_speed_cap(front_range(ctx), p))
+    ctx.scan_v = min(want, control.obstacle_speed_cap(front_range(ctx), p, p["explore_v"]))
     ctx.scan_w = control.turn_rate(bearing, p)
     if arc_meets_echo(ctx):
         pass_echoes(ctx, aim)
