@@ -147,3 +147,18 @@ def test_goto_command_turns_first_then_drives():
     v, w = control.goto_command(2.0, 1.0, P)
     assert v == 0.0 and w == P["w_max"]
     assert control.goto_command(0.1, 0.0, P)[0] == pytest.approx(0.1)
+
+
+def test_a_forward_turn_is_dropped_toward_a_side_that_reads_near():
+    """The right sensor (index 6 of 8, -90 deg) reads 0.12 m, under stop_m 0.15: driving on,
+    a turn right is dropped, a turn left kept; turning in place (v 0) and backing off are
+    kept either way, and at 0.2 m the turn right is kept; no echo (nan) is far."""
+    ranges = [3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 0.12, 3.0]
+    assert control.spare_flank(0.3, -0.5, ranges, 0.15) == 0.0
+    assert control.spare_flank(0.3, 0.5, ranges, 0.15) == 0.5
+    assert control.spare_flank(0.0, -0.5, ranges, 0.15) == -0.5
+    assert control.spare_flank(-0.1, -0.5, ranges, 0.15) == -0.5
+    ranges[6] = 0.2
+    assert control.spare_flank(0.3, -0.5, ranges, 0.15) == -0.5
+    ranges[6] = math.nan
+    assert control.spare_flank(0.3, -0.5, ranges, 0.15) == -0.5

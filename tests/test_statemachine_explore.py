@@ -571,19 +571,3 @@ def test_a_travel_blocked_by_an_echo_takes_the_arc_of_the_fan_that_passes_it():
             assert not explore.arc_meets(ctx, ctx.scan_v, ctx.scan_w)
         else:
             assert (ctx.scan_v, ctx.scan_w) == (0.0, 0.0)
-
-
-def test_a_travel_does_not_turn_its_flank_onto_what_a_side_sensor_reads_near():
-    """The right sensor (index 6, -90 deg) reads 0.12 m, under stop_m 0.15: driving on, a
-    turn right is dropped, a turn left kept; turning in place (v 0) is kept either way, and
-    at 0.2 m the turn right is kept."""
-    from services.statemachine.context import Ctx
-
-    logic = Logic()
-    ctx = Ctx(t=1.0, p=logic.p, mem=logic.mem, pose=(0.0, 0.0, 0.0))
-    ctx.ranges = np.array([3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 0.12, 3.0])
-    assert explore.spare_side(ctx, 0.3, -0.5) == 0.0
-    assert explore.spare_side(ctx, 0.3, 0.5) == 0.5
-    assert explore.spare_side(ctx, 0.0, -0.5) == -0.5
-    ctx.ranges[6] = 0.2
-    assert explore.spare_side(ctx, 0.3, -0.5) == -0.5

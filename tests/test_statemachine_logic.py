@@ -1069,6 +1069,18 @@ def test_following_the_plan_steers_on_the_pursuit_arc_with_the_head_on_her():
     assert out["statemachine/state"]["base"] == "follow_path"
 
 
+def test_following_the_plan_does_not_turn_the_flank_onto_a_near_side_echo():
+    """The same arc (w 0.5, a left turn) with the left sensor (index 2, +90 deg) reading
+    0.1 m, under stop_m: the turn is dropped (the echo stop holds the drive as well: no grid
+    explains the echo); with the right sensor reading it instead, the left turn is kept."""
+    for near, w in ((2, 0.0), (6, 0.5)):
+        ranges = list(CLEAR)
+        ranges[near] = 0.1
+        logic = prime("follow_path", **FOLLOWING)
+        out = logic.step(inputs(bearing=0.1, head=math.radians(-30), ranges=ranges, **MAP), T)
+        assert out["cmd/drive"]["w"] == pytest.approx(w)
+
+
 def test_a_followed_path_needs_the_verdict_and_odometry():
     assert needed_inputs("follow_path", True)[-2:] == ("state/odometry", "decider/verdict")
     logic = prime("follow_path", **FOLLOWING)

@@ -44,6 +44,20 @@ def obstacle_speed_cap(front_m: float, p: dict, top: float | None = None) -> flo
     return clip(p["slow_gain"] * (front_m - p["stop_m"]), 0.0, top)
 
 
+def spare_flank(v: float, w: float, ranges_m, stop_m: float) -> float:
+    """The turn rate w, 0 when driving forward it turns toward a side whose side sensor
+    reads nearer than `stop_m`: the body's flank would close on what is there, as the
+    front would on an echo the ring's stop holds (a disc turning on the spot closes on
+    nothing; backing off, the ring's back stop reads). Orbiting a decoy, the right sensor
+    read 0.15 m, then less, for 2.7 s, and the turn brought the flank onto her (fresh room
+    hidden-start-9113-131, a collision)."""
+    n = len(ranges_m)
+    if v <= 0.0 or w == 0.0 or n == 0:
+        return w
+    near = echo(ranges_m, side_index(1 if w > 0 else -1, n))
+    return 0.0 if near < stop_m else w
+
+
 def inner_zone(p: dict) -> tuple[float, float]:
     """The follow zone shrunk by the margin: where the approach stops and idle begins."""
     return p["follow_min_m"] + p["zone_margin_m"], p["follow_max_m"] - p["zone_margin_m"]

@@ -334,20 +334,6 @@ def recheck_path(ctx: Ctx) -> bool:
     return True
 
 
-def spare_side(ctx: Ctx, v: float, w: float) -> float:
-    """The travel's turn rate w, 0 when driving forward it turns toward a side whose side
-    sensor reads nearer than `stop_m`: the body's flank would close on what is there, as the
-    front would on an echo the ring's stop holds. Orbiting a decoy, the right sensor read
-    0.15 m, then less, for 2.7 s; the ring had marked her on the map, so the echo stop left
-    her to the map's stop and its 4 cm margin, and the turn brought the flank onto her (fresh
-    room hidden-start-9113-131, a collision)."""
-    n = len(ctx.ranges)
-    if v <= 0.0 or w == 0.0 or n == 0:
-        return w
-    near = sensing.echo(ctx.ranges, sensing.side_index(LEFT if w > 0 else RIGHT, n))
-    return 0.0 if near < ctx.p["stop_m"] else w
-
-
 def drive_path(ctx: Ctx) -> None:
     """Steer at a point `explore_lookahead_m` along the path: turn first, then drive at most
     `explore_v`, slowed near a front echo; the head sweeps +-`explore_head_rad`."""
@@ -359,7 +345,7 @@ def drive_path(ctx: Ctx) -> None:
     ctx.scan_w = control.turn_rate(bearing, p)
     if arc_meets_echo(ctx):
         pass_echoes(ctx, aim)
-    ctx.scan_w = spare_side(ctx, ctx.scan_v, ctx.scan_w)
+    ctx.scan_w = control.spare_flank(ctx.scan_v, ctx.scan_w, ctx.ranges, p["stop_m"])
     crawling = want > p["explore_crawl_v"] and ctx.scan_v < p["explore_crawl_v"]
     e.held_t = held_since(e.held_t, crawling, ctx.t)
     if e.kind == "marker":

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import pursuit
+from .. import control, pursuit
 from ..context import SIDE_NAME, SIDE_OF, Ctx, front_range
 from .maneuver import end_maneuver
 from .view import map_path
@@ -127,7 +127,7 @@ def drive_path(ctx: Ctx) -> None:
     # a held path (no new one this tick) that meets a lethal cell is not replanned round it
     m.shut = not len(path) and cmd.v == 0.0 and cmd.note.startswith("turn in place")
     m.turn_dir = int(math.copysign(1, cmd.w)) if cmd.v == 0.0 and cmd.w != 0.0 else 0
-    ctx.v, ctx.w = cmd.v, cmd.w
+    ctx.v, ctx.w = cmd.v, control.spare_flank(cmd.v, cmd.w, ctx.ranges, ctx.p["stop_m"])
     if cmd.note and not ctx.note:
         ctx.note = cmd.note
 
