@@ -8,11 +8,20 @@ back the others. Results come back in the items' order.
 A worker that raises, or dies without a word (killed, out of memory), stops the run: the
 other workers are terminated and `WorkerError` names the worker and the cause. Waiting on
 a worker that is gone would hang the caller, and CI with it.
+
+The workers end with the run: a SIGTERM to the caller (`kill PID`) ends its wait as an exit,
+which terminates them, and a worker whose caller is gone without a word (SIGKILL) stops
+by itself, closing its services. Before, a suite sent SIGTERM left both its workers running
+its rooms for 40 minutes on a 2-core machine.
 """
 
 import contextlib
 import multiprocessing
+import os
 import queue
+import signal
+import threading
+import time
 import traceback
 from collections.abc import Callable, Sequence
 
@@ -60,7 +69,8 @@ def _map_on_processes(work, items, jobs: int, setup) -> tuple[list, list[int]]:
     for w in workers:
         w.start()
     try:
-        out, codes = _collect(workers, results, len(items))
+        with sigterm_as_exit():
+            out, codes = _collect(workers, results, len(items))
     finally:
         for w in workers:
             if w.is_alive():
@@ -98,12 +108,49 @@ def _check_alive(workers, done: set[int], results) -> None:
             raise WorkerError(f"worker {n} died (exit code {w.exitcode}) before it finished")
 
 
+def raise_exit(signum, _frame) -> None:
+    raise SystemExit(128 + signum)
+
+
+@contextlib.contextmanager
+def sigterm_as_exit():
+    """SIGTERM raises SystemExit while inside (in the main thread only, where Python runs
+    signal handlers), so `finally` blocks run: the default action ends the process at once."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = signal.signal(signal.SIGTERM, raise_exit)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, before)
+
+
+def exit_with_parent(parent: int, poll_s: float = POLL_S) -> threading.Thread:
+    """A thread that sends this process SIGTERM once its parent `parent` is gone (it is
+    re-parented: the pid it reports changes)."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    thread = threading.Thread(target=watch, name="parent-watch", daemon=True)
+    thread.start()
+    return thread
+
+
 def _worker(n: int, tasks, results, work, items, setup) -> None:
+    signal.signal(signal.SIGTERM, raise_exit)  # the setup's context closes its services
+    exit_with_parent(os.getppid())
     try:
         with setup() as context:
             while (k := tasks.get()) is not None:
                 results.put(("result", n, (k, work(context, items[k]))))
         results.put(("done", n, list(getattr(context, "codes", []))))
+    except SystemExit:
+        results.cancel_join_thread()  # stopped: no one may be reading the queue any more
+        raise
     except BaseException as e:  # noqa: BLE001 - any failure must reach the parent
         detail = "".join(traceback.format_exception_only(type(e), e)).strip()
         results.put(("error", n, detail))
