@@ -12,6 +12,7 @@ from services.decider.logic import (
     Force,
     Logic,
     Sighting,
+    blocked_views_after,
     choose_side,
     force_after,
     her_position,
@@ -379,6 +380,49 @@ def test_map_mode_plans_to_her_last_place_while_she_is_hidden():
     v = logic.step(lost, 2.5)["decider/verdict"]  # 2.5 s after the last lock: given up
     assert v["verdict"] is None and v["plan"]["reason"] == "no subject"
     assert logic.last is None
+
+
+def test_away_from_drops_goals_near_a_spot():
+    goals = np.ones((5, 5), bool)  # cell (j, i) centred at (0.05 + 0.1 i, 0.05 + 0.1 j)
+    out = P.away_from(goals, ORIGIN, RES, [(0.25, 0.25)], 0.12)
+    # centres within 0.12 m of (0.25, 0.25): itself and its 4 neighbours (diagonals 0.141)
+    assert (~out).sum() == 5 and not out[2, 2] and not out[1, 2] and out[1, 1]
+    assert P.away_from(goals, ORIGIN, RES, [(0.25, 0.25)], 0.0).all()  # 0: off
+    assert P.away_from(goals, ORIGIN, RES, np.zeros((0, 2)), 0.3).all()
+    assert goals.all()  # not changed in place
+
+
+def test_blocked_views_remember_where_her_chest_was_hidden_from():
+    p = {"blocked_view_m": 0.3, "blocked_view_s": 5.0}
+    none = np.zeros((0, 3))
+    v = blocked_views_after(none, (1.0, 2.0, 0.5), "inferred", 1.0, p)
+    assert v.tolist() == [[1.0, 2.0, 1.0]]
+    assert blocked_views_after(v, (1.5, 2.0, 0.0), "tracked", 2.0, p).tolist() == v.tolist()
+    v = blocked_views_after(v, (1.05, 2.0, 0.0), "inferred", 3.0, p)  # within 0.1: renewed
+    assert v.tolist() == [[1.0, 2.0, 3.0]]
+    v = blocked_views_after(v, (1.5, 2.0, 0.0), "inferred", 4.0, p)  # 0.5 m on: a new one
+    assert v[:, :2].tolist() == [[1.0, 2.0], [1.5, 2.0]]
+    assert blocked_views_after(v, None, None, 8.5, p)[:, 2].tolist() == [4.0]  # 5.5 s: gone
+    assert (
+        len(blocked_views_after(none, (0, 0, 0), "inferred", 0.0, {**p, "blocked_view_m": 0})) == 0
+    )
+
+
+def test_map_mode_plans_away_from_where_her_chest_stayed_hidden():
+    # nothing on the grid between: from 2.5 m the plan is done where it starts, yet the
+    # camera says her chest is hidden from here (a child before her, whom the map leaves
+    # out); the goal then lies blocked_view_m off the spot
+    grid, her = box_grid(4.0, 4.2, 3.0, 3.2), (2.5, 0.0)
+    seen = inputs_at(grid, (0.0, 0.0), her)
+    logic = Logic({"mode": "map", "blocked_view_m": 0.4})
+    v = logic.step(seen, 0.0)["decider/verdict"]
+    assert np.hypot(*v["plan"]["goal"]) < 0.15  # tracked: the plan is done at once
+    hidden = {**seen, "locker/subject": seen["locker/subject"] | {"chest_state": "inferred"}}
+    v = logic.step(hidden, 0.1)["decider/verdict"]
+    assert logic.blocked_views[:, :2].tolist() == [[0.0, 0.0]]
+    goal = np.asarray(v["plan"]["goal"])
+    assert np.hypot(*goal) >= 0.4 and 2.0 <= np.hypot(*(goal - her)) <= 3.0
+    assert P.path_length(v["path"]) >= 0.35
 
 
 def test_sighting_after_keeps_the_last_lock_for_its_hold():

@@ -359,6 +359,33 @@ def test_a_stop_holding_the_travel_gives_the_viewpoint_up_and_remembers_what_the
     assert not g.blocked[g.cell_of(bump)[1], g.cell_of(bump)[0]]
 
 
+def test_a_travel_a_stop_held_is_planned_again_before_its_viewpoint_is_given_up():
+    # the map's stop has held it since t = 0 (a wall's corner the pursuit cut; the ring
+    # met nothing ahead, so nothing is remembered): once 0.3 m (explore_replan_moved_m)
+    # from where it began or last replanned, planned again from where it stands, at most
+    # explore_replans (2) times, each hold counted from the last replan; then given up
+    logic, e = travelling_east()
+    e.replan_xy = (-0.5, 0.0)  # it began 0.5 m back
+    e.path = [(-0.5, 0.0), (0.0, 1.0), (3.0, 1.0), (3.0, 0.0)]  # a stale way round
+    here = tick_inputs((0.0, 0.0, 0.0), 0.0, open_grid())
+    logic.mem.stop_t = 0.0
+    ctx = logic.context(here, 1.0)
+    assert explore.stop_held(ctx) and explore.replan_held(ctx)
+    assert (e.replans, e.replan_t, e.replan_xy, e.goal) == (1, 1.0, (0.0, 0.0), (3.0, 0.0))
+    assert gridplan.path_length(e.path) == pytest.approx(3.0, abs=0.15)  # straight there now
+    assert not explore.stop_held(logic.context(here, 1.5))  # counted from the replan
+    ctx = logic.context(here, 2.0)
+    assert explore.stop_held(ctx) and not explore.replan_held(ctx)  # held where replanned
+    on = tick_inputs((0.4, 0.0, 0.0), 0.0, open_grid())
+    assert explore.replan_held(logic.context(on, 2.0)) and e.replans == 2
+    farther = tick_inputs((0.8, 0.0, 0.0), 0.0, open_grid())
+    assert not explore.replan_held(logic.context(farther, 3.0))  # spent
+    logic.step(farther, 3.0)
+    assert e.failed == [((3.0, 0.0), 3.0)] and e.phase == "look"
+    explore.begin_travel(e, 4.0, (0.8, 0.0))  # the next travel may be replanned as often
+    assert (e.replans, e.replan_t, e.replan_xy) == (0, -math.inf, (0.8, 0.0))
+
+
 def test_paths_keep_off_walls_through_the_clearance_band():
     # a wall along y = 0 (row 0) of a 2 m x 1 m grid of 10 cm cells; from (0.15, 0.45)
     # to (1.85, 0.45) the straight row 4 lies in the band; with a cost the path bows out

@@ -45,6 +45,7 @@ def inputs(
     mode="paper",
     path=None,
     chest="tracked",
+    reason=None,
 ):
     return {
         "locker/subject": {
@@ -60,7 +61,9 @@ def inputs(
             "verdict": verdict,
             "mode": mode,
             "path": np.zeros((0, 2)) if path is None else np.asarray(path, dtype=float),
-            "plan": None if mode != "map" else {"chosen": verdict, "left_m": 3.1, "right_m": None},
+            "plan": None
+            if mode != "map"
+            else {"chosen": verdict, "left_m": 3.1, "right_m": None, "reason": reason},
         },
         "ultrasonic/ranges": {
             "ranges_m": np.array(ranges, dtype=float),
@@ -157,9 +160,61 @@ BASE_CASES = [
         "approach-crowded-briefly-retreats",  # still 1 s only: the retreat goes on
         "approach",
         {"still_t": T - 1.0},
-        {**MAP, "range_m": 1.9, "ranges": [NAN, NAN, NAN, NAN, 0.25, NAN, NAN, NAN]},
+        {**MAP, "range_m": 1.9, "ranges": [NAN, NAN, NAN, NAN, 0.25, NAN, NAN, NAN]}
+        | {"reason": "no obstruction: paper's verdict"},
         "retreat_due",
         "approach",
+    ),
+    # too near, and map mode's plan goes round something on the line to her: take it at
+    # once (backing off hid her behind the block's edge, fresh room hidden-start-9116-14)
+    (
+        "approach-too-near-plan-round",
+        "approach",
+        {},
+        {**MAP, "range_m": 1.5},
+        "near_round",
+        "pathfinding",
+    ),  # fmt: skip
+    (
+        "approach-too-near-plan-done-backs-off",  # the plan ends where the robot stands
+        "approach",
+        {},
+        {**MAP, "range_m": 1.5, "path": [[0.0, 0.0], [0.1, 0.0]]},
+        "",
+        "approach",
+    ),
+    (
+        "approach-too-near-plan-behind-backs-off",  # its goal lies on the way back from her
+        "approach",
+        {},
+        {**MAP, "range_m": 1.5, "path": [[0.0, 0.0], [-0.5, 0.0], [-1.0, 0.3]]},
+        "",
+        "approach",
+    ),
+    (
+        "approach-too-near-plan-clear-backs-off",
+        "approach",
+        {},
+        {**MAP, "range_m": 1.5, "reason": "no obstruction: paper's verdict"},
+        "",
+        "approach",
+    ),
+    # a peek's sidestep turned the body 127 deg off her dead-reckoned place: no realign
+    (
+        "approach-peek-is-not-diverged",
+        "approach",
+        {"subject_xy": (-1.2, 1.6), "peek": {"active": True, "points": [(0.0, 1.0)]}},
+        {"locked": False},
+        "peek_due",
+        "approach",
+    ),
+    (
+        "approach-hidden-diverged",
+        "approach",
+        {"subject_xy": (-1.2, 1.6)},
+        {"locked": False},
+        "diverged",
+        "reset",
     ),
     (
         "approach-crowded-without-a-plan-retreats",  # the paper's robot has no plan
@@ -513,6 +568,18 @@ def test_every_base_state_halts_when_the_head_scans(base):
     out = logic.step(inputs(locked=False), T)
     assert out["statemachine/state"]["base"] == "halted"
     assert out["cmd/drive"]["v"] == 0.0
+
+
+def test_off_the_way_back_is_the_goals_angle_off_backing_straight_from_her():
+    from services.statemachine.behaviours.retreat import off_the_way_back
+
+    her = (1.0, 0.0)  # ahead of the robot at the origin: backing off goes to -x
+    assert off_the_way_back((0.0, 0.0), her, (-1.0, 0.0)) == pytest.approx(0.0)
+    assert off_the_way_back((0.0, 0.0), her, (-1.0, 1.0)) == pytest.approx(math.pi / 4)
+    assert off_the_way_back((0.0, 0.0), her, (0.0, -2.0)) == pytest.approx(math.pi / 2)
+    assert off_the_way_back((0.0, 0.0), her, (2.0, 0.5)) == pytest.approx(
+        math.pi - math.atan2(0.5, 2.0)
+    )
 
 
 def test_every_row_has_a_case():

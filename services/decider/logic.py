@@ -207,17 +207,38 @@ def sighting_after(
     return last
 
 
+def blocked_views_after(views: np.ndarray, pose, chest_state, t: float, p: dict) -> np.ndarray:
+    """(k, 3) x, y, t: the standpoints (odometry frame) from which the camera reported her
+    chest inferred within the last `blocked_view_s`. This tick's pose joins them when her
+    chest is inferred, unless one lies within a third of `blocked_view_m` (that one's time
+    is renewed instead): the plan's goal keeps `blocked_view_m` off them (planner.away_from).
+    In the zone behind a child standing before her, the grid (which leaves people out) saw
+    her from where the robot stood; the plan to there was done at once, and the robot turned
+    to it and back to her for 200 s (fresh room hidden-start-9116-119)."""
+    views = views[t - views[:, 2] <= p["blocked_view_s"]] if len(views) else views
+    if pose is None or chest_state != "inferred" or p["blocked_view_m"] <= 0.0:
+        return views
+    d = np.hypot(views[:, 0] - pose[0], views[:, 1] - pose[1])
+    near = d <= p["blocked_view_m"] / 3.0
+    if near.any():
+        views = views.copy()
+        views[near, 2] = t
+        return views
+    return np.vstack([views, [[float(pose[0]), float(pose[1]), t]]])
+
+
 def map_verdict(
     inputs: dict,
     paper_side: str | None,
     p: dict,
     force: Force = Force(),
     last: Sighting | None = None,
+    blocked_views: np.ndarray | None = None,
 ) -> tuple[str | None, dict, np.ndarray, Force]:
     """(verdict, plan, path, force after this tick) of map mode for one tick. Without a
     lock, a recent `last` sighting stands in for her (the plan goes to the zone round her
     last place, on the side then chosen): the state machine goes on along the plan while
-    she is hidden behind what it goes round."""
+    she is hidden behind what it goes round. No goal lies near `blocked_views` (k, 2+)."""
     hidden = paper_side is None and last is not None
     if paper_side is None and not hidden:
         return None, plan_record(None, None, None, "no subject", None), NO_PATH, force
@@ -237,7 +258,9 @@ def map_verdict(
         plan = plan_record(None, None, side, f"{why}: paper's verdict", None)
         return side, plan, NO_PATH, force
     pp = planner.PlanParams.from_params(p)
-    plans = planner.plan_sides(grid, pose[:2], her, pp, force.at if force.side else None)
+    track = force.at if force.side else None
+    spots = None if blocked_views is None else blocked_views[:, :2]
+    plans = planner.plan_sides(grid, pose[:2], her, pp, track, spots)
     force = force_after(force, plans)
     forced = force.side
     if plans["reason"]:
@@ -276,6 +299,7 @@ class Logic(ParamLogic):
             )
         self.force = Force(self.p["force_side"] or None)
         self.last: Sighting | None = None  # her last place while locked (map mode)
+        self.blocked_views = np.zeros((0, 3))  # where her chest was hidden from (map mode)
 
     def weights(self) -> tuple[float, float, float, float]:
         """(w_D, w_R, w_P, c_T) for the current mode."""
@@ -317,8 +341,9 @@ class Logic(ParamLogic):
             paper_side = self.paper_side(out, inputs.get("locker/subject"), cells)
             inputs = self.plausible_inputs(inputs)
             self.last = sighting_after(self.last, None, None, t, self.p["hidden_plan_s"])
+            self.blocked_views = self.views_after(inputs, t)
             side, plan, path, self.force = map_verdict(
-                inputs, paper_side, self.p, self.force, self.last
+                inputs, paper_side, self.p, self.force, self.last, self.blocked_views
             )
             self.last = self.sighting(inputs, side if paper_side else None, t)
             out["verdict"], out["plan"], out["path"] = side, plan, path
@@ -331,6 +356,14 @@ class Logic(ParamLogic):
         pose = robot_pose(inputs.get("state/odometry"), grid) if side else None
         her = her_position(inputs.get("locker/subject"), inputs.get("state/turntable"), pose)
         return sighting_after(self.last, her, side, t, self.p["hidden_plan_s"])
+
+    def views_after(self, inputs: dict, t: float) -> np.ndarray:
+        """The blocked views kept after this tick (`blocked_views_after`), while she is locked."""
+        subject = inputs.get("locker/subject") or {}
+        grid = inputs.get("mapper/grid")
+        pose = robot_pose(inputs.get("state/odometry"), grid) if subject.get("locked") else None
+        chest = subject.get("chest_state")
+        return blocked_views_after(self.blocked_views, pose, chest, t, self.p)
 
     def plausible_inputs(self, inputs: dict) -> dict:
         """The inputs with each message no sensor can have measured replaced by None (the

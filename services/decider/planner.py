@@ -503,6 +503,7 @@ class PlanParams:
     detour_m: float
     heuristic_weight: float = 1.0
     clearance_m: float = 0.0
+    blocked_view_m: float = 0.0
 
     @classmethod
     def from_params(cls, p: dict) -> PlanParams:
@@ -520,6 +521,7 @@ class PlanParams:
             detour_m=p["detour_m"],
             heuristic_weight=p["heuristic_weight"],
             clearance_m=p["clearance_m"],
+            blocked_view_m=p["blocked_view_m"],
         )
 
 
@@ -547,13 +549,34 @@ def window_corners(robot_xy, her_xy, pp: PlanParams) -> np.ndarray:
     return np.array([r - d, r + d, s - z, s + z])
 
 
-def plan_both_sides(grid: dict, robot_xy, her_xy, pp: PlanParams, track=None) -> dict:
+def away_from(goals: np.ndarray, origin, res: float, spots, radius_m: float) -> np.ndarray:
+    """`goals` less the cells whose centre lies within `radius_m` of any of `spots` (k, 2):
+    standpoints from which the camera found her chest hidden, whatever the grid says (it
+    leaves people out, and its line of sight passes a corner by a cell)."""
+    if spots is None or radius_m <= 0.0:
+        return goals
+    spots = np.asarray(spots, dtype=float).reshape(-1, 2)
+    if len(spots) == 0:
+        return goals
+    jj, ii = np.nonzero(goals)
+    cx, cy = origin[0] + (ii + 0.5) * res, origin[1] + (jj + 0.5) * res
+    d2 = (cx[:, None] - spots[None, :, 0]) ** 2 + (cy[:, None] - spots[None, :, 1]) ** 2
+    near = (d2 <= radius_m * radius_m).any(axis=1)
+    out = goals.copy()
+    out[jj[near], ii[near]] = False
+    return out
+
+
+def plan_both_sides(
+    grid: dict, robot_xy, her_xy, pp: PlanParams, track=None, blocked_views=None
+) -> dict:
     """{"left": Plan | None, "right": Plan | None, "obstructed": bool, "reason": str | None,
     "blocked_at": (x, y) | None, "same": bool | None}: one plan per side of the first
     obstruction on robot -> her, first met at `blocked_at`. Without an obstruction both
     sides are the one free plan. `reason` says why no plan could be tried at all. `same`:
     whether the obstruction, or the lethal region the robot stands in (first_blocked skips
-    that one), is the one at point `track` (None without `track` or an obstruction)."""
+    that one), is the one at point `track` (None without `track` or an obstruction). No goal
+    lies within `blocked_view_m` of `blocked_views` (`away_from`)."""
     g = plan_grid(grid, pp.plan_resolution_m, window_corners(robot_xy, her_xy, pp), 0.0)
     inflation = inflate(g.occupied, g.res, pp.radius_m, pp.inflation_margin_m, pp.cost_scaling)
     lethal = ~np.isfinite(inflation)
@@ -565,6 +588,7 @@ def plan_both_sides(grid: dict, robot_xy, her_xy, pp: PlanParams, track=None) ->
     if start is None:
         return no_plan("robot boxed in")
     goals = goal_cells(g.occupied, lethal, g.origin, g.res, her_xy, pp.zone_m, pp.sight_skip_m)
+    goals = away_from(goals, g.origin, g.res, blocked_views, pp.blocked_view_m)
     if not goals.any():
         return no_plan("no goal cell")
     h_m = heuristic(cost.shape, g.origin, g.res, her_xy, pp.zone_m[1], pp.heuristic_weight)
@@ -598,20 +622,23 @@ def plan_both_sides(grid: dict, robot_xy, her_xy, pp: PlanParams, track=None) ->
     return {**plans, "obstructed": True, "reason": None, "blocked_at": blocked_at, "same": same}
 
 
-def plan_sides(grid: dict, robot_xy, her_xy, pp: PlanParams, track=None) -> dict:
+def plan_sides(
+    grid: dict, robot_xy, her_xy, pp: PlanParams, track=None, blocked_views=None
+) -> dict:
     """plan_both_sides at `plan_resolution_m`; when that finds no path on a side, both
     sides again at the grid's own resolution, taken if it finds more paths. A 10 cm block
     is lethal when any of its cells is, so a jamb's edge grows by up to a block: the 0.88 m
     passage of choice room passage-9602-4 (the body is 0.5 m wide) had no path on either
     side from t = 5 s, and the paper's maneuver wandered till the timeout. The finer plan
     costs about twice as much, and only on those ticks."""
-    plans = plan_both_sides(grid, robot_xy, her_xy, pp, track)
+    plans = plan_both_sides(grid, robot_xy, her_xy, pp, track, blocked_views)
     fine_m = float(grid["resolution"])
     if plans["reason"] or fine_m >= pp.plan_resolution_m - 1e-9:
         return plans
     if plans["left"] is not None and plans["right"] is not None:
         return plans
-    fine = plan_both_sides(grid, robot_xy, her_xy, replace(pp, plan_resolution_m=fine_m), track)
+    fine_pp = replace(pp, plan_resolution_m=fine_m)
+    fine = plan_both_sides(grid, robot_xy, her_xy, fine_pp, track, blocked_views)
     return fine if plan_count(fine) > plan_count(plans) else plans
 
 

@@ -143,6 +143,12 @@ BEYOND = """\
 - Nearer than the zone, the body has neither moved nor turned for `crowded_s` (backing off
   and the retreat both held: a door's jamb behind, the wall beside it ahead) and map mode
   has a plan to the zone: approach takes it (`crowded` / `decide`, then `follow_path`).
+- Nearer than the zone, and map mode's plan goes round something on the grid's line to her
+  to a standpoint beyond `path_goal_tol_m` (`near_plan` on): approach takes the plan at once
+  (`near_round` / `decide`, then `follow_path`); backing off straight from her in a pocket
+  behind a block hid her behind its edge.
+- While a peek's sidestep points remain, the 120 deg reset rule waits (`diverged`): the
+  sidestep turns the body off her line while the head stays on her estimate.
 """
 
 

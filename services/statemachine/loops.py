@@ -58,6 +58,7 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, approach.halt) for s in
     Transition("approach", "sense", "idle", approach.in_zone, approach.arrive),
     Transition("approach", "sense", "idle", approach.in_zone_held, approach.arrive),
     Transition("approach", "sense", "pathfinding", retreat.crowded, pathfinding.decide),
+    Transition("approach", "sense", "pathfinding", retreat.near_round, pathfinding.decide),
     Transition("approach", "sense", "approach", retreat.retreat_due, retreat.retreat),
     Transition("approach", "sense", "idle", approach.in_zone_blocked, approach.arrive),
     Transition("approach", "sense", "approach", peek.peek_due, peek.peek),

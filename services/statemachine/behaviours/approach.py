@@ -85,7 +85,12 @@ def out_of_zone(ctx: Ctx) -> bool:
 
 
 def diverged(ctx: Ctx) -> bool:
-    """Body and head (on the subject) more than `reset_angle_rad` apart."""
+    """Body and head (on the subject) more than `reset_angle_rad` apart, and no peek on (its
+    sidestep turns the body off her line while the head stays on her: realigning undid
+    each sidestep, and the robot turned to one and back for 100 s in fresh room
+    hidden-start-9116-193)."""
+    if ctx.mem.peek.active and ctx.mem.peek.points:
+        return False
     return ctx.theta is not None and abs(ctx.theta) > ctx.p["reset_angle_rad"]
 
 

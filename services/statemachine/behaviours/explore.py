@@ -39,6 +39,9 @@ class ExploreMemory:
     held_t: float | None = None  # since when the travel has wanted to drive and crawled
     suspects: list = field(default_factory=list)  # [(xy, t)]: bodies with a hidden chest lately
     target: tuple[float, float] | None = None  # odom: the suspect a travel holds the gaze on
+    replans: int = 0  # times this travel was planned again after a stop held it
+    replan_t: float = -math.inf  # when it last was
+    replan_xy: tuple[float, float] | None = None  # odom: where it began, or was last replanned
 
     def stop(self) -> None:
         """She is seen: the exploration ends; what was scanned from is forgotten."""
@@ -143,7 +146,7 @@ def plan_to_marker(ctx: Ctx) -> bool:
         return False
     goal = g.centre(cell)
     e.phase, e.goal, e.path, e.kind = "travel", goal, path, "marker"
-    e.best_m, e.best_t, e.travel_t, e.checked_t = math.inf, ctx.t, ctx.t, ctx.t
+    begin_travel(e, ctx.t, ctx.pose[:2])
     ctx.note = f"explore: toward her marker at ({goal[0]:.2f}, {goal[1]:.2f})"
     return True
 
@@ -244,9 +247,40 @@ def choose_next(ctx: Ctx) -> bool:
         e.failed.clear()  # the next look may reach what failed on a smaller map
         return False
     e.phase, e.goal, e.path, e.kind = "travel", goal, path, kind
-    e.best_m, e.best_t, e.travel_t, e.checked_t = math.inf, ctx.t, ctx.t, ctx.t
+    begin_travel(e, ctx.t, ctx.pose[:2])
     e.target = min(suspects, key=lambda xy: math.dist(xy, goal)) if kind == "suspect" else None
     ctx.note = f"explore: to a {kind} viewpoint at ({goal[0]:.2f}, {goal[1]:.2f})"
+    return True
+
+
+def begin_travel(e: ExploreMemory, t: float, xy) -> None:
+    """A travel starts at xy: progress, its checks and its replans counted from now."""
+    e.best_m, e.best_t, e.travel_t, e.checked_t = math.inf, t, t, t
+    e.replans, e.replan_t, e.replan_xy = 0, -math.inf, (float(xy[0]), float(xy[1]))
+
+
+def replan_held(ctx: Ctx) -> bool:
+    """A stop held the travel after it came `explore_replan_moved_m` from where it began (or
+    was last replanned): plan to the same viewpoint again from here, round what the ring met
+    (`remember_bump`), at most `explore_replans` times a travel; True when a path was found.
+    Giving the viewpoint up at once, the robot gave up 4 of 12 viewpoints at a wall's corner
+    that pure pursuit cut, and looked for her 131 s (fresh room hidden-start-9116-107). A
+    travel held where it began is not replanned: in a doorway the same path was held again,
+    viewpoint after viewpoint (choice room hidden-start-9106-22)."""
+    e, p, g = ctx.mem.explore, ctx.p, coarse(ctx)
+    if g is None or e.replans >= p["explore_replans"] or e.replan_xy is None:
+        return False
+    if math.dist(ctx.pose[:2], e.replan_xy) < p["explore_replan_moved_m"]:
+        return False
+    path = gridplan.path_to(
+        g, ctx.pose[:2], g.cell_of(e.goal), p["explore_unknown_cost"], p["explore_near_cost"]
+    )
+    if path is None:
+        return False
+    e.path, e.replans, e.replan_t, e.held_t = path, e.replans + 1, ctx.t, None
+    e.replan_xy = (float(ctx.pose[0]), float(ctx.pose[1]))
+    e.best_m, e.best_t = math.inf, ctx.t
+    ctx.note = f"explore: held by a stop, planned again ({e.replans})"
     return True
 
 
@@ -279,6 +313,9 @@ def travel(ctx: Ctx) -> None:
         return
     if stop_held(ctx):
         remember_bump(ctx)
+        if replan_held(ctx):
+            drive_path(ctx)
+            return
         give_up_goal(ctx, "held by a stop")
         return
     dist = gridplan.path_remaining(e.path, xy)
@@ -296,9 +333,11 @@ def travel(ctx: Ctx) -> None:
 def stop_held(ctx: Ctx) -> bool:
     """For `explore_held_s` the travel has wanted to drive but crawled (slowed by a front
     echo) or the ring's or the map's stop held it: waiting there gains nothing (a decoy
-    stood in the way for 8 s, a wall inside the map stop's margin for 30 s)."""
-    held = [s for s in (ctx.mem.stop_t, ctx.mem.explore.held_t) if s is not None]
-    return bool(held) and ctx.t - min(held) >= ctx.p["explore_held_s"]
+    stood in the way for 8 s, a wall inside the map stop's margin for 30 s). Counted from
+    the travel's last replan at the earliest."""
+    e = ctx.mem.explore
+    held = [s for s in (ctx.mem.stop_t, e.held_t) if s is not None]
+    return bool(held) and ctx.t - max(min(held), e.replan_t) >= ctx.p["explore_held_s"]
 
 
 def crawl_range(p: dict) -> float:

@@ -4,10 +4,10 @@ so backing off cannot open the range; turn her off the body's axis and drive for
 import math
 from dataclasses import dataclass
 
-from .. import control, sensing
+from .. import control, pursuit, sensing
 from ..context import LEFT, RIGHT, SIDE_NAME, Ctx, front_range, side_echoes
 from .approach import seen_by_marker
-from .view import map_path
+from .view import map_path, plan_round
 
 
 @dataclass
@@ -50,6 +50,33 @@ def crowded(ctx: Ctx) -> bool:
     if not seen_by_marker(ctx) or ctx.range_m >= p["follow_min_m"] or since is None:
         return False
     return ctx.t - since >= p["crowded_s"] and len(map_path(ctx)) > 0
+
+
+def near_round(ctx: Ctx) -> bool:
+    """She is seen nearer than the follow zone, map mode's plan goes round something on the
+    grid's line to her (`near_plan` on), and its goal lies more than `near_back_rad` off the
+    way straight back from her: backing off is not the way to where the robot sees her.
+    Found 1.15 m from her in a pocket between a full-height block and the wall, the robot
+    backed off and her body dropped behind the block's edge, it turned back and found her,
+    eight times, to the time limit (fresh room hidden-start-9116-14). Where the goal lies
+    behind, backing off gets there sooner than turning round to drive the plan."""
+    p, m = ctx.p, ctx.mem
+    if not p["near_plan"] or not seen_by_marker(ctx) or ctx.range_m >= p["follow_min_m"]:
+        return False
+    path = map_path(ctx)
+    if not plan_round(ctx) or ctx.pose is None or m.subject_xy is None:
+        return False
+    if pursuit.path_end_distance(ctx.pose, path) <= p["path_goal_tol_m"]:
+        return False
+    return off_the_way_back(ctx.pose[:2], m.subject_xy, path[-1]) > p["near_back_rad"]
+
+
+def off_the_way_back(robot_xy, her_xy, goal_xy) -> float:
+    """Angle (rad, 0..pi) between robot -> goal and the way straight back from her
+    (her -> robot)."""
+    back = math.atan2(robot_xy[1] - her_xy[1], robot_xy[0] - her_xy[0])
+    to_goal = math.atan2(goal_xy[1] - robot_xy[1], goal_xy[0] - robot_xy[0])
+    return abs(sensing.wrap(to_goal - back))
 
 
 def roomier_side(ranges_m) -> int:
