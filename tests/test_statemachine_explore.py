@@ -338,6 +338,11 @@ def test_progress_is_the_way_left_along_the_path_not_the_straight_distance():
 
 def test_a_stop_holding_the_travel_gives_the_viewpoint_up_and_remembers_what_the_ring_met():
     logic, e = travelling_east()
+    logic.reset(overrides={"explore_backup_s": 0.0})  # no back-off (the next test)
+    e = logic.mem.explore
+    e.phase, e.goal, e.path = "travel", (3.0, 0.0), [(0.0, 0.0), (3.0, 0.0)]
+    e.best_m, e.best_t, e.travel_t, e.checked_t = 3.0, 0.0, 0.0, 0.0
+    logic.head.state = "explore"
     inputs = tick_inputs((0.0, 0.0, 0.0), 0.0, open_grid())
     ranges = np.full(8, np.nan)
     ranges[0] = 0.10  # someone 10 cm in front: inside stop_m, not in the map
@@ -357,6 +362,39 @@ def test_a_stop_holding_the_travel_gives_the_viewpoint_up_and_remembers_what_the
     later = logic.context(inputs, t + PARAMS["explore_bump_s"])
     g = explore.coarse(later)
     assert not g.blocked[g.cell_of(bump)[1], g.cell_of(bump)[0]]
+
+
+def test_a_travel_held_nose_to_an_echo_backs_off_once_then_plans_again():
+    # 10 cm from someone ahead, nothing behind: held 1 s, it backs straight off for
+    # explore_backup_s (1.5 s) at explore_backup_v, then plans again from where it stands;
+    # the pose is this test's input and stays, so the one there is is boxed in by what the
+    # ring met (0.35 m ahead, kept 0.45 m off): no way, the goal is given up
+    logic, e = travelling_east()
+    inputs = tick_inputs((0.0, 0.0, 0.0), 0.0, open_grid())
+    ranges = np.full(8, np.nan)
+    ranges[0] = 0.10
+    inputs["ultrasonic/ranges"]["ranges_m"] = ranges
+    t, backing = 0.0, []
+    while e.phase == "travel" and t < 6.0:
+        out = logic.step(inputs, t)
+        if out["cmd/drive"]["v"] < 0.0:
+            backing.append(t)
+        t = round(t + 0.1, 6)
+    hold, backup = PARAMS["explore_held_s"], PARAMS["explore_backup_s"]
+    assert backing[0] == pytest.approx(hold, abs=0.11)
+    assert backing[-1] - backing[0] == pytest.approx(backup - 0.1, abs=0.11)
+    assert e.backups == 1 and e.failed[0][0] == (3.0, 0.0)
+    assert t - 0.1 == pytest.approx(hold + backup, abs=0.11)
+    back = np.full(8, np.nan)
+    back[4] = 0.3  # a wall 0.3 m behind: no back-off, given up at the first hold
+    logic, e = travelling_east()
+    inputs = tick_inputs((0.0, 0.0, 0.0), 0.0, open_grid())
+    inputs["ultrasonic/ranges"]["ranges_m"] = np.where(np.isnan(back), ranges, back)
+    t = 0.0
+    while e.phase == "travel" and t < 3.0:
+        assert logic.step(inputs, t)["cmd/drive"]["v"] == 0.0
+        t = round(t + 0.1, 6)
+    assert e.backups == 0 and t - 0.1 == pytest.approx(hold, abs=0.11)
 
 
 def test_a_travel_a_stop_held_is_planned_again_before_its_viewpoint_is_given_up():

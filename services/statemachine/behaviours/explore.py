@@ -42,6 +42,8 @@ class ExploreMemory:
     replans: int = 0  # times this travel was planned again after a stop held it
     replan_t: float = -math.inf  # when it last was
     replan_xy: tuple[float, float] | None = None  # odom: where it began, or was last replanned
+    backup_t: float | None = None  # since when it backs off a front echo (None: not)
+    backups: int = 0  # back-offs this travel
 
     def stop(self) -> None:
         """She is seen: the exploration ends; what was scanned from is forgotten."""
@@ -257,6 +259,52 @@ def begin_travel(e: ExploreMemory, t: float, xy) -> None:
     """A travel starts at xy: progress, its checks and its replans counted from now."""
     e.best_m, e.best_t, e.travel_t, e.checked_t = math.inf, t, t, t
     e.replans, e.replan_t, e.replan_xy = 0, -math.inf, (float(xy[0]), float(xy[1]))
+    e.backup_t, e.backups = None, 0
+
+
+def start_backup(ctx: Ctx) -> bool:
+    """A stop held the travel with the front sensor or a front diagonal within
+    `explore_backup_front_m` of an echo and
+    nothing behind within `explore_backup_clear_m`: back off `explore_backup_s` at
+    `explore_backup_v` (once a travel), then plan again from there (Nav2's backup recovery).
+    Nose to a doorway's jamb, each path from there began through the jamb, and the robot gave
+    up four viewpoints in a row where it stood (choice room hidden-start-9106-22)."""
+    e, p = ctx.mem.explore, ctx.p
+    if p["explore_backup_s"] <= 0 or e.backups >= 1:
+        return False
+    n = len(ctx.ranges)
+    if not sensing.nearest_in(ctx.ranges, sensing.front_indices(n)) < p["explore_backup_front_m"]:
+        return False
+    if sensing.nearest_in(ctx.ranges, sensing.back_indices(n)) < p["explore_backup_clear_m"]:
+        return False
+    e.backup_t, e.backups, e.held_t = ctx.t, e.backups + 1, None
+    ctx.note = "explore: held nose to an echo, backing off"
+    back_off(ctx)
+    return True
+
+
+def back_off(ctx: Ctx) -> None:
+    """Straight back at `explore_backup_v`, the head sweeping as in a travel."""
+    ctx.scan_v, ctx.scan_w = -ctx.p["explore_backup_v"], 0.0
+    sweep_head(ctx)
+
+
+def backing_up(ctx: Ctx) -> bool:
+    """A back-off is on this tick (its command set); at its end the travel is planned again
+    from where it stands (True then too, the command that of the new path)."""
+    e, p = ctx.mem.explore, ctx.p
+    if e.backup_t is None:
+        return False
+    if ctx.t - e.backup_t < p["explore_backup_s"]:
+        back_off(ctx)
+        return True
+    e.backup_t, e.replan_xy = None, None
+    e.replan_t = ctx.t  # holds are counted from here
+    if not replan_from_here(ctx):
+        give_up_goal(ctx, "no way after backing off")
+        return True
+    drive_path(ctx)
+    return True
 
 
 def replan_held(ctx: Ctx) -> bool:
@@ -267,20 +315,32 @@ def replan_held(ctx: Ctx) -> bool:
     that pure pursuit cut, and looked for her 131 s (fresh room hidden-start-9116-107). A
     travel held where it began is not replanned: in a doorway the same path was held again,
     viewpoint after viewpoint (choice room hidden-start-9106-22)."""
-    e, p, g = ctx.mem.explore, ctx.p, coarse(ctx)
-    if g is None or e.replans >= p["explore_replans"] or e.replan_xy is None:
+    e, p = ctx.mem.explore, ctx.p
+    if e.replans >= p["explore_replans"] or e.replan_xy is None:
         return False
     if math.dist(ctx.pose[:2], e.replan_xy) < p["explore_replan_moved_m"]:
+        return False
+    if not replan_from_here(ctx):
+        return False
+    e.replans += 1
+    ctx.note = f"explore: held by a stop, planned again ({e.replans})"
+    return True
+
+
+def replan_from_here(ctx: Ctx) -> bool:
+    """The path to the travel's goal planned again from the pose (round what the ring
+    met); False, the path kept, when there is none."""
+    e, p, g = ctx.mem.explore, ctx.p, coarse(ctx)
+    if g is None:
         return False
     path = gridplan.path_to(
         g, ctx.pose[:2], g.cell_of(e.goal), p["explore_unknown_cost"], p["explore_near_cost"]
     )
     if path is None:
         return False
-    e.path, e.replans, e.replan_t, e.held_t = path, e.replans + 1, ctx.t, None
+    e.path, e.replan_t, e.held_t = path, ctx.t, None
     e.replan_xy = (float(ctx.pose[0]), float(ctx.pose[1]))
     e.best_m, e.best_t = math.inf, ctx.t
-    ctx.note = f"explore: held by a stop, planned again ({e.replans})"
     return True
 
 
@@ -311,8 +371,12 @@ def travel(ctx: Ctx) -> None:
         begin_look(e, ctx.head)
         look(ctx)
         return
+    if backing_up(ctx):
+        return
     if stop_held(ctx):
         remember_bump(ctx)
+        if start_backup(ctx):
+            return
         if replan_held(ctx):
             drive_path(ctx)
             return
@@ -393,6 +457,12 @@ def drive_path(ctx: Ctx) -> None:
     if e.kind == "suspect":
         hold_gaze(ctx, math.atan2(e.target[1] - ctx.pose[1], e.target[0] - ctx.pose[0]))
         return
+    sweep_head(ctx)
+
+
+def sweep_head(ctx: Ctx) -> None:
+    """The head sweeps +-`explore_head_rad` while the body travels."""
+    e, p = ctx.mem.explore, ctx.p
     limit = e.head_dir * p["explore_head_rad"]
     if abs(ctx.head - limit) <= p["scan_limit_tol"]:
         e.head_dir = -e.head_dir
