@@ -122,13 +122,33 @@ def test_visible_unknown_counts_the_unknown_in_sight_only():
     g = Coarse((0.0, 0.0), 0.1, lethal, ~blank, lethal)
     [walled] = gridplan.visible_unknown(g, [(20, 20)], 1.0)
     assert full / 2 < walled < full
-    # the unknown only beyond the wall: none in sight; without the wall, some
-    unknown = blank.copy()
-    unknown[:, 30:] = True
+    # 8 x 8 m, the unknown only beyond a wall 2 m east of the eye (all within 3 m of it
+    # inside the grid): none in sight; without the wall, some
+    wide = np.zeros((80, 80), dtype=bool)
+    unknown, lethal = wide.copy(), wide.copy()
+    unknown[:, 60:] = True
+    lethal[:, 55] = True
     g = Coarse((0.0, 0.0), 0.1, lethal, unknown, lethal)
-    assert gridplan.visible_unknown(g, [(5, 20)], 3.0)[0] == 0.0
-    g = Coarse((0.0, 0.0), 0.1, blank, unknown, blank)
-    assert gridplan.visible_unknown(g, [(5, 20)], 3.0)[0] > 0.0
+    assert gridplan.visible_unknown(g, [(35, 40)], 3.0)[0] == 0.0
+    g = Coarse((0.0, 0.0), 0.1, wide, unknown, wide)
+    assert gridplan.visible_unknown(g, [(35, 40)], 3.0)[0] > 0.0
+
+
+def test_visible_unknown_counts_what_lies_beyond_the_grid():
+    # all seen free: an eye 0.5 m in from the east edge sees unknown only past the edge,
+    # the samples 0.6..1.0 m out along the rays within 60 deg of east, and the half-plane
+    # past the edge holds about as much as when the grid reaches on and is unknown there
+    seen = np.zeros((40, 40), dtype=bool)
+    g = Coarse((0.0, 0.0), 0.1, seen, seen, seen)
+    assert gridplan.visible_unknown(g, [(20, 20)], 1.0)[0] == 0.0
+    [edge] = gridplan.visible_unknown(g, [(34, 20)], 1.0)
+    wider = np.zeros((40, 80), dtype=bool)
+    past = wider.copy()
+    past[:, 40:] = True
+    g = Coarse((0.0, 0.0), 0.1, wider, past, wider)
+    [held] = gridplan.visible_unknown(g, [(34, 20)], 1.0)
+    assert edge == pytest.approx(held)
+    assert edge > 0.0
 
 
 def test_carrot_looks_ahead_along_the_path():

@@ -218,7 +218,11 @@ def visible_unknown(g: Coarse, cells, view_m: float, rays: int = 64) -> np.ndarr
     """(K,) unknown area (m^2) each cell's eye would see within view_m: along each of `rays`
     rays, the unknown samples (every cell's side) before the first lethal one, each worth
     its ring's area r dr dtheta. Unknown behind a wall or a block is out of sight; the
-    shadow behind a block is in sight from beside it, the next room through its door."""
+    shadow behind a block is in sight from beside it, the next room through its door.
+    Samples beyond the grid's edge are unknown too: the rolling map holds 5 m either side,
+    and a frontier near its edge looked poorer than one the map held whole, so the robot
+    drove to a corner it had nearly seen while she was in the unmapped half of the room
+    (fresh room hidden-start-9117-46, found at 70.2 s)."""
     if len(cells) == 0:
         return np.zeros(0)
     eyes = np.array([g.centre(c) for c in cells])  # (K, 2)
@@ -233,7 +237,7 @@ def visible_unknown(g: Coarse, cells, view_m: float, rays: int = 64) -> np.ndarr
     i, j = np.clip(i, 0, cols - 1), np.clip(j, 0, rows - 1)
     hit = g.lethal[j, i] & inside
     in_sight = np.cumsum(hit, axis=2) == 0
-    unknown = g.unknown[j, i] & inside & in_sight
+    unknown = (g.unknown[j, i] | ~inside) & in_sight
     area = steps * g.res * (2.0 * math.pi / rays)  # (S,): r dr dtheta
     return (unknown * area[None, None, :]).sum(axis=(1, 2))
 
