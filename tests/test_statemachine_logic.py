@@ -924,6 +924,20 @@ def test_in_the_zone_with_the_map_stop_holding_the_drive_it_settles_there():
     assert out["statemachine/state"]["base"] == "approach" and out["cmd/drive"]["v"] > 0.0
 
 
+def test_in_the_zone_with_an_echo_stop_holding_the_drive_it_settles_there():
+    """2.87 m from her with a decoy just off the body's front, beside the front cone: the echo
+    stop held the last forward command and the approach settles in the zone (fresh room
+    hidden-start-9118-89 stood there, held, for 220 s). Outside the zone the hold alone is
+    not enough."""
+    logic = prime("approach", stop_t=T - 0.1)
+    out = logic.step(inputs(range_m=2.87), T)
+    assert logic.fired[1].row.guard_name == "in_zone_blocked"
+    assert out["statemachine/state"]["base"] == "idle"
+    logic = prime("approach", stop_t=T - 0.1)
+    out = logic.step(inputs(range_m=3.2), T)
+    assert out["statemachine/state"]["base"] != "idle"
+
+
 def test_a_retreat_blocked_ahead_just_inside_the_zone_settles_there():
     # the retreat drives away from her and meets a wall 2.014 m from her: short of the inner
     # zone, but in the zone by more than zone_edge_tol_m; nothing lets the range open further

@@ -44,13 +44,17 @@ def within_creep_reach(ctx: Ctx) -> bool:
 def in_zone_blocked(ctx: Ctx) -> bool:
     """Seen inside the follow zone (`zone_edge_tol_m` inside its near edge, where a retreat
     ends, `blocked_zone_margin_m` inside its far edge) with an obstruction within
-    `obstacle_m` ahead or the map's stop holding the drive forward: the inner zone cannot be
-    reached straight on, and this is enough. A retreat whose way ahead was blocked 2.014 m
-    from her, short of the 2.05 m this asked for on the near edge too, stood there to the
-    time limit (room 9507-5); 2.83 m from her, a low box below the ring's beams before it,
-    the approach went round by a plan 0.00 m long and back, for 180 s (choice room 9106-3)."""
-    p = ctx.p
-    ahead = front_range(ctx) < p["obstacle_m"] or ctx.mem.map_stop_t is not None
+    `obstacle_m` ahead or a stop (the ring's, the map's or an echo's) holding the drive
+    forward: the inner zone cannot be reached straight on, and this is enough. A retreat
+    whose way ahead was blocked 2.014 m from her, short of the 2.05 m this asked for on the
+    near edge too, stood there to the time limit (room 9507-5); 2.83 m from her, a low box
+    below the ring's beams before it, the approach went round by a plan 0.00 m long and
+    back, for 180 s (choice room 9106-3); 2.87 m from her, a decoy 0.1 m off the body's
+    front beside the front cone, the echo stop held the approach for 220 s (fresh room
+    hidden-start-9118-89)."""
+    p, m = ctx.p, ctx.mem
+    held = m.map_stop_t is not None or m.stop_t is not None
+    ahead = front_range(ctx) < p["obstacle_m"] or held
     if not seen_by_marker(ctx) or not ahead or view_hidden(ctx):
         return False
     near = p["follow_min_m"] + p["zone_edge_tol_m"]
