@@ -650,9 +650,29 @@ def test_a_travel_blocked_by_an_echo_takes_the_arc_of_the_fan_that_passes_it():
         ctx.scan_v, ctx.scan_w = 0.3, 0.0
         ctx.mem.echoes = [(0.5, 0.5, np.array([echo]), np.array([0.15]), np.zeros(1, bool))]
         assert explore.arc_meets_echo(ctx)
-        explore.pass_echoes(ctx, (1.0, 0.0))
+        explore.pass_obstruction(ctx, (1.0, 0.0))
         if moves:
             assert (ctx.scan_v, ctx.scan_w) == (0.15, 0.0)
             assert not explore.arc_meets(ctx, ctx.scan_v, ctx.scan_w)
         else:
             assert (ctx.scan_v, ctx.scan_w) == (0.0, 0.0)
+
+
+def test_a_travel_arc_into_a_mapped_cell_takes_the_arc_of_the_fan_that_passes_it():
+    """A jamb cell left ahead, centre (0.275, 0.225): the straight arc to the carrot at
+    0.4 m/s carries the body (0.25 m, with the map's 0.04 m margin) to (0.2, 0), 0.237 m
+    from it, and the map's stop would hold it at once (a 0.85 m door, fresh room
+    hidden-start-9118-147: every travel through it given up, held by a stop). The travel
+    takes an arc of the fan that passes the cell and comes nearer the carrot instead."""
+    from services.statemachine import pursuit
+    from services.statemachine.context import Ctx
+
+    logic, e = travelling_east()
+    grid = open_grid()
+    grid["cells"][104, 105] = LETHAL  # row y in [0.20, 0.25), column x in [0.25, 0.30)
+    ctx = Ctx(t=1.0, p=logic.p, mem=logic.mem, pose=(0.0, 0.0, 0.0), grid=grid)
+    ctx.ranges = np.full(8, np.nan)
+    assert pursuit.sweep_hits(grid, ctx.pose, logic.p["explore_v"], 0.0, logic.p)
+    explore.drive_path(ctx)
+    assert ctx.scan_v > 0.0 and ctx.scan_w < 0.0  # round the cell, on its right
+    assert not pursuit.sweep_hits(grid, ctx.pose, ctx.scan_v, ctx.scan_w, logic.p)

@@ -446,8 +446,8 @@ def drive_path(ctx: Ctx) -> None:
     want = min(p["explore_v"], dist) * control.alignment_factor(bearing, p)
     ctx.scan_v = min(want, control.obstacle_speed_cap(front_range(ctx), p, p["explore_v"]))
     ctx.scan_w = control.turn_rate(bearing, p)
-    if arc_meets_echo(ctx):
-        pass_echoes(ctx, aim)
+    if arc_meets_echo(ctx) or arc_meets_map(ctx):
+        pass_obstruction(ctx, aim)
     ctx.scan_w = control.spare_flank(ctx.scan_v, ctx.scan_w, ctx.ranges, p["stop_m"])
     crawling = want > p["explore_crawl_v"] and ctx.scan_v < p["explore_crawl_v"]
     e.held_t = held_since(e.held_t, crawling, ctx.t)
@@ -470,14 +470,14 @@ def sweep_head(ctx: Ctx) -> None:
     ctx.head_target, ctx.head_rate = limit, p["scan_rate"]
 
 
-def pass_echoes(ctx: Ctx, aim) -> None:
-    """The travel's arc meets a recent echo: the arc of the fan (pursuit.fan_turn) at half
-    the speed that comes nearer the carrot and meets neither an echo nor a lethal cell;
-    else a turn in place (a disc turning on the spot meets nothing). Beside a wardrobe the
-    copies of its corner's echo, spread across the cone, lay in seen free space beside the
-    way: turning in place toward the carrot gained nothing, a stop held for
-    `explore_held_s` gave the viewpoint up, and so did the next eight (choice room
-    hidden-start-9106-33, found at 81.9 s)."""
+def pass_obstruction(ctx: Ctx, aim) -> None:
+    """The travel's arc meets a recent echo or a lethal cell: the arc of the fan
+    (pursuit.fan_turn) at half the speed that comes nearer the carrot and meets neither an
+    echo nor a lethal cell; else a turn in place (a disc turning on the spot meets
+    nothing). Beside a wardrobe the copies of its corner's echo, spread across the cone,
+    lay in seen free space beside the way: turning in place toward the carrot gained
+    nothing, a stop held for `explore_held_s` gave the viewpoint up, and so did the next
+    eight (choice room hidden-start-9106-33, found at 81.9 s)."""
     p = ctx.p
     v = 0.5 * ctx.scan_v
 
@@ -486,6 +486,14 @@ def pass_echoes(ctx: Ctx, aim) -> None:
 
     w = pursuit.fan_turn(ctx.pose, aim, v, meets, p)
     ctx.scan_v, ctx.scan_w = (v, w) if w is not None else (0.0, ctx.scan_w)
+
+
+def arc_meets_map(ctx: Ctx) -> bool:
+    """The arc the travel commands sweeps the body, with the map stop's margin, into a
+    lethal cell over `map_horizon_s`: the map's stop would hold it. At a door 0.85 m wide
+    the straight arc to the carrot met a jamb's cell, and every travel through the door was
+    held there and given up (fresh room hidden-start-9118-147)."""
+    return pursuit.sweep_hits(ctx.grid, ctx.pose, ctx.scan_v, ctx.scan_w, ctx.p)
 
 
 def arc_meets_echo(ctx: Ctx) -> bool:
