@@ -194,6 +194,44 @@ def test_table_rooms_put_a_legless_top_in_the_way(tmp_path):
         assert generate.seen_from_start(sc) and homes.reachable(sc)
 
 
+def test_the_depth_camera_sees_a_height_from_the_distance_of_its_field_and_range():
+    from services.referee import homes
+
+    # eye 0.9 m, 60 deg field: a top at 0.61 m from 0.29 / tan(30 deg) = 0.502 m; a part
+    # spanning the eye's height from the least range (0.5 m); 0.2 m above the eye from
+    # sqrt(0.5^2 - 0.2^2) = 0.458 m (the range is the longer way round)
+    assert homes.near_sight_m(0.9, (0.57, 0.61), 60.0, 0.5) == pytest.approx(0.5023, abs=1e-4)
+    assert homes.near_sight_m(0.9, (0.6, 1.0), 60.0, 0.5) == pytest.approx(0.5)
+    assert homes.near_sight_m(0.9, (1.1, 1.15), 60.0, 0.5) == pytest.approx(0.4583, abs=1e-4)
+
+
+def table_top_at(sc, gap_m: float, z=(0.57, 0.61)):
+    """sc with one 1.0 x 0.8 m box at heights z, its near side gap_m ahead of the robot."""
+    import dataclasses
+
+    from services.referee.scenario import Obstacle
+
+    x, y, yaw = sc.robot_pose
+    c = (x + (gap_m + 0.4) * math.cos(yaw), y + (gap_m + 0.4) * math.sin(yaw))
+    top = Obstacle("box", c, (0.8, 1.0), yaw, None, z)
+    return dataclasses.replace(sc, obstacles=(top,))
+
+
+def test_a_start_blind_to_a_table_top_is_refused_and_the_room_drawn_again(monkeypatch):
+    from services.referee import homes
+
+    sc = parse_scenario(homes.draw_special_room(9528, 25, "table", None))
+    assert not homes.blind_start(sc)
+    assert homes.blind_start(table_top_at(sc, 0.40))  # the camera sees it from 0.50 m
+    assert not homes.blind_start(table_top_at(sc, 0.55))
+    assert not homes.blind_start(table_top_at(sc, 0.10, z=(0.0, 0.6)))  # the ring sees it
+    assert not homes.blind_start(table_top_at(sc, 0.10, z=(1.3, 1.4)))  # above the body
+    monkeypatch.setattr(homes, "blind_start", lambda _sc: False)
+    before = parse_scenario(homes.draw_special_room(9528, 25, "table", None))
+    monkeypatch.undo()
+    assert homes.blind_start(before)  # the room the rule refused: 0.40 m from a top
+
+
 def generate_box(o) -> dict:
     return {"kind": "box", "center": o.center, "size": o.size, "yaw": o.yaw, "z": o.z}
 

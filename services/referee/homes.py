@@ -10,7 +10,8 @@
   the robot (``beside``), or in the next room through a doorway (``doorway``).
 
 Every room is refused, and drawn again, when the oracle finds no standpoint the robot's
-disc can reach and see her from (a subject that can never be reached or seen).
+disc can reach and see her from (a subject that can never be reached or seen), or when the
+robot would start blind to something it could drive into (`blind_start`).
 Room k depends only on (seed, k, category).
 """
 
@@ -97,10 +98,53 @@ def start_view(sc, turned: bool):
     return world, visible, tracked
 
 
+def near_sight_m(eye_z: float, z: tuple[float, float], vfov_deg: float, min_range_m: float):
+    """The least horizontal distance from the depth camera at which it sees any part of
+    heights `z` (bottom, top): the part nearest the eye's height, inside half the vertical
+    field and no nearer than the camera's least range."""
+    dz = abs(eye_z - min(max(eye_z, z[0]), z[1]))
+    by_field = dz / math.tan(math.radians(vfov_deg) / 2.0)
+    by_range = math.sqrt(max(min_range_m * min_range_m - dz * dz, 0.0))
+    return max(by_field, by_range)
+
+
+def footprint_gap(ob, xy) -> float:
+    """Horizontal distance from point xy to an obstacle's footprint (0 inside it)."""
+    p = np.asarray(xy, dtype=float)
+    if ob.kind != "box":
+        return max(math.dist(p, ob.center) - ob.radius, 0.0)
+    corners = oracle.box_corners(ob.center, ob.size, ob.yaw)
+    if oracle.point_in_polygon(p[None, :], corners)[0]:
+        return 0.0
+    sides = oracle.polygon_edges(corners)
+    return float(oracle.point_segment_distance(p[None, :], sides[:, 0], sides[:, 1]).min())
+
+
+def blind_start(sc) -> bool:
+    """The robot starts where no sensor sees an obstacle it could drive into: one in the
+    body's height whose underside is above the ring's beams, nearer the depth camera (on
+    the body's axis) than it sees that obstacle's heights (`near_sight_m`). Room
+    table-9528-25 started 0.40 m from a table top's corner at 0.57-0.61 m, which the
+    camera sees from 0.50 m on: the robot drove into it at 1.0 s (docs/limits.md)."""
+    from services.referee.profile import load_profile
+
+    profile = load_profile(sc.robot_profile)
+    depth, ring = profile["depth"], profile["ultrasonic"]
+    eye = oracle.EYE_Z_M
+    for ob in sc.obstacles:
+        if not oracle.blocks_body(ob.z) or ob.z[0] <= ring["mount_height_m"]:
+            continue
+        need = near_sight_m(eye, ob.z, depth["vfov_deg"], depth["min_range_m"])
+        if footprint_gap(ob, sc.robot_pose[:2]) < need:
+            return True
+    return False
+
+
 def acceptable(sc, category: str, sub: str | None) -> bool:
-    """Reachable, and what the category promises: in sight from the start (table, passage);
-    out of the depth camera's view in the way the sub-kind says (hidden-start)."""
-    if not reachable(sc):
+    """Reachable, not a blind start, and what the category promises: in sight from the
+    start (table, passage); out of the depth camera's view in the way the sub-kind says
+    (hidden-start)."""
+    if not reachable(sc) or blind_start(sc):
         return False
     if category != "hidden-start":
         return G.seen_from_start(sc)
