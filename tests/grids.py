@@ -16,4 +16,5 @@ def uniform_grid(value: int = FREE, centre=(0.0, 0.0), size_m: float = 10.0, res
         "height": n,
         "robot": [centre[0], centre[1], 0.0],
         "cells": np.full((n, n), value, dtype=np.uint8),
+        "top": np.zeros((n, n), dtype=np.uint8),
     }

@@ -92,6 +92,40 @@ def test_goal_cells_ring_and_shadow():
     assert all(1.0 <= d(i, j) <= 1.5 for j, i in zip(*np.nonzero(goals), strict=True))
 
 
+def test_the_sight_line_by_hand():
+    line = P.sight_line(0.79, 0.9, 2.8, 0.03)
+    # 1.4 m from her (half way to 2.8 m): 0.79 + 0.11 / 2 - 0.03 = 0.815; beyond 2.8 m: 0.87
+    assert line(np.array([0.0, 1.4, 5.0])) == pytest.approx([0.76, 0.815, 0.87])
+
+
+def test_coarse_top_is_the_highest_lethal_cell_and_unknown_height_hides_all():
+    cells = np.array([[254, 254, 0, 0], [0, 0, 0, 254], [254, 0, 0, 0], [0, 0, 0, 0]], np.uint8)
+    top = np.array([[60, 75, 90, 0], [0, 0, 0, 255], [61, 0, 0, 0], [0, 0, 0, 0]], np.uint8)
+    got = P.coarse_top(cells, top, 2)  # the 90 of a cell not lethal is not an obstacle
+    assert got.tolist() == [[0.75, math.inf], [0.61, 0.0]]
+    assert P.coarse_top(cells, None, 2).tolist() == [[math.inf, math.inf], [math.inf, 0.0]]
+
+
+def test_her_sight_passes_over_a_low_row_and_not_over_a_high_one():
+    # her at (1.05, 2.05); a row 1.0 m east of her (x in [2.0, 2.1)) from y 0.5 to 3.6
+    occupied = np.zeros((41, 41), bool)
+    occupied[5:36, 20] = True
+    lethal = np.zeros_like(occupied)
+    her = (1.05, 2.05)
+    east = (slice(None), slice(21, None))
+
+    def goals(height):
+        over = (np.where(occupied, height, 0.0), P.sight_line(0.79, 0.9, 1.5, 0.03))
+        return P.goal_cells(occupied, lethal, ORIGIN, RES, her, (1.0, 1.5), 0.2, over=over)
+
+    assert not P.goal_cells(occupied, lethal, ORIGIN, RES, her, (1.0, 1.5), 0.2)[east].any()
+    assert goals(0.6)[east].any()  # a 0.6 m cabinet: she is seen over it
+    assert not goals(0.9)[east].any()  # a sofa's back at 0.9 m hides her chest
+    assert goals(0.6).sum() == P.goal_cells(
+        np.zeros_like(occupied), lethal, ORIGIN, RES, her, (1.0, 1.5), 0.2
+    ).sum()
+
+
 def test_plan_side_straight_and_diagonal_costs():
     cost = np.ones((5, 5))
     goals = np.zeros((5, 5), bool)

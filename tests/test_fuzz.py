@@ -595,6 +595,9 @@ def hostile_grid(rng: random.Random, pose) -> dict:
         ).reshape(height, width)
     body = {"origin": origin, "resolution": resolution, "frame": "odom", "width": width}
     body.update({"height": height, "robot": robot, "cells": cells})
+    body["top"] = np.array(
+        [rng.choice([0, 1, 80, 254, 255]) for _ in range(width * height)], np.uint8
+    ).reshape(height, width)
     return body
 
 

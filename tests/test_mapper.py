@@ -103,6 +103,27 @@ def test_a_point_at_a_known_pixel_marks_the_known_cell():
     assert turned.grid.depth[140, 99] == pytest.approx(P["l_hit_depth"])
 
 
+def test_a_lethal_cell_carries_the_highest_point_seen_in_it():
+    img = np.zeros((H, W), np.uint16)
+    img[210, 254] = 2000  # 0.908 m high, cell (140, 100) (the test above)
+    img[218, 254] = 2000  # the same column lower: 0.9 - 2 * (218.5 - 212) / FY
+    mapper = M.Logic()
+    for t in (0.0, 0.1):  # two frames: 2 * 0.85 >= lethal_l 1.2
+        grid = mapper.step(inputs(depth=img), t)["mapper/grid"]
+    assert grid["cells"][100, 140] == M.LETHAL
+    assert mapper.grid.top[100, 140] == pytest.approx(0.9 + 2.0 * (212 - 210.5) / FY, abs=1e-4)
+    assert grid["top"][100, 140] == 91  # 90.8 cm rounded up
+    assert np.count_nonzero(grid["top"]) == 1
+
+
+def test_lethal_tops_by_hand():
+    cells = np.array([[254, 254, 254, 0]], np.uint8)
+    depth = np.array([[2.0, 2.0, 0.0, 2.0]], np.float32)  # the third: the ring's alone
+    top = np.array([[0.604, 0.0, 0.7, 0.8]], np.float32)
+    got = M.lethal_tops(cells, depth, top, 1.2)
+    assert got.tolist() == [[61, 255, 255, 0]]  # no height seen: unknown; not lethal: 0
+
+
 def test_a_floor_point_and_a_point_over_the_body_mark_nothing():
     img = np.zeros((H, W), np.uint16)
     img[400, 254] = int(0.9 / ((400.5 - 212) / FY) * 1000)  # the floor at 1.75 m
@@ -324,16 +345,18 @@ def bad_grids():
         "height": 3,
         "robot": [0.0, 0.0, 0.0],
         "cells": np.zeros((3, 4), np.uint8),
+        "top": np.zeros((3, 4), np.uint8),
     }
     return good, [
         ({**good, "cells": np.zeros((4, 3), np.uint8)}, "cells"),
+        ({**good, "top": np.zeros((3, 5), np.uint8)}, "top"),
         ({**good, "origin": [0.0, math.inf]}, "origin[1]"),
         ({**good, "robot": [math.nan, 0.0, 0.0]}, "robot[0]"),
         ({**good, "resolution": 0.0}, "resolution"),
     ]
 
 
-@pytest.mark.parametrize("case", range(4))
+@pytest.mark.parametrize("case", range(5))
 def test_a_malformed_grid_is_refused_naming_its_field(case):
     _, bad = bad_grids()
     body, field = bad[case]

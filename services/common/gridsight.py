@@ -11,11 +11,20 @@ import numpy as np
 
 
 def ray_reach(
-    blocked: np.ndarray, origin, res: float, eye_xy, max_m: float, skip_m: float, rays: int
+    blocked: np.ndarray,
+    origin,
+    res: float,
+    eye_xy,
+    max_m: float,
+    skip_m: float,
+    rays: int,
+    over=None,
 ) -> np.ndarray:
     """(rays,) distance (m) from `eye_xy` to the first blocked cell along each of `rays`
     rays (ray k at angle 2 pi k / rays; sampled every res / 2 from `skip_m` out to `max_m`;
-    inf when the ray meets none). A point is seen when it is nearer than its ray's reach."""
+    inf when the ray meets none). A point is seen when it is nearer than its ray's reach.
+    With `over` = (heights (h, w) m, line): a blocked cell stops a ray only where its height
+    exceeds line(d) (m, of the distances d along the ray): the sight passes over it."""
     h, w = blocked.shape
     angles = np.arange(rays) * (2.0 * math.pi / rays)
     steps = np.arange(skip_m, max_m + res, res / 2.0)
@@ -26,6 +35,11 @@ def ray_reach(
     inside = (i >= 0) & (i < w) & (j >= 0) & (j < h)
     hit = np.zeros(i.shape, dtype=bool)
     hit[inside] = blocked[j[inside], i[inside]]
+    if over is not None:
+        heights, line = over
+        high = np.zeros(i.shape, dtype=bool)
+        high[inside] = heights[j[inside], i[inside]] > np.broadcast_to(line(steps), i.shape)[inside]
+        hit &= high
     first = np.where(hit.any(axis=1), steps[np.argmax(hit, axis=1)], np.inf)  # (rays,)
     return first
 
@@ -48,11 +62,13 @@ def goal_cells(
     zone_m: tuple[float, float],
     skip_end_m: float,
     rays: int = 180,
+    over=None,
 ) -> np.ndarray:
     """bool (h, w): cells whose centre is zone_m[0]..zone_m[1] from her, not lethal (the body
     fits there), that she sees past the obstacles on the grid (`ray_reach`; her own body,
     within skip_end_m, left out). The decider's goal for a plan; the search's standpoints
-    round a body whose chest is hidden."""
+    round a body whose chest is hidden. `over`: as ray_reach's, her sight passing over
+    what is lower than its line."""
     h, w = occupied.shape
     jj, ii = np.mgrid[0:h, 0:w]
     cx, cy = origin[0] + (ii + 0.5) * res, origin[1] + (jj + 0.5) * res
@@ -60,7 +76,7 @@ def goal_cells(
     ring = (d >= zone_m[0]) & (d <= zone_m[1]) & ~lethal
     where = np.flatnonzero(ring)
     if len(where):
-        first = ray_reach(occupied, origin, res, her_xy, zone_m[1], skip_end_m, rays)
+        first = ray_reach(occupied, origin, res, her_xy, zone_m[1], skip_end_m, rays, over)
         pts = np.stack([cx.ravel()[where], cy.ravel()[where]], axis=1)
         ring.ravel()[where[~seen_cells(first, pts, her_xy, res)]] = False
     return ring

@@ -119,7 +119,8 @@ def samples() -> dict[str, dict]:
 
 
 def grid_sample() -> dict:
-    """A 3 x 4 grid: free, a cost, lethal and unknown cells."""
+    """A 3 x 4 grid: free, a cost, lethal and unknown cells; of the lethal ones one 0.62 m
+    high, one of unknown height."""
     cells = np.array([[0, 0, 254, 255], [0, 128, 254, 255], [255, 255, 255, 255]], np.uint8)
     return {
         "origin": [-3.5, -1.5],
@@ -129,6 +130,7 @@ def grid_sample() -> dict:
         "height": 3,
         "robot": [1.5, 3.5, 0.0],
         "cells": cells,
+        "top": np.array([[0, 0, 62, 0], [0, 0, 255, 0], [0, 0, 0, 0]], np.uint8),
     }
 
 
@@ -170,6 +172,7 @@ def refused() -> list[dict]:
             "path.shape",
         ),
         ("grid shape", "mapper.grid", {**grid_sample(), "width": 5}, "cells"),
+        ("top shape", "mapper.grid", {**grid_sample(), "top": np.zeros((3, 5), np.uint8)}, "top"),
         (
             "non-finite origin",
             "mapper.grid",

@@ -11,7 +11,9 @@ inflated), in the odometry frame. The planner
    obstacle may fill its cell up to its edge; beyond, a cost decaying as exp(-k d) over the
    inflation margin);
 3. finds the goal: the cells of the follow zone round her (`zone_m` from her) from which the
-   grid has a clear line of sight to her (`goal_cells`, `line_of_sight_on_grid`);
+   grid has a clear line of sight to her (`goal_cells`, `line_of_sight_on_grid`); the sight
+   passes over an obstacle lower than the line from her chest to the camera at the zone's
+   far edge (`sight_line`, on the grid's `top`: a sofa's seat, a low cabinet);
 4. for each side, closes the other with a virtual wall from the first blocked cell of the
    straight line robot -> her, outward (`virtual_wall`), and runs A* on 8-connected cells
    (`plan_side`; costs per metre: 1 + inflation + unknown + the map's own cost);
@@ -55,6 +57,7 @@ class PlanGrid:
     occupied: np.ndarray  # bool (h, w): an obstacle cell (not inflated)
     unknown: np.ndarray  # bool (h, w): no evidence
     cost: np.ndarray  # float (h, w) in [0, 1]: the map's own cost of a known, free-ish cell
+    top: np.ndarray  # float (h, w) m: the highest lethal cell of the block (inf unknown, 0 none)
 
 
 @dataclass(frozen=True)
@@ -78,6 +81,36 @@ def coarsen(cells: np.ndarray, factor: int) -> tuple[np.ndarray, np.ndarray, np.
     unknown = (blocks == UNKNOWN).all(axis=2)
     known = np.where(blocks < LETHAL, blocks, 0).max(axis=2)
     return occupied, unknown & ~occupied, known.astype(float) / 253.0
+
+
+TOP_UNKNOWN = 255  # the grid's `top` of a lethal cell whose height is not known
+
+
+def coarse_top(cells: np.ndarray, top, factor: int) -> np.ndarray:
+    """Blocks of `factor` x `factor` cells: the highest of their lethal cells' heights (m;
+    inf where one's height is not known, as every lethal cell's without a `top`; 0 without
+    a lethal cell)."""
+    cells = np.asarray(cells, dtype=np.uint8)
+    lethal = cells == LETHAL
+    if top is None:
+        m = np.where(lethal, np.inf, 0.0)
+    else:
+        t = np.asarray(top)
+        m = np.where(t >= TOP_UNKNOWN, np.inf, t / 100.0)
+        m = np.where(lethal, m, 0.0)
+    h, w = (cells.shape[0] // factor) * factor, (cells.shape[1] // factor) * factor
+    return m[:h, :w].reshape(h // factor, factor, w // factor, factor).max(axis=(1, 3))
+
+
+def sight_line(chest_m: float, eye_m: float, far_m: float, margin_m: float):
+    """line(d): the height (m) of the sight line d from her chest toward a camera at the
+    follow zone's far edge (`far_m`), less `margin_m`: the lowest the line runs there over
+    every standpoint of the zone (a nearer camera sees over more)."""
+
+    def line(d):
+        return chest_m + (eye_m - chest_m) * np.minimum(np.asarray(d) / far_m, 1.0) - margin_m
+
+    return line
 
 
 def window(grid: dict, factor: int, corners, margin_m: float) -> tuple[slice, slice]:
@@ -104,11 +137,15 @@ def plan_grid(grid: dict, plan_res: float, corners=None, margin_m: float = 0.0) 
     if corners is not None:
         rows, cols = window(grid, factor, corners, margin_m)
     occupied, unknown, cost = coarsen(cells[rows, cols], factor)
+    top = grid.get("top")
+    top = coarse_top(
+        cells[rows, cols], None if top is None else np.asarray(top)[rows, cols], factor
+    )
     origin = (
         float(grid["origin"][0]) + cols.start * res,
         float(grid["origin"][1]) + rows.start * res,
     )
-    return PlanGrid(origin, res * factor, occupied, unknown, cost)
+    return PlanGrid(origin, res * factor, occupied, unknown, cost, top)
 
 
 def cell_of(xy, origin, res: float) -> tuple[int, int]:
@@ -504,6 +541,9 @@ class PlanParams:
     heuristic_weight: float = 1.0
     clearance_m: float = 0.0
     blocked_view_m: float = 0.0
+    chest_m: float = 0.0  # the sight line (sight_line); 0, 0, 0: every obstacle hides her
+    eye_m: float = 0.0
+    sight_margin_m: float = 0.0
 
     @classmethod
     def from_params(cls, p: dict) -> PlanParams:
@@ -522,6 +562,9 @@ class PlanParams:
             heuristic_weight=p["heuristic_weight"],
             clearance_m=p["clearance_m"],
             blocked_view_m=p["blocked_view_m"],
+            chest_m=p["sight_chest_m"],
+            eye_m=p["sight_eye_m"],
+            sight_margin_m=p["sight_margin_m"],
         )
 
 
@@ -587,7 +630,10 @@ def plan_both_sides(
     )
     if start is None:
         return no_plan("robot boxed in")
-    goals = goal_cells(g.occupied, lethal, g.origin, g.res, her_xy, pp.zone_m, pp.sight_skip_m)
+    over = (g.top, sight_line(pp.chest_m, pp.eye_m, pp.zone_m[1], pp.sight_margin_m))
+    goals = goal_cells(
+        g.occupied, lethal, g.origin, g.res, her_xy, pp.zone_m, pp.sight_skip_m, over=over
+    )
     goals = away_from(goals, g.origin, g.res, blocked_views, pp.blocked_view_m)
     if not goals.any():
         return no_plan("no goal cell")

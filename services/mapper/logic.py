@@ -13,6 +13,12 @@ clears the ring layer (its beam passes under a table top, which must stay marked
 camera clears both, but only where it sees the whole band (see `full_band_m`). A cell's cost is
 the larger layer's: an obstacle either sensor saw wins.
 
+Heights: `top` holds the highest band point the depth camera put in each cell since the cell
+was last seen free (or cleared for a person). The message's `top` gives it, in cm, for the
+cells the depth camera holds lethal, and 255 for a lethal cell whose height is not known (the
+ring alone marked it): the camera, 0.9 m up, sees over a sofa's seat or a low cabinet to a
+chest behind, and the decider's line of sight passes over what is lower than it (docs/mapper.md).
+
 Depth. The head only yaws and the camera is level, so each image column is a vertical plane
 through the camera at the column's bearing. A pixel at forward depth z lies at horizontal range
 z * sqrt(1 + a^2) (a = the column's x/z slope) and height mount + z * s (s = the row's y/z slope).
@@ -446,6 +452,7 @@ class Grid:
         self.origin: tuple[float, float] | None = None
         self.depth = np.zeros((self.n, self.n), dtype=np.float32)
         self.ring = np.zeros((self.n, self.n), dtype=np.float32)
+        self.top = np.zeros((self.n, self.n), dtype=np.float32)
         self.tables = depth_tables(p, p["depth_min_m"])
         self.spread, self.ring_d = ring_samples(p)
         self.disc = disc_offsets(p["body_clear_m"], self.res)
@@ -470,6 +477,7 @@ class Grid:
         dj = int(round((new[1] - self.origin[1]) / self.res))
         self.depth = shift_layer(self.depth, di, dj)
         self.ring = shift_layer(self.ring, di, dj)
+        self.top = shift_layer(self.top, di, dj)
         self.origin = (self.origin[0] + di * self.res, self.origin[1] + dj * self.res)
 
     def blind_cells(self, pose, head: float | None) -> np.ndarray:
@@ -508,10 +516,20 @@ class Grid:
         """Flat indices of the cells that odom points (x, y) fall in (off-grid points dropped)."""
         return points_index(x, y, self.origin, self.res, self.n)
 
-    def hit_index(self, x, y, people) -> np.ndarray:
-        """index() of the hits that are not a person's."""
+    def hit_index(self, x, y, people, heights=None):
+        """index() of the hits that are not a person's; with `heights` (m per hit) also
+        those hits' heights, in the same order."""
         keep = ~near_bodies(x, y, people, self.p["body_clear_m"])
-        return self.index(x[keep], y[keep])
+        if heights is None:
+            return self.index(x[keep], y[keep])
+        return self.index_with(x[keep], y[keep], heights[keep])
+
+    def index_with(self, x, y, values):
+        """(index(), the values of the points that are on the grid)."""
+        i = np.floor((x - self.origin[0]) / self.res)
+        j = np.floor((y - self.origin[1]) / self.res)
+        inside = (i >= 0) & (i < self.n) & (j >= 0) & (j < self.n)
+        return (j[inside] * self.n + i[inside]).astype(np.intp), values[inside]
 
     def add_ring(self, pose, ranges_m, bearings, people) -> None:
         """Free up to each echo across its cone (to ring_max_m without one), occupied at it
@@ -533,7 +551,8 @@ class Grid:
         add_once(self.ring, hits, self.ring_change[2])
 
     def add_depth(self, pose, head: float, depth_mm: np.ndarray, people) -> None:
-        """Band points mark their cells; each column clears its plane where it saw the band."""
+        """Band points mark their cells and raise their `top`; each column clears its plane
+        where it saw the band (and forgets those cells' heights)."""
         p, t = self.p, self.tables
         zmm = sample_mm(depth_mm, t)
         band = band_of(zmm, t)
@@ -542,14 +561,19 @@ class Grid:
         cos_a, sin_a = np.cos(angle), np.sin(angle)
         pixels = np.flatnonzero(band)
         cols = t.col_of[pixels]
-        r = mm_to_m(zmm.reshape(-1)[pixels]) * t.range_per_z[cols]
-        hits = self.hit_index(*along(cx, cy, r, cos_a[cols], sin_a[cols]), people)
+        z = mm_to_m(zmm.reshape(-1)[pixels])
+        heights = p["mount_height_m"] + z * t.slope_up[pixels // t.cols.size, 0]
+        xy = along(cx, cy, z * t.range_per_z[cols], cos_a[cols], sin_a[cols])
+        hits, hit_heights = self.hit_index(*xy, people, heights)
         c, k = prefix_samples(t.free_d, column_free_range(zmm, band, t, p))
         free = along(cx, cy, t.free_d[k], cos_a[c], sin_a[c])
         free = free_not_hit(self.n, self.index(*free), hits)
         add_once(self.depth, free, self.depth_change[1])
         add_once(self.depth, hits, self.depth_change[2])
         add_once(self.ring, free, self.depth_on_ring[1])
+        top = self.top.reshape(-1)
+        top[free] = 0.0
+        np.maximum.at(top, hits, hit_heights)
 
     def clear_people(self, people) -> None:
         if len(people) == 0:
@@ -558,6 +582,7 @@ class Grid:
         for layer in (self.depth, self.ring):
             flat = layer.reshape(-1)
             flat[cells] = np.minimum(flat[cells], 0.0)
+        self.top.reshape(-1)[cells] = 0.0
 
     def clamp(self) -> None:
         for layer in (self.depth, self.ring):
@@ -566,6 +591,23 @@ class Grid:
     def cost_image(self) -> np.ndarray:
         logodds = combined(self.depth, self.ring, *self.scratch)
         return costs(logodds, self.cost_lut, self.p["l_min"], in_place=True)
+
+    def top_cm(self, cells: np.ndarray) -> np.ndarray:
+        """`lethal_tops` of this grid's costs and layers."""
+        return lethal_tops(cells, self.depth, self.top, self.p["lethal_l"])
+
+
+TOP_UNKNOWN = 255  # the message's `top` of a lethal cell whose height is not known
+
+
+def lethal_tops(cells: np.ndarray, depth: np.ndarray, top: np.ndarray, lethal_l: float):
+    """uint8 (n, n), cm: of each lethal cell the highest point the depth camera saw in it
+    (rounded up, at least 1) where the depth layer alone holds it lethal; TOP_UNKNOWN for a
+    lethal cell that does not (the ring marked it: its height is not known); 0 elsewhere."""
+    cm = np.clip(np.ceil(top * np.float32(100.0)), 1, TOP_UNKNOWN - 1)
+    known = (depth >= lethal_l) & (top > 0)
+    out = np.where(known, cm, TOP_UNKNOWN)
+    return np.where(cells == LETHAL, out, 0).astype(np.uint8)
 
 
 def plausible_pose(odom: dict | None, max_abs: float):
@@ -611,11 +653,11 @@ class Logic(ParamLogic):
     def snapshot(self):
         """What a step may change, to put back when it raised (see ServiceShell)."""
         g = self.grid
-        return g.depth.copy(), g.ring.copy(), g.origin, self.last_t
+        return g.depth.copy(), g.ring.copy(), g.top.copy(), g.origin, self.last_t
 
     def restore(self, saved) -> None:
         g = self.grid
-        g.depth, g.ring, g.origin, self.last_t = saved
+        g.depth, g.ring, g.top, g.origin, self.last_t = saved
 
     def refused(self, kind: str, message: dict | None, value) -> bool:
         """Count a message that was there but gave no usable value."""
@@ -665,6 +707,7 @@ class Logic(ParamLogic):
 
     def message(self, pose) -> dict:
         g = self.grid
+        cells = g.cost_image()
         return {
             "origin": [float(g.origin[0]), float(g.origin[1])],
             "resolution": float(g.res),
@@ -672,5 +715,6 @@ class Logic(ParamLogic):
             "width": g.n,
             "height": g.n,
             "robot": [float(v) for v in pose],
-            "cells": g.cost_image(),
+            "cells": cells,
+            "top": g.top_cm(cells),
         }
