@@ -121,9 +121,10 @@ def test_her_sight_passes_over_a_low_row_and_not_over_a_high_one():
     assert not P.goal_cells(occupied, lethal, ORIGIN, RES, her, (1.0, 1.5), 0.2)[east].any()
     assert goals(0.6)[east].any()  # a 0.6 m cabinet: she is seen over it
     assert not goals(0.9)[east].any()  # a sofa's back at 0.9 m hides her chest
-    assert goals(0.6).sum() == P.goal_cells(
-        np.zeros_like(occupied), lethal, ORIGIN, RES, her, (1.0, 1.5), 0.2
-    ).sum()
+    assert (
+        goals(0.6).sum()
+        == P.goal_cells(np.zeros_like(occupied), lethal, ORIGIN, RES, her, (1.0, 1.5), 0.2).sum()
+    )
 
 
 def test_plan_side_straight_and_diagonal_costs():
