@@ -2,6 +2,7 @@
 grids whose answers can be checked by hand."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -550,3 +551,19 @@ def test_plan_sides_plans_a_passage_the_coarse_grid_shuts_at_the_grids_own_cells
     assert [c.plan_resolution_m for c in calls] == [0.1]  # both sides planned: no second pass
     P.plan_sides(grid, (0.0, 0.0), (4.5, 0.0), pp)
     assert [c.plan_resolution_m for c in calls[1:]] == [0.1, 0.05]
+
+
+def test_plan_sides_widens_the_box_when_no_side_has_a_path_in_it():
+    # a wall across x 1.0-1.3 m, wall to wall, but for a 1 m gap at y -4.0 .. -3.0: the box
+    # round robot (0, 0) and her (3, 0) reaches y -2.9 only (her zone's 2.8 m and a block),
+    # so no plan passes in it; the widened box (5 m round the robot) holds the gap
+    grid = box_grid(1.0, 1.3, -5.0, 5.0)
+    grid["cells"][20:40, 4:-4] = 0  # rows of y -4.0 .. -3.0; the room's own walls stay
+    pp = P.PlanParams.from_params(Logic({"mode": "map"}).p)
+    narrow = P.plan_sides(grid, (0.0, 0.0), (3.0, 0.0), replace(pp, wide_detour_m=0.0))
+    assert narrow["left"] is None and narrow["right"] is None
+    plans = P.plan_sides(grid, (0.0, 0.0), (3.0, 0.0), pp)
+    assert pp.wide_detour_m == 5.0 and plans["obstructed"]
+    assert plans["left"] is None and plans["right"] is not None  # the gap: the right side
+    path = plans["right"].path
+    assert path[:, 1].min() < -3.0 and path[-1, 0] > 1.3  # through the gap, to her side

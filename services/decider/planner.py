@@ -544,6 +544,7 @@ class PlanParams:
     chest_m: float = 0.0  # the sight line (sight_line); 0, 0, 0: every obstacle hides her
     eye_m: float = 0.0
     sight_margin_m: float = 0.0
+    wide_detour_m: float = 0.0  # plan_sides' last try: the box this wide round the robot
 
     @classmethod
     def from_params(cls, p: dict) -> PlanParams:
@@ -565,6 +566,7 @@ class PlanParams:
             chest_m=p["sight_chest_m"],
             eye_m=p["sight_eye_m"],
             sight_margin_m=p["sight_margin_m"],
+            wide_detour_m=p["wide_detour_m"],
         )
 
 
@@ -669,6 +671,27 @@ def plan_both_sides(
 
 
 def plan_sides(
+    grid: dict, robot_xy, her_xy, pp: PlanParams, track=None, blocked_views=None
+) -> dict:
+    """`plan_in_box`; when that finds no path on either side, again in a box `wide_detour_m`
+    round the robot (taken if it finds a path; at the grid's own resolution only if the
+    coarse plan finds none: a whole-grid plan at 5 cm is 16 times one in the box). The box
+    of `detour_m` keeps the plans cheap, but a way round that leaves it is no way at all:
+    in choice room passage-9528-2 the one passage, 0.82 m by a wall, lay 1.7 m beyond the
+    box, the row's other end was shut, and the paper's maneuver wandered along the row for
+    240 s."""
+    plans = plan_in_box(grid, robot_xy, her_xy, pp, track, blocked_views)
+    if plans["reason"] or plan_count(plans) or pp.wide_detour_m <= pp.detour_m:
+        return plans
+    wide_pp = replace(pp, detour_m=pp.wide_detour_m)
+    wide = plan_both_sides(grid, robot_xy, her_xy, wide_pp, track, blocked_views)
+    if not plan_count(wide) and float(grid["resolution"]) < pp.plan_resolution_m - 1e-9:
+        fine_pp = replace(wide_pp, plan_resolution_m=float(grid["resolution"]))
+        wide = plan_both_sides(grid, robot_xy, her_xy, fine_pp, track, blocked_views)
+    return wide if plan_count(wide) else plans
+
+
+def plan_in_box(
     grid: dict, robot_xy, her_xy, pp: PlanParams, track=None, blocked_views=None
 ) -> dict:
     """plan_both_sides at `plan_resolution_m`; when that finds no path on a side, both
