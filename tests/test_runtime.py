@@ -236,3 +236,22 @@ def test_lockstep_never_steps_on_the_clock(sessions):
     time.sleep(0.3)
     assert shell.steps == 0 and shell.clock_steps == 0 and shell._clock is None
     shell.close()
+
+
+def test_a_put_racing_the_outbox_close_is_dropped_not_raised(sessions):
+    # a publisher thread's last put after close undeclared its publisher raised
+    # zenoh.ZError "Undeclared publisher" at the teardown of a real-time run
+    from services.common.runtime import Outbox
+
+    a, b = sessions
+    got = Collector(b, bus.key("carmi", "x/out"))
+    out = Outbox(a, "carmi", ["x/out"], TOPOLOGY, "adder")
+    assert wait_subscribers(a, bus.key("carmi", "x/out"))
+    out.put("x/out", {"angle": 1.0, "rate": 0.0}, stamp_ns=0, tick=0)
+    assert wait_until(lambda: got.items.qsize() == 1)
+    out.close()
+    out.put("x/out", {"angle": 2.0, "rate": 0.0}, stamp_ns=0, tick=1)  # no raise
+    out.close()  # twice: nothing left to undeclare
+    time.sleep(0.2)
+    assert got.items.qsize() == 1 and out.seq == 1
+    got.close()

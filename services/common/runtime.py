@@ -70,22 +70,36 @@ class Outbox:
     def __init__(self, session, robot: str, topics, topology: Topology, sender: str):
         self.topology, self.sender, self.seq = topology, sender, 0
         self.publishers = {t: session.declare_publisher(key(robot, t)) for t in topics}
+        # a put from a service's thread may race close(): once closed, a put is dropped
+        # (zenoh raised "Undeclared publisher" at the teardown of a real-time run)
+        self._lock = threading.Lock()
+        self._closed = False
 
     def put(self, topic: str, body: dict, *, stamp_ns: int, tick: int) -> None:
         schema = self.topology.schema_of(topic)
-        payload = codec.encode(
-            schema, body, stamp_ns=stamp_ns, tick=tick, seq=self.seq, sender=self.sender
-        )
-        self.seq += 1
-        self.publishers[topic].put(payload)
+        with self._lock:
+            if self._closed:
+                return
+            payload = codec.encode(
+                schema, body, stamp_ns=stamp_ns, tick=tick, seq=self.seq, sender=self.sender
+            )
+            self.seq += 1
+            self.publishers[topic].put(payload)
 
     def matched(self) -> dict[str, bool]:
-        """Which topics have a subscriber right now."""
-        return {t: pub.matching_status.matching for t, pub in self.publishers.items()}
+        """Which topics have a subscriber right now (none once closed)."""
+        with self._lock:
+            if self._closed:
+                return dict.fromkeys(self.publishers, False)
+            return {t: pub.matching_status.matching for t, pub in self.publishers.items()}
 
     def close(self) -> None:
-        for pub in self.publishers.values():
-            pub.undeclare()
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            for pub in self.publishers.values():
+                pub.undeclare()
 
 
 class ServiceShell:
