@@ -669,6 +669,7 @@ def test_a_silent_input_gives_stop_commands_within_the_stale_limit():
         },
         "state/turntable": {"angle": 0.0, "rate": 0.0},
         "state/odometry": {"x": 0.0, "y": 0.0, "yaw": 0.0, "v": 0.0, "w": 0.0},
+        "kinect/bodies": {"bodies": []},
     }
     seen = []
     with bus.open_session(bus.isolated_config()) as session:

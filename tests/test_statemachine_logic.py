@@ -1292,3 +1292,42 @@ def test_an_echo_is_kept_with_the_margin_of_the_cell_it_lies_in():
         points, margins = logic.mem.echo_points()
         assert len(points) == 3 and margins.tolist() == [margin, 0.1, 0.1]
         assert np.hypot(*points[0]) == pytest.approx(0.25 + 0.3)  # the axis point first
+
+
+def body_at(body_id: int, fwd: float, left: float) -> dict:
+    """kinect/bodies with one body `fwd` ahead of and `left` of the camera (head at 0)."""
+    return {"bodies": [{"id": body_id, "pixel": [256.0, 212.0],
+                        "position": [-left, 0.0, fwd], "chest_state": "tracked"}]}  # fmt: skip
+
+
+def test_a_child_seen_beside_the_way_stops_the_drive_after_the_camera_turned_away():
+    """A child (not her) 0.4 m ahead, 0.2 m left: the approach's sweep over 0.5 s ends at
+    (0.15, 0), 0.32 m from her, within the body's 0.25 m and a child's 0.15 m: the drive
+    stops. A tick later the camera sees no one (it looked away; the ring's cones have gaps
+    there): she is still kept, and the drive still stops. Her own body is never kept."""
+    logic = prime("approach")
+    out = logic.step({**inputs(), "kinect/bodies": body_at(3, 0.4, 0.2)}, T)
+    assert out["statemachine/state"]["safety"].startswith("echo stop")
+    out = logic.step({**inputs(), "kinect/bodies": {"bodies": []}}, T + 0.1)
+    assert out["statemachine/state"]["safety"].startswith("echo stop")
+    assert out["cmd/drive"]["v"] == 0.0
+    mine = prime("approach")
+    hers = inputs()
+    hers["locker/subject"]["id"] = 3
+    out = mine.step({**hers, "kinect/bodies": body_at(3, 0.4, 0.2)}, T)
+    assert out["statemachine/state"]["safety"] is None and not mine.mem.people
+
+
+def test_a_person_is_kept_for_people_keep_s_of_motion_at_her_last_place():
+    mem = prime("approach").mem
+    mem.echo_clock = 0.0
+    mem.keep_people([3], np.array([[1.0, 2.0]]), 0.15, 5.0)
+    mem.echo_clock = 2.0
+    mem.keep_people([3], np.array([[1.5, 2.0]]), 0.15, 5.0)  # seen again: moved
+    mem.echo_clock = 6.9
+    mem.keep_people([], np.zeros((0, 2)), 0.15, 5.0)
+    pts, margins = mem.echo_points()
+    assert pts.tolist() == [[1.5, 2.0]] and margins.tolist() == [0.15]
+    mem.echo_clock = 7.0  # 5 s of motion since she was last seen
+    mem.keep_people([], np.zeros((0, 2)), 0.15, 5.0)
+    assert len(mem.echo_points()[0]) == 0

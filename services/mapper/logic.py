@@ -47,6 +47,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from services.common.bodies import bodies_xy
 from services.common.optics import focal_px
 from services.common.params import ParamLogic
 
@@ -323,21 +324,6 @@ def echo_ranges(ranges_m, ring_max_m: float) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- people
-
-
-def bodies_xy(bodies, pose, head: float, forward_m: float, max_m: float) -> np.ndarray:
-    """Odom (x, y) of each body's chest (M, 2) from its camera-frame [x_right, y_up, z_fwd],
-    the bodies farther than max_m ahead or aside left out."""
-    if not bodies:
-        return np.zeros((0, 2))
-    cx, cy, yaw = camera_xy(pose, head, forward_m)
-    pos = np.asarray([b["position"] for b in bodies], dtype=float)
-    # farther than the grid's side a body clears nothing; at 1e300 m its squares overflowed
-    near = (np.abs(pos[:, 0]) <= max_m) & (np.abs(pos[:, 2]) <= max_m)
-    fwd, left = pos[near, 2], -pos[near, 0]
-    x = cx + fwd * math.cos(yaw) - left * math.sin(yaw)
-    y = cy + fwd * math.sin(yaw) + left * math.cos(yaw)
-    return np.stack([x, y], axis=1)
 
 
 def near_bodies(x, y, people: np.ndarray, radius: float) -> np.ndarray:

@@ -47,7 +47,10 @@ sensor's axis in a cell the map has seen, and `echo_clear_unseen_m` (0.1 m) roun
 copies (her width across the cone already) and round an echo the map has not seen the place
 of (a wall may stand there); none while the paper's maneuver steers by the ring): people,
 whom the mapper leaves out, slip from a front cone into the gap beside it (`safety` = `echo
-stop: ...`).
+stop: ...`). The sweep also keeps `echo_clear_m` off every body the depth camera tracked but
+hers (`kinect/bodies`), at its last place for `people_keep_s` (5 s) of the body moving or
+turning: exploring with the head swept away, the robot drove into a child it had seen 1.5 s
+before, standing in the gap beside the front cone.
 """
 
 PHASES = (

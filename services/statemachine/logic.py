@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from services.common import plausible
+from services.common.bodies import bodies_xy
 from services.common.params import load_params
 
 from . import footprint, limits, sensing
@@ -31,6 +32,11 @@ ALWAYS_NEEDED = (
 )
 log = logging.getLogger("carmi")
 LOG_EVERY = 100  # a non-finite command is logged the first time, then once per this many
+
+
+def body_near(body: dict, max_m: float) -> bool:
+    """A body no farther than max_m ahead or aside (the ones `bodies_xy` places)."""
+    return abs(body["position"][0]) <= max_m and abs(body["position"][2]) <= max_m
 
 
 def needed_inputs(base: str, seen: bool) -> tuple[str, ...]:
@@ -168,6 +174,7 @@ class Logic:
         ctx.head = float(turntable["angle"]) if turntable else m.head_target
         self.read_odometry(ctx, inputs.get("state/odometry"))
         self.read_echoes(ctx)
+        self.read_people(ctx, inputs.get("kinect/bodies"))
         ctx.seen = subject_seen(ctx.subject) and not implausible_hold(
             ctx.subject, ctx.pose, ctx.head, m.subject_xy, self.p["hold_jump_m"]
         )
@@ -200,6 +207,22 @@ class Logic:
         self.mem.keep_echoes(
             ctx.t, body_moving(ctx), now[keep], margins[keep], p["echo_keep_s"], person[keep]
         )
+
+    def read_people(self, ctx: Ctx, bodies: dict | None) -> None:
+        """The camera's bodies but hers (odom points) kept as people the sweep must not meet,
+        each at its last place for `people_keep_s` of the body moving or turning: the mapper
+        leaves people out, and the ring's cones have gaps. Exploring with the head swept
+        left, the body drove at 0.4 m/s into a child it had seen on its right 1.5 s before,
+        standing in the gap beside the front cone (fresh room hidden-start-9122-145)."""
+        if ctx.pose is None:
+            return
+        p = self.p
+        mine = (ctx.subject or {}).get("id") if (ctx.subject or {}).get("locked") else None
+        seen = (bodies or {}).get("bodies") or []
+        others = [b for b in seen if b["id"] != mine and body_near(b, p["people_max_m"])]
+        xy = bodies_xy(others, ctx.pose, ctx.head, p["camera_forward_m"], p["people_max_m"])
+        ids = [b["id"] for b in others]
+        self.mem.keep_people(ids, xy, p["echo_clear_m"], p["people_keep_s"])
 
     def person_echoes(self, points: np.ndarray, grid: dict | None) -> np.ndarray:
         """(K,) bool: which echo points (`footprint.echo_points` order: the axis points

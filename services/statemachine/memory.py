@@ -39,6 +39,7 @@ class Memory:
     echoes: list = field(default_factory=list)  # [(t, clock, points, margins, by motion)]
     echo_clock: float = 0.0  # s the body has moved or turned (the echoes age by it)
     echo_t: float | None = None  # the last tick's time
+    people: dict = field(default_factory=dict)  # body id -> (odom xy, echo_clock seen, margin)
     side: int | None = None  # committed side for the current encounter
     scan: ScanMemory = field(default_factory=ScanMemory)
     search: SearchMemory = field(default_factory=SearchMemory)
@@ -75,12 +76,22 @@ class Memory:
                 kept.append((e[0], e[1], e[2][young], e[3][young], e[4][young]))
         self.echoes = kept + [(t, self.echo_clock, points, margins, np.asarray(by_motion, bool))]
 
+    def keep_people(self, ids, xy: np.ndarray, margin: float, keep_s: float) -> None:
+        """The bodies seen this tick at their place now (by id), and those not seen for
+        keep_s of the body moving or turning (the echoes' clock: `keep_echoes` runs first)
+        forgotten."""
+        for k, body in enumerate(ids):
+            self.people[body] = (np.asarray(xy[k], dtype=float), self.echo_clock, margin)
+        self.people = {k: v for k, v in self.people.items() if self.echo_clock - v[1] < keep_s}
+
     def echo_points(self) -> tuple[np.ndarray, np.ndarray]:
-        """(K, 2) odom points of the echoes kept and (K,) the margin each asks for."""
-        if not self.echoes:
+        """(K, 2) odom points of the echoes and the people kept, and (K,) the margin each
+        asks for."""
+        pts = [e[2] for e in self.echoes] + [v[0][None, :] for v in self.people.values()]
+        margins = [e[3] for e in self.echoes] + [np.array([v[2]]) for v in self.people.values()]
+        if not pts:
             return np.zeros((0, 2)), np.zeros(0)
-        pts = np.concatenate([e[2] for e in self.echoes])
-        return pts, np.concatenate([e[3] for e in self.echoes])
+        return np.concatenate(pts).reshape(-1, 2), np.concatenate(margins)
 
     def end_encounter(self) -> None:
         """Halted or arrived: no side is committed, and what went round it, peeked or
