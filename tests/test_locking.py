@@ -3,6 +3,7 @@
 import numpy as np
 
 from services.airmt.logic import Logic as Airmt
+from services.locker import logic as locker_logic
 from services.locker.logic import Logic as Locker
 from services.referee import sensors
 from services.referee.profile import load_profile
@@ -23,9 +24,9 @@ pose = [5.5, 3.5, 3.1416]
 """
 
 
-def locks(text: str, seconds: float) -> list[tuple[str | None, str]]:
+def locks(text: str, seconds: float, room: str = ROOM) -> list[tuple[str | None, str]]:
     """Per frame: (person locked or None, how), the robot and its head holding still."""
-    scenario = parse_scenario(ROOM + text, "<test>")
+    scenario = parse_scenario(room + text, "<test>")
     profile = load_profile()
     world, rng = World(scenario, profile, 0), np.random.default_rng(0)
     tracker, airmt, locker = sensors.BodyTracker(profile), Airmt(), Locker()
@@ -127,3 +128,40 @@ def test_a_decoy_in_front_hiding_her_body_but_not_her_leds_is_not_locked(monkeyp
 
     monkeypatch.setattr(Locker, "reset", without_range_gate)
     assert {who for who, _ in locks(DECOY_IN_FRONT, 1.0)} == {"decoy"}
+
+
+# Room 25 of hidden-start seed 9123, where the robot stood still 49-240 s locked on a decoy:
+# from where the robot stopped, two LEDs of one azimuth show at her vest's edge, and the
+# decoy 0.5 m behind her (decoy-1) is nearer the marker in the image (25 px against 31 px).
+BEHIND_HER = """
+name = "decoy-behind"
+time_limit_s = 30
+[room]
+polygon = [[0, 0], [9.3, 0], [9.3, 5.6], [0, 5.6]]
+[robot]
+pose = [7.664, 1.995, -2.763]
+[[person]]
+id = "child"
+role = "subject"
+pose = [5.925, 1.144, 2.832]
+[[person]]
+id = "decoy-1"
+role = "decoy"
+pose = [5.408, 1.108, 2.775]
+[[person]]
+id = "decoy-2"
+role = "decoy"
+pose = [6.463, 1.231, 2.889]
+[[person]]
+id = "decoy-3"
+role = "decoy"
+pose = [5.340, 1.677, 2.938]
+"""
+
+
+def test_a_decoy_behind_her_nearer_her_vests_edge_is_not_taken_for_her(monkeypatch):
+    frames = locks("", 1.0, room=BEHIND_HER)
+    assert {who for who, _ in frames} == {"child"}
+    # the image alone (eq 8 among the bodies the range gate lets by) takes him
+    monkeypatch.setattr(locker_logic, "vest_fit_costs", lambda d, *_: np.asarray(d))
+    assert "decoy-1" in {who for who, _ in locks("", 1.0, room=BEHIND_HER)}

@@ -27,6 +27,7 @@ from services.locker.logic import (
     ring_gaps,
     target_cell,
     vest_depth,
+    vest_fit_costs,
 )
 
 IR_SIZE, IR_FOV = (640, 480), (math.radians(62.0), math.radians(48.0))
@@ -297,6 +298,22 @@ def test_range_fits_within_the_gate_of_any_range_and_always_without_one():
     assert not range_fits(3.4, [4.0], 0.35, 0.05)
     assert range_fits(3.4, [4.0, 3.3], 0.35, 0.05)
     assert range_fits(1.0, [], 0.35, 0.05)
+
+
+def test_vest_fit_costs_weigh_the_gap_across_the_view_and_the_range_miss():
+    # f = 400 px, gate_m 0.25, range tolerance 0.4 m (no fraction), the vest at 2.0 m.
+    # her: 50 px at 2.0 m -> 0.25 m across -> 1.0; on the vest's range -> 0: cost 1.0
+    # him: 40 px at 2.5 m -> 0.25 m across -> 1.0; 0.5 m behind -> (0.5 / 0.4)^2: 2.5625
+    p = {"gate_m": 0.25, "range_gate_m": 0.4, "range_gate_frac": 0.0}
+    costs = vest_fit_costs([50.0, 40.0], [2.0, 2.5], [2.0], 400.0, p)
+    assert costs.tolist() == pytest.approx([1.0, 2.5625])
+    # the range miss is to the nearest range a lone ring gives
+    assert vest_fit_costs([40.0], [2.5], [2.0, 2.6], 400.0, p).tolist() == pytest.approx(
+        [1.0 + (0.1 / 0.4) ** 2]
+    )
+    # the fraction widens the tolerance with range: 0.4 + 0.1 * 2.5 = 0.65 m
+    wide = vest_fit_costs([40.0], [2.5], [2.0], 400.0, {**p, "range_gate_frac": 0.1})
+    assert wide.tolist() == pytest.approx([1.0 + (0.5 / 0.65) ** 2])
 
 
 def test_a_body_whose_chest_is_inferred_locks_as_a_tracked_one():

@@ -8,7 +8,9 @@ the same tracking id stays locked for up to `hold_s` after the last marker lock:
 "hold"; a body with a new id needs the marker again), a range gate (a body's range must
 match the vest's, from the pixel gap of its two LED rings, or with one ring in view from
 that ring's row (a level camera at a known height): a decoy in front of her overlaps her
-marker in the image) and the `angular` mapping mode.
+marker in the image; and with the vest's range known, the body that fits both the marker's
+place and that range best is locked, vest_fit_costs, not the nearest in pixels: with two LEDs
+of one azimuth in view the marker sits on her vest's edge) and the `angular` mapping mode.
 
 Precedence: a visible marker always decides (marker, gated or none); the hold applies only
 while the marker is hidden (or its message missing).
@@ -114,6 +116,24 @@ def range_fits(body_range_m: float, led_ranges, gate_m: float, gate_frac: float)
     if not led_ranges:
         return True
     return any(abs(body_range_m - r) <= gate_m + gate_frac * r for r in led_ranges)
+
+
+def range_miss(body_range_m: float, led_ranges) -> float:
+    """How far (m) a body's range lies from the nearest range the vest may be at."""
+    return min(abs(body_range_m - r) for r in led_ranges)
+
+
+def vest_fit_costs(distances_px, ranges_m, led_ranges, focal: float, p: dict) -> np.ndarray:
+    """Per body, how badly it fits the vest seen: (gap across the line of sight / gate_m)^2
+    + (range miss / range tolerance)^2, the tolerance range_gate_m + range_gate_frac * r.
+    With two LEDs of one azimuth in view the marker lies on her vest's edge, and a decoy
+    half a metre behind her can be nearer it in pixels: her range tells the two apart."""
+    costs = []
+    for d, r in zip(distances_px, ranges_m, strict=True):
+        across = gap_metres(d, r, focal) / p["gate_m"]
+        miss = range_miss(r, led_ranges) / (p["range_gate_m"] + p["range_gate_frac"] * r)
+        costs.append(across * across + miss * miss)
+    return np.asarray(costs, dtype=float)
 
 
 def target_cell(u: float, width: float, cells: int) -> float:
@@ -264,17 +284,22 @@ class Logic(ParamLogic):
     def lock_by_marker(self, centroid, bodies: list[dict], t: float, blobs=()) -> dict:
         """Eq 6-8 among the bodies at the vest's range, with the gate; a marker lock restarts
         the hold. A decoy standing in front of her overlaps her marker in the image: only
-        his range tells him apart."""
+        his range tells him apart. With the vest's range known, the body that fits both
+        the marker's place and that range best is taken (vest_fit_costs), else eq 8."""
         self.held_id = None
         led = self.led_ranges(blobs)
         gate, frac = self.p["range_gate_m"], self.p["range_gate_frac"]
         bodies = [b for b in bodies if range_fits(b["range_m"], led, gate, frac)]
         distances = body_distances([b["offset"] for b in bodies], self.map_marker(centroid))
-        j = locked_subject(distances)
+        focal = focal_px(self.depth_size[0], self.depth_fov[0])
+        if led and len(bodies) > 1:
+            ranges = [b["range_m"] for b in bodies]
+            j = locked_subject(vest_fit_costs(distances, ranges, led, focal, self.p))
+        else:
+            j = locked_subject(distances)
         if j is None:
             return self._out(None, "none", True)
         distance = distances[j]
-        focal = focal_px(self.depth_size[0], self.depth_fov[0])
         if gated(distance, bodies[j]["range_m"], focal, self.p["gate_px"], self.p["gate_m"]):
             return self._out(None, "gated", True, distance)
         self.held_id, self.held_t = bodies[j]["id"], t
