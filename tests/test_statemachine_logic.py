@@ -31,6 +31,7 @@ T = 10.0  # s, the tick time of every case
 UNRAMPED = {"limit_accel_mps2": 1e6, "limit_turn_accel_radps2": 1e6}
 # the map knows nothing in the way: 10 x 10 m of free cells round the start
 FREE_GRID = uniform_grid(FREE)  # nothing mapped in the way, 10 x 10 m round the start
+NO_FAN = {"path_fan": 0}  # no arc of the fan steers past what a stop holds the drive for
 
 
 def inputs(
@@ -75,10 +76,11 @@ def inputs(
     }
 
 
-def prime(base="halted", head="locked", **memory):
+def prime(base="halted", head="locked", params=None, **memory):
     """A machine in (head, base) with memory set: a shared field by its name, a behaviour's
-    own fields by a dict under the behaviour's name (search={"count": 2})."""
-    logic = Logic(UNRAMPED)
+    own fields by a dict under the behaviour's name (search={"count": 2}); `params` over
+    UNRAMPED."""
+    logic = Logic({**UNRAMPED, **(params or {})})
     logic.head.state, logic.base.state = head, base
     logic.mem.last_seen_t = T - 0.1
     logic.mem.last_pose = (0.0, 0.0, 0.0)
@@ -1238,13 +1240,14 @@ def test_a_ring_echo_off_the_map_beside_the_sweep_stops_the_drive():
     """A person the diagonal cone saw a moment ago at (0.4, 0.2) m, between the cones now and
     left out of the map: the approach's sweep over 0.5 s (0.15 m at 0.3 m/s) brings the
     body's disc within 0.32 m of it (radius 0.25 + margin 0.1 = 0.35); the drive stops and
-    turning stays allowed. Now no echo: it drives."""
-    logic = prime("approach", echoes=[echo_entry(T - 0.5, [[0.4, 0.2]], [0.1])])
+    turning stays allowed (the fan that steers past is off: NO_FAN). Now no echo: it
+    drives."""
+    logic = prime("approach", params=NO_FAN, echoes=[echo_entry(T - 0.5, [[0.4, 0.2]], [0.1])])
     out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)
     assert out["statemachine/state"]["safety"].startswith("echo stop")
     assert out["cmd/drive"]["v"] == 0.0
     assert logic.mem.stop_t == T
-    logic = prime("approach", echoes=[echo_entry(T - 2.5, [[0.4, 0.2]], [0.1])])
+    logic = prime("approach", params=NO_FAN, echoes=[echo_entry(T - 2.5, [[0.4, 0.2]], [0.1])])
     out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)  # kept 2 s of motion only
     assert out["statemachine/state"]["safety"] is None and out["cmd/drive"]["v"] > 0.1
 
@@ -1275,9 +1278,27 @@ def test_an_echo_in_seen_space_keeps_a_childs_radius_off_and_one_in_unseen_space
     within 0.25 + 0.1 (a place the map has not seen, where a wall may stand)."""
     point = np.array([[0.4, 0.29]])
     for margin, stops in ((0.15, True), (0.1, False)):
-        logic = prime("approach", echoes=[echo_entry(T - 0.5, point, [margin])])
+        logic = prime("approach", params=NO_FAN, echoes=[echo_entry(T - 0.5, point, [margin])])
         out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)
         assert (out["statemachine/state"]["safety"] or "").startswith("echo stop") == stops
+
+
+def test_the_approach_steers_past_a_child_beside_the_way_and_stops_when_boxed_in():
+    """A child's echo at (0.35, 0.2) m, her 5 m ahead: the approach's sweep (0.15 m at 0.3
+    m/s) ends 0.28 m from it, within the body's 0.25 + 0.1; so would the straight arc at half
+    the speed (0.34 m). Of the fan's 9 arcs at half the speed, the one nearest her that keeps
+    0.35 m off turns right, and no stop holds it. With echoes left, right and ahead, no arc
+    of the fan comes nearer her clear of them: the echo stop holds the drive."""
+    logic = prime("approach", echoes=[echo_entry(T - 0.5, [[0.35, 0.2]], [0.1])])
+    out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)
+    drive = out["cmd/drive"]
+    assert out["statemachine/state"]["safety"] is None
+    assert drive["v"] == pytest.approx(0.15, abs=0.01) and drive["w"] < 0.0
+    boxed = [[0.35, 0.2], [0.35, -0.2], [0.45, 0.0]]
+    logic = prime("approach", echoes=[echo_entry(T - 0.5, boxed, [0.1, 0.1, 0.1])])
+    out = logic.step({**inputs(), "mapper/grid": FREE_GRID}, T)
+    assert out["statemachine/state"]["safety"].startswith("echo stop")
+    assert out["cmd/drive"]["v"] == 0.0
 
 
 def test_an_echo_is_kept_with_the_margin_of_the_cell_it_lies_in():

@@ -50,7 +50,10 @@ whom the mapper leaves out, slip from a front cone into the gap beside it (`safe
 stop: ...`). The sweep also keeps `echo_clear_m` off every body the depth camera tracked but
 hers (`kinect/bodies`), at its last place for `people_keep_s` (5 s) of the body moving or
 turning: exploring with the head swept away, the robot drove into a child it had seen 1.5 s
-before, standing in the gap beside the front cone.
+before, standing in the gap beside the front cone. Approaching her, an arc that would meet
+such an echo or body gives way to the arc of the fan (`path_fan`, at half the speed) that
+comes nearest her clear of them: a child standing beside the straight way held the approach
+still for 236 s (fresh room room-9534-1).
 """
 
 PHASES = (

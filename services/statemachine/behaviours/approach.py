@@ -4,8 +4,9 @@ It owns no memory of its own."""
 
 import math
 
-from .. import control
+from .. import control, pursuit
 from ..context import Ctx, diagonal_range, front_range
+from .explore import arc_meets, arc_meets_any
 from .view import view_hidden
 
 
@@ -180,6 +181,23 @@ def drive_approach(ctx: Ctx) -> None:
     if v > 0.0:
         v = min(v, control.obstacle_speed_cap(front_range(ctx), p))
     ctx.v = v
+    if v > 0.0 and ctx.pose is not None and arc_meets(ctx, v, ctx.w):
+        pass_beside(ctx)
+
+
+def pass_beside(ctx: Ctx) -> None:
+    """The approach's arc meets a kept echo or a person the camera saw (off the map, so the
+    map's plans do not go round them): the arc of the fan (pursuit.fan_turn) at half the
+    speed that comes nearer her and meets neither them nor a lethal cell; with none, the
+    command stands and the echo stop holds it. A child standing 0.11 m inside the margin
+    beside the straight way held the approach for all 236 s of fresh room room-9534-1."""
+    aim = ctx.mem.subject_xy
+    if aim is None:
+        return
+    v = 0.5 * ctx.v
+    w = pursuit.fan_turn(ctx.pose, aim, v, lambda v, w: arc_meets_any(ctx, v, w), ctx.p)
+    if w is not None:
+        ctx.v, ctx.w = v, w
 
 
 def realign(ctx: Ctx) -> None:

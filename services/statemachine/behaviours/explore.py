@@ -478,14 +478,15 @@ def pass_obstruction(ctx: Ctx, aim) -> None:
     lay in seen free space beside the way: turning in place toward the carrot gained
     nothing, a stop held for `explore_held_s` gave the viewpoint up, and so did the next
     eight (choice room hidden-start-9106-33, found at 81.9 s)."""
-    p = ctx.p
     v = 0.5 * ctx.scan_v
-
-    def meets(v: float, w: float) -> bool:
-        return arc_meets(ctx, v, w) or pursuit.sweep_hits(ctx.grid, ctx.pose, v, w, p)
-
-    w = pursuit.fan_turn(ctx.pose, aim, v, meets, p)
+    w = pursuit.fan_turn(ctx.pose, aim, v, lambda v, w: arc_meets_any(ctx, v, w), ctx.p)
     ctx.scan_v, ctx.scan_w = (v, w) if w is not None else (0.0, ctx.scan_w)
+
+
+def arc_meets_any(ctx: Ctx, v: float, w: float) -> bool:
+    """The arc of (v, w) meets a kept echo (arc_meets) or, with the map stop's margin, a
+    lethal cell (pursuit.sweep_hits): a stop would hold it."""
+    return arc_meets(ctx, v, w) or pursuit.sweep_hits(ctx.grid, ctx.pose, v, w, ctx.p)
 
 
 def arc_meets_map(ctx: Ctx) -> bool:
