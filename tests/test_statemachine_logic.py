@@ -1352,3 +1352,14 @@ def test_a_person_is_kept_for_people_keep_s_of_motion_at_her_last_place():
     mem.echo_clock = 7.0  # 5 s of motion since she was last seen
     mem.keep_people([], np.zeros((0, 2)), 0.15, 5.0)
     assert len(mem.echo_points()[0]) == 0
+
+
+def test_past_the_heads_limit_the_body_turns_the_way_the_head_looks():
+    """The head at its left limit (2.97 rad), her 0.44 rad further left in its view: she is
+    3.41 rad left of the body's axis, not 2.87 rad right of it, so the body turns left and
+    the head keeps her (turning right took her out of the head's reach)."""
+    logic = prime("approach")
+    logic.step(inputs(bearing=0.44, head=2.97, range_m=2.9), T)
+    assert logic.mem.theta == pytest.approx(3.41)
+    out = logic.step(inputs(bearing=0.44, head=2.97, range_m=2.9), T + 0.1)
+    assert out["cmd/drive"]["w"] > 0.0

@@ -56,8 +56,12 @@ def back_diagonal_index(side: int, n: int = 8) -> int:
 
 
 def subject_body_bearing(head_angle: float, bearing: float) -> float:
-    """Subject direction in the body frame: head angle plus the head-frame bearing."""
-    return wrap(head_angle + bearing)
+    """Subject direction in the body frame: head angle plus the head-frame bearing, not
+    folded into [-pi, pi): she lies the way the head looks, so the body turning to her
+    turns that way and the head keeps her. Folded, with the head at its left limit and
+    her just past it she read behind on the right; the body turned right, out of the
+    head's reach, a peek turned it back, and so on for 205 s (fresh room table-9533-77)."""
+    return head_angle + bearing
 
 
 def subject_world(pose, head_angle: float, bearing: float, range_m: float):
