@@ -190,6 +190,20 @@ def test_her_lead_outweighs_a_frontier():
     assert kind == "lead" and goal == pytest.approx((2.5, 1.5))
 
 
+def test_a_viewpoints_score_is_its_area_less_its_way_plus_its_kinds_bonus():
+    # 0.25 m per m^2: 8 m^2 in sight is worth 2 m, less 3 m of way, plus the kind's bonus
+    p = {
+        "explore_info_weight": 0.25,
+        "explore_lead_bonus_m": 5.0,
+        "explore_suspect_bonus_m": 8.0,
+        "explore_far_bonus_m": 1.5,
+    }
+    assert gridplan.score(8.0, 3.0, "frontier", p) == pytest.approx(-1.0)
+    assert gridplan.score(8.0, 3.0, "lead", p) == pytest.approx(4.0)
+    assert gridplan.score(8.0, 3.0, "suspect", p) == pytest.approx(7.0)
+    assert gridplan.score(8.0, 3.0, "far side", p) == pytest.approx(0.5)
+
+
 def test_viewpoints_the_body_cannot_reach_are_not_planned_to():
     g = room_with_an_unknown_east()
     region = gridplan.reachable(g, g.cell_of((1.5, 5.5)))

@@ -256,9 +256,14 @@ def near_any(xy, points, radius_m: float) -> bool:
 
 def score(info_m2: float, distance_m: float, kind: str, p: dict) -> float:
     """A viewpoint's worth (m): unknown area near it, less the way there, and a bonus for
-    her own lead (her last place, where she was heading) or a standpoint that sees a body
-    whose chest is hidden (she may be behind the sofa)."""
-    bonus = {"lead": p["explore_lead_bonus_m"], "suspect": p["explore_suspect_bonus_m"]}
+    her own lead (her last place, where she was heading), a standpoint that sees a body
+    whose chest is hidden (she may be behind the sofa) or the far side of something that
+    could hide her."""
+    bonus = {
+        "lead": p["explore_lead_bonus_m"],
+        "suspect": p["explore_suspect_bonus_m"],
+        "far side": p["explore_far_bonus_m"],
+    }
     return p["explore_info_weight"] * info_m2 - distance_m + bonus.get(kind, 0.0)
 
 
