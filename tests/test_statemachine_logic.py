@@ -1363,3 +1363,16 @@ def test_past_the_heads_limit_the_body_turns_the_way_the_head_looks():
     assert logic.mem.theta == pytest.approx(3.41)
     out = logic.step(inputs(bearing=0.44, head=2.97, range_m=2.9), T + 0.1)
     assert out["cmd/drive"]["w"] > 0.0
+
+
+def test_a_path_that_sweeps_the_body_into_her_is_stopped():
+    """Following the plan round to the left (PLAN) with her 0.6 m away, 0.3 rad left (0.57,
+    0.18): the sweep of the next 0.5 s comes within the body's 0.25 m and her_clear_m 0.3 of
+    her place, so the drive stops (a plan's path led the body into her, fresh room
+    hidden-start-9125-30). With her 5 m away the same path drives on."""
+    for range_m, stops in ((0.6, True), (5.0, False)):
+        logic = prime("follow_path", **following())
+        out = logic.step(inputs(bearing=0.3, range_m=range_m, **MAP), T)
+        safety = out["statemachine/state"]["safety"] or ""
+        assert safety.startswith("echo stop: the sweep comes too near her") == stops
+        assert (out["cmd/drive"]["v"] == 0.0) == stops

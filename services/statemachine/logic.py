@@ -303,7 +303,8 @@ class Logic:
         recent ring echo the map does not hold. The ring's stop
         reads the front cones only and the map leaves people out: following a plan, the
         body swung into a decoy that had slipped from the front cone into the gap beside it
-        (choice room 9106-9)."""
+        (choice room 9106-9). While the head holds her (seen or dead-reckoned), her own
+        place is kept `her_clear_m` off too (her_stop)."""
         if ctx.pose is None or ctx.v <= 0.0:
             return None
         p = self.p
@@ -313,6 +314,23 @@ class Logic:
             ctx.pose, ctx.v, ctx.w, p["map_radius_m"] + clear, p["map_horizon_s"], points
         ):
             return "echo stop: the sweep meets a ring echo off the map (a person)"
+        return self.her_stop(ctx)
+
+    def her_stop(self, ctx: Ctx) -> str | None:
+        """The sweep comes within `her_clear_m` beyond the body of her place (seen this tick,
+        or her last sighting while the head still holds her). No behaviour means to drive
+        nearer her than the zone, but a plan's path led the body into her at 0.4 m, in the
+        gap beside the front cone, and she is neither an echo the map leaves out nor one of
+        the others kept (fresh room hidden-start-9125-30). None while the paper's maneuver
+        steers by the ring, as for the echoes."""
+        xy = self.mem.subject_xy
+        if xy is None or self.head.state != "locked" or self.base.state in RING_STEERED:
+            return None
+        reach = self.p["map_radius_m"] + self.p["her_clear_m"]
+        if footprint.arc_meets_points(
+            ctx.pose, ctx.v, ctx.w, reach, self.p["map_horizon_s"], np.asarray([xy])
+        ):
+            return "echo stop: the sweep comes too near her"
         return None
 
     def map_margin(self) -> float:
