@@ -298,6 +298,26 @@ def status_of(session, robot, name):
     return msgpack.unpackb(reply.ok.payload.to_bytes())
 
 
+def settled_statuses(session, robot, names, timeout_s: float = 30.0) -> dict:
+    """Every service's status once its counts stop moving: read every 0.25 s until two reads
+    in a row agree on what each received and dropped (a loaded machine still works through
+    the last bursts 0.5 s after them: a status read then missed 10 of 5560 refusals in a CI
+    run beside two suites)."""
+
+    def counts(statuses):
+        return {n: (st["received"], st["dropped"]) for n, st in statuses.items()}
+
+    deadline = time.monotonic() + timeout_s
+    last = {name: status_of(session, robot, name) for name in names}
+    while time.monotonic() < deadline:
+        time.sleep(0.25)
+        now = {name: status_of(session, robot, name) for name in names}
+        if counts(now) == counts(last):
+            return now
+        last = now
+    return last
+
+
 def fault_problems(name: str, faults: dict) -> list[str]:
     """Fault types a service must not have: anything but its named size refusal."""
     allowed = {"ValueError"} if name in SIZE_REFUSALS else set()
@@ -318,7 +338,7 @@ def test_hostile_payloads_free_running(payloads):
                     pubs[topic].put(payload)
                 time.sleep(0.001)
             time.sleep(0.5)  # the statemachine's clock steps on: still commands
-            statuses = {name: status_of(session, robot, name) for name in FUZZED}
+            statuses = settled_statuses(session, robot, FUZZED)
             alive = [s._worker.is_alive() for s in shells]
         finally:
             for p in pubs.values():
