@@ -33,17 +33,27 @@ def normalise_bodies(bodies, width: int, height: int, hfov: float) -> list[dict]
     return out
 
 
+def camera_xy(pose, head: float, forward_m: float) -> tuple[float, float, float]:
+    """Camera (x, y) in odom and the yaw of the head's axis."""
+    yaw = pose[2] + head
+    return pose[0] + forward_m * math.cos(yaw), pose[1] + forward_m * math.sin(yaw), yaw
+
+
+def body_near(body: dict, max_m: float) -> bool:
+    """A body no farther than max_m ahead or aside (the ones `bodies_xy` places)."""
+    return abs(body["position"][0]) <= max_m and abs(body["position"][2]) <= max_m
+
+
 def bodies_xy(bodies, pose, head: float, forward_m: float, max_m: float) -> np.ndarray:
     """Odom (x, y) of each body's chest (M, 2) from its camera-frame [x_right, y_up, z_fwd],
-    the bodies farther than max_m ahead or aside left out."""
-    if not bodies:
+    the bodies farther than max_m ahead or aside left out (body_near: farther than the
+    grid's side a body clears nothing, and at 1e300 m its squares overflowed)."""
+    near = [b for b in bodies if body_near(b, max_m)]
+    if not near:
         return np.zeros((0, 2))
-    yaw = pose[2] + head
-    cx, cy = pose[0] + forward_m * math.cos(yaw), pose[1] + forward_m * math.sin(yaw)
-    pos = np.asarray([b["position"] for b in bodies], dtype=float)
-    # farther than the grid's side a body clears nothing; at 1e300 m its squares overflowed
-    near = (np.abs(pos[:, 0]) <= max_m) & (np.abs(pos[:, 2]) <= max_m)
-    fwd, left = pos[near, 2], -pos[near, 0]
+    cx, cy, yaw = camera_xy(pose, head, forward_m)
+    pos = np.asarray([b["position"] for b in near], dtype=float)
+    fwd, left = pos[:, 2], -pos[:, 0]
     x = cx + fwd * math.cos(yaw) - left * math.sin(yaw)
     y = cy + fwd * math.sin(yaw) + left * math.cos(yaw)
     return np.stack([x, y], axis=1)

@@ -47,7 +47,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from services.common.bodies import bodies_xy
+from services.common.bodies import bodies_xy, camera_xy
 from services.common.optics import focal_px
 from services.common.params import ParamLogic
 
@@ -283,12 +283,6 @@ def column_free_range(zmm, band, t: DepthTables, p: dict) -> np.ndarray:
     free = np.minimum(np.minimum(nearest, farthest), p["clear_max_m"])
     dropout = (zmm[t.must_return] == 0).any(axis=0)
     return np.where(dropout, 0.0, free)
-
-
-def camera_xy(pose, head: float, forward_m: float) -> tuple[float, float, float]:
-    """Camera (x, y) in odom and the yaw of the head's axis."""
-    yaw = pose[2] + head
-    return pose[0] + forward_m * math.cos(yaw), pose[1] + forward_m * math.sin(yaw), yaw
 
 
 def along(x0, y0, dist, cos_a, sin_a):

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from services.common import plausible
-from services.common.bodies import bodies_xy
+from services.common.bodies import bodies_xy, body_near
 from services.common.params import load_params
 
 from . import footprint, limits, sensing
@@ -32,11 +32,6 @@ ALWAYS_NEEDED = (
 )
 log = logging.getLogger("carmi")
 LOG_EVERY = 100  # a non-finite command is logged the first time, then once per this many
-
-
-def body_near(body: dict, max_m: float) -> bool:
-    """A body no farther than max_m ahead or aside (the ones `bodies_xy` places)."""
-    return abs(body["position"][0]) <= max_m and abs(body["position"][2]) <= max_m
 
 
 def needed_inputs(base: str, seen: bool) -> tuple[str, ...]:
