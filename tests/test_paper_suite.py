@@ -53,6 +53,20 @@ def test_no_collision_anywhere_in_the_paper_suite(suite):
                 assert t["alternate"]["outcome"] != "collision", sc["name"]
 
 
+def test_each_alternate_names_its_side_and_an_oracle_no_shorter_than_the_trials(suite):
+    within = []
+    for sc in suite["scenarios"]:
+        for t in sc["trials"]:
+            alt = t["alternate"]
+            if not alt:
+                continue
+            assert alt["side"] == {"left": "right", "right": "left"}[t["first_verdict"]]
+            assert alt["oracle_m"] >= t["oracle_m"] - 1e-3, sc["name"]
+            within.append(alt["outcome"] == "success" and alt["distance_m"] <= 2 * alt["oracle_m"])
+    assert within
+    assert suite["summary"]["alternate_within_2x_rate"] == round(sum(within) / len(within), 3)
+
+
 def test_the_locker_never_locks_a_decoy_in_the_paper_suite(suite):
     for sc in suite["scenarios"]:
         for t in sc["trials"]:

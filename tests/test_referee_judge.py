@@ -91,6 +91,32 @@ def test_alternate_summary_keeps_three_fields():
     assert judge.alternate_summary(None) is None
 
 
+def test_alternate_summary_keeps_its_side_and_side_oracle():
+    full = judge.trial_result(make_trial(), 0, 0, "success", None, 3.0, 1.0)
+    full.update(side="left", side_oracle_m=4.68391)
+    assert judge.alternate_summary(full) == {"outcome": "success", "distance_m": 7.0,
+                                             "elapsed_s": 4.0, "side": "left",
+                                             "oracle_m": 4.684}  # fmt: skip
+
+
+def alt_trial(outcome: str, distance_m: float, oracle_m) -> dict:
+    return {"alternate": {"outcome": outcome, "distance_m": distance_m, "elapsed_s": 9.0,
+                          "side": "left", "oracle_m": oracle_m}}  # fmt: skip
+
+
+def test_alternate_within_counts_failures_as_not_within_and_skips_no_oracle():
+    trials = [
+        alt_trial("success", 8.0, 4.0),  # 2.0x: within (the bound counts)
+        alt_trial("success", 8.1, 4.0),  # 2.025x: not
+        alt_trial("timeout", 3.0, 4.0),  # short, but never reached her: not
+        alt_trial("success", 5.0, None),  # no side oracle: left out
+        {"alternate": None},
+    ]
+    assert judge.alternate_within(trials) == 1 / 3
+    assert judge.alternate_within(trials[3:]) is None
+    assert judge.alternate_within(trials, factor=3.0) == 2 / 3
+
+
 def trial(outcome, dist, alt_dist=None, alt_outcome="success", oracle_m=None, side="left"):
     alt = None if alt_dist is None else {"outcome": alt_outcome, "distance_m": alt_dist,
                                          "elapsed_s": 1.0}  # fmt: skip

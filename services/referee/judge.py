@@ -21,6 +21,7 @@ from services.common.robot import robot
 FOLLOW_ZONE_M = robot().follow_zone_m
 DIGITS = 3  # rounding of every float in the result
 OUTCOMES = ("success", "collision", "timeout", "error")
+ALTERNATE_FACTOR = 2.0  # an alternate this many times its side's oracle or less is "within"
 
 
 def rounded(value: float | None, digits: int = DIGITS) -> float | None:
@@ -162,14 +163,19 @@ def min_clearance(records: list[dict]) -> float | None:
 
 
 def alternate_summary(result: dict | None) -> dict | None:
-    """The three fields of a trial's ``alternate`` object, from the alternate's own result."""
+    """The fields of a trial's ``alternate`` object, from the alternate's own result, with
+    its ``side`` and that side's oracle (``side_oracle_m``, the shortest route round that
+    side) when the result has them."""
     if result is None:
         return None
-    return {
+    summary = {
         "outcome": result["outcome"],
         "distance_m": rounded(result["distance_m"]),
         "elapsed_s": rounded(result["elapsed_s"]),
     }
+    if "side" in result:
+        summary.update(side=result["side"], oracle_m=rounded(result.get("side_oracle_m")))
+    return summary
 
 
 def trial_result(
@@ -269,6 +275,14 @@ def oracle_ratios(trials: list[dict]) -> list[float]:
     ]
 
 
+def alternate_within(trials: list[dict], factor: float = ALTERNATE_FACTOR) -> float | None:
+    """Share of the alternates with a side oracle that reached her within ``factor`` times it
+    (a failed alternate counts as not within); None when no alternate has one."""
+    alts = [t["alternate"] for t in trials if t.get("alternate") and t["alternate"].get("oracle_m")]
+    within = [a["outcome"] == "success" and a["distance_m"] <= factor * a["oracle_m"] for a in alts]
+    return mean([float(w) for w in within])
+
+
 def median(values: list[float]) -> float | None:
     """The middle value (the mean of the middle two), None for no values."""
     v = sorted(values)
@@ -301,6 +315,7 @@ def summary(scenario_results: list[dict], sim_s: float, wall_s: float) -> dict:
         "shorter_side_rate": rounded(mean([float(s) for s in shorter])),
         "mean_improvement_pct": rounded(mean([improvement_pct(c, a) for c, a in pairs])),
         "mean_oracle_ratio": rounded(mean(oracle_ratios(trials))),
+        "alternate_within_2x_rate": rounded(alternate_within(trials)),
         **found_medians(trials),
         "sim_s": rounded(sim_s),
         "wall_s": rounded(wall_s),

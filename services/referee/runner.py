@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 from services.referee import judge
 from services.referee.engine import Engine
-from services.referee.oracle import oracle_length
+from services.referee.oracle import oracle_length, side_oracle_length
 from services.referee.scenario import Scenario
 from services.referee.workers import map_on_workers
 
@@ -77,6 +77,7 @@ def run_scenario(
             alternate = judge.trial_result(
                 alt.records, k, seed, alt.outcome, None, oracle_m, alt.wall_s
             )
+            alternate.update(side=forced, side_oracle_m=side_oracle(scenario, forced))
         result = judge.trial_result(
             main.records, k, seed, main.outcome, alternate, oracle_m, main.wall_s, main.error
         )
@@ -88,6 +89,13 @@ def run_scenario(
             progress(trial_line(scenario.name, result))
     run.result = judge.scenario_result(scenario, results)
     return run
+
+
+@functools.lru_cache(maxsize=64)
+def side_oracle(scenario: Scenario, side: str) -> float:
+    """The alternate's own oracle: the shortest route round the first blocking obstacle on
+    ``side`` (the trials of a scenario share it)."""
+    return float(side_oracle_length(scenario, side))
 
 
 def trial_line(name: str, r: dict) -> str:
