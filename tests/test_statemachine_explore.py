@@ -552,6 +552,35 @@ def test_her_marker_while_exploring_drives_toward_it_with_the_head_held():
     assert out["cmd/turntable"]["angle"] == pytest.approx(head - 0.5)
 
 
+def marker_travel_given_up_by(move: bool, seconds: float = 12.0) -> float | None:
+    """Exploring at (0, 0): her marker shows every other second, along a gaze 0.6 rad left
+    and then 0.6 rad right in turn (each a new standpoint 1 m along it). The body stays
+    where it is (move False) or drives 0.4 m/s along +x. When was a viewpoint given up?"""
+    logic = Logic()
+    logic.head.state = "explore"
+    logic.mem.explore.phase = "look"
+    pose = [0.0, 0.0, 0.0]
+    for k in range(int(seconds / 0.1)):
+        t = 5.0 + 0.1 * k
+        head = 0.6 if (k // 10) % 2 == 0 else -0.6
+        inputs = glimpse_inputs(tuple(pose), head, open_grid()) if k % 20 < 10 else None
+        logic.step(inputs or tick_inputs(tuple(pose), head, open_grid()), t)
+        if logic.mem.explore.failed:
+            return t - 5.0
+        if move:
+            pose[0] += 0.04
+    return None
+
+
+def test_a_marker_travel_that_switches_standpoints_without_coming_nearer_is_given_up():
+    """Each glimpse plans to a new standpoint; the travel's clocks go on across them, so
+    `explore_stuck_s` (8 s) of no progress gives it up (fresh room hidden-start-9127-81
+    turned between two for 220 s). Driving on, it comes nearer each in turn: not given up."""
+    given_up = marker_travel_given_up_by(move=False)
+    assert given_up is not None and 8.0 <= given_up <= 9.5
+    assert marker_travel_given_up_by(move=True) is None
+
+
 def test_her_marker_without_a_map_creeps_as_the_scan_does():
     """No grid: straight ahead at `creep_v` (0.15 m/s, nothing in front), head centred."""
     logic = Logic()

@@ -147,10 +147,24 @@ def plan_to_marker(ctx: Ctx) -> bool:
     if path is None:
         return False
     goal = g.centre(cell)
+    chained = e.phase == "travel" and e.kind == "marker"
     e.phase, e.goal, e.path, e.kind = "travel", goal, path, "marker"
-    begin_travel(e, ctx.t, ctx.pose[:2])
+    if chained:
+        continue_travel(e, ctx.t, gridplan.path_remaining(path, ctx.pose[:2]))
+    else:
+        begin_travel(e, ctx.t, ctx.pose[:2])
     ctx.note = f"explore: toward her marker at ({goal[0]:.2f}, {goal[1]:.2f})"
     return True
+
+
+def continue_travel(e: ExploreMemory, t: float, remaining_m: float) -> None:
+    """A marker travel planned again to a new standpoint (her marker seen along another
+    gaze) goes on with the travel's clocks: progress is coming nearer the new standpoint
+    than `remaining_m`, timed from the last progress toward any of them. Each new
+    standpoint restarted the clocks: in fresh room hidden-start-9127-81 two standpoints
+    took turns every second as the marker came and went with the body's turn, the robot
+    turned in place for 220 s, and `explore_stuck_s` never came."""
+    e.best_m, e.checked_t = remaining_m, t
 
 
 def explore_step(ctx: Ctx) -> None:
