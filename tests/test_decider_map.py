@@ -16,6 +16,7 @@ from services.decider.logic import (
     blocked_views_after,
     choose_side,
     force_after,
+    held_after,
     her_position,
     sighting_after,
 )
@@ -527,6 +528,44 @@ def test_choose_side_rules():
     assert choose_side(None, 2.0, "left", 0.25, None) == ("right", "no path on the left")
     assert choose_side(None, None, "right", 0.25, None) == ("right", "no path: paper's verdict")
     assert choose_side(2.0, 3.0, "left", 0.25, "right") == ("right", "forced")
+
+
+def test_choose_side_gives_a_tie_to_the_side_held_and_a_clear_win_to_the_shorter():
+    assert choose_side(2.1, 2.0, "left", 0.25, None, "right") == ("right", "tie: the side held")
+    assert choose_side(2.0, 2.2, "right", 0.25, None, "left") == ("left", "tie: the side held")
+    assert choose_side(2.0, 2.3, "right", 0.25, None, "right") == ("left", "shorter")
+    assert choose_side(None, 2.0, "left", 0.25, None, "left") == ("right", "no path on the left")
+
+
+def held_plan(reason: str, chosen: str | None = "left") -> dict:
+    return {"left_m": 2.0, "right_m": 2.1, "chosen": chosen, "reason": reason, "goal": None}
+
+
+def test_held_after_keeps_a_planned_side_and_lets_it_go_when_the_way_is_clear():
+    assert held_after(None, held_plan("shorter"), True) == "left"
+    assert held_after("right", held_plan("tie: paper's verdict"), True) == "left"
+    assert held_after(None, held_plan("no path on the right (hidden: to her last place)"), True)
+    assert held_after(None, held_plan("forced"), True) == "left"
+    assert held_after("right", held_plan("no grid: paper's verdict"), True) == "right"
+    assert held_after("right", held_plan("no path: paper's verdict"), True) == "right"
+    assert held_after("right", held_plan("no obstruction: paper's verdict"), True) is None
+    assert held_after("right", held_plan("no subject", None), True) is None
+    assert held_after("right", held_plan("shorter"), False) is None
+
+
+def test_map_mode_a_tie_after_a_clear_choice_keeps_that_side():
+    """Right is shorter round the first box (it reaches 0.9 m left, 0.3 m right); then the
+    box is symmetric (a tie). Held, the right side stays whatever the paper's verdict says;
+    with `side_hold` off the tie is the paper's verdict."""
+    lopsided, even = box_grid(0.8, 1.2, -0.3, 0.9), box_grid(0.8, 1.2, -0.6, 0.6)
+    paper = Logic({"mode": "paper"}).step(inputs_with(even), 0.0)["decider/verdict"]["verdict"]
+    for hold, want in ((True, "right"), (False, paper)):
+        logic = Logic({"mode": "map", "side_hold": hold})
+        v = logic.step(inputs_with(lopsided), 0.0)["decider/verdict"]
+        assert v["verdict"] == "right" and v["plan"]["reason"] == "shorter"
+        v = logic.step(inputs_with(even), 0.1)["decider/verdict"]
+        assert v["verdict"] == want
+        assert v["plan"]["reason"] == ("tie: the side held" if hold else "tie: paper's verdict")
 
 
 def test_plan_sides_plans_a_passage_the_coarse_grid_shuts_at_the_grids_own_cells(monkeypatch):

@@ -141,8 +141,13 @@ def plan_record(left_m, right_m, chosen, reason: str, goal) -> dict:
     }
 
 
-def choose_side(left_m, right_m, paper_side: str, tie_m: float, forced: str | None):
-    """(side, reason) from the two plans' lengths (None: no path on that side)."""
+def choose_side(
+    left_m, right_m, paper_side: str, tie_m: float, forced: str | None, held: str | None = None
+):
+    """(side, reason) from the two plans' lengths (None: no path on that side). A tie goes
+    to the side `held` (chosen on the ticks before, round the same obstruction), else to
+    the paper's verdict: the side changes only when the other plan is shorter by more than
+    `tie_m`."""
     if forced:
         return forced, "forced"
     if left_m is None and right_m is None:
@@ -152,8 +157,28 @@ def choose_side(left_m, right_m, paper_side: str, tie_m: float, forced: str | No
     if right_m is None:
         return "left", "no path on the right"
     if abs(left_m - right_m) <= tie_m:
+        if held in ("left", "right"):
+            return held, "tie: the side held"
         return paper_side, "tie: paper's verdict"
     return ("left" if left_m < right_m else "right"), "shorter"
+
+
+HELD_BY = ("shorter", "tie", "no path on the", "forced")  # reasons whose side a plan chose
+
+
+def held_after(held: str | None, plan: dict, hold: bool) -> str | None:
+    """The side held after this tick: the side a plan chose (or the force), none once the
+    line to her is clear or she is gone, else the side held before (a tick that could not
+    plan keeps it). Without a hold, a tie went to the paper's verdict, which turned with
+    each tick's sums: in fresh rooms table-9538-17 and -77 the verdict went left, right,
+    left for 5-15 s beside a table top, the body turned in place all that while (the
+    odometry's yaw drifted 0.43 rad in one), and the body arced into the top's corner."""
+    reason = plan["reason"]
+    if not hold or reason.startswith(("no obstruction", "no subject")):
+        return None
+    if reason.startswith(HELD_BY) and plan["chosen"] in ("left", "right"):
+        return plan["chosen"]
+    return held
 
 
 @dataclass(frozen=True)
@@ -234,11 +259,13 @@ def map_verdict(
     force: Force = Force(),
     last: Sighting | None = None,
     blocked_views: np.ndarray | None = None,
+    held: str | None = None,
 ) -> tuple[str | None, dict, np.ndarray, Force]:
     """(verdict, plan, path, force after this tick) of map mode for one tick. Without a
     lock, a recent `last` sighting stands in for her (the plan goes to the zone round her
     last place, on the side then chosen): the state machine goes on along the plan while
-    she is hidden behind what it goes round. No goal lies near `blocked_views` (k, 2+)."""
+    she is hidden behind what it goes round. No goal lies near `blocked_views` (k, 2+). A
+    tie goes to the side `held` (`choose_side`)."""
     hidden = paper_side is None and last is not None
     if paper_side is None and not hidden:
         return None, plan_record(None, None, None, "no subject", None), NO_PATH, force
@@ -269,7 +296,7 @@ def map_verdict(
     left, right = plans["left"], plans["right"]
     left_m = left.length_m if left else None
     right_m = right.length_m if right else None
-    side, reason = choose_side(left_m, right_m, paper_side, p["tie_m"], forced)
+    side, reason = choose_side(left_m, right_m, paper_side, p["tie_m"], forced, held)
     if not plans["obstructed"] and not forced:
         reason = "no obstruction: paper's verdict"
     chosen = plans[side]
@@ -300,6 +327,7 @@ class Logic(ParamLogic):
         self.force = Force(self.p["force_side"] or None)
         self.last: Sighting | None = None  # her last place while locked (map mode)
         self.blocked_views = np.zeros((0, 3))  # where her chest was hidden from (map mode)
+        self.held: str | None = None  # the side the plans chose lately (map mode)
 
     def weights(self) -> tuple[float, float, float, float]:
         """(w_D, w_R, w_P, c_T) for the current mode."""
@@ -343,8 +371,9 @@ class Logic(ParamLogic):
             self.last = sighting_after(self.last, None, None, t, self.p["hidden_plan_s"])
             self.blocked_views = self.views_after(inputs, t)
             side, plan, path, self.force = map_verdict(
-                inputs, paper_side, self.p, self.force, self.last, self.blocked_views
+                inputs, paper_side, self.p, self.force, self.last, self.blocked_views, self.held
             )
+            self.held = held_after(self.held, plan, self.p["side_hold"])
             self.last = self.sighting(inputs, side if paper_side else None, t)
             out["verdict"], out["plan"], out["path"] = side, plan, path
         return {"decider/verdict": out}
