@@ -940,6 +940,21 @@ def test_in_the_zone_with_an_echo_stop_holding_the_drive_it_settles_there():
     assert out["statemachine/state"]["base"] != "idle"
 
 
+def test_in_the_zone_with_a_front_diagonal_echo_it_settles_there():
+    """2.82 m from her, beyond the inner zone, a wall 0.2 m off the front-right diagonal
+    (below obstacle_diag_m): the approach settles in the zone instead of planning round
+    (fresh room hidden-start-9127-117 turned between approach and a 0.16 m plan for 235 s).
+    Beyond the zone the diagonal still sends it to pathfinding."""
+    diagonal = [NAN, NAN, NAN, NAN, NAN, NAN, NAN, 0.2]
+    logic = prime("approach")
+    out = logic.step(inputs(range_m=2.82, ranges=diagonal), T)
+    assert logic.fired[1].row.guard_name == "in_zone_blocked"
+    assert out["statemachine/state"]["base"] == "idle"
+    logic = prime("approach")
+    out = logic.step(inputs(range_m=3.3, ranges=diagonal), T)
+    assert out["statemachine/state"]["base"] == "pathfinding"
+
+
 def test_a_retreat_blocked_ahead_just_inside_the_zone_settles_there():
     # the retreat drives away from her and meets a wall 2.014 m from her: short of the inner
     # zone, but in the zone by more than zone_edge_tol_m; nothing lets the range open further

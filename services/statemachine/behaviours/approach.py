@@ -52,10 +52,13 @@ def in_zone_blocked(ctx: Ctx) -> bool:
     below the ring's beams before it, the approach went round by a plan 0.00 m long and
     back, for 180 s (choice room 9106-3); 2.87 m from her, a decoy 0.1 m off the body's
     front beside the front cone, the echo stop held the approach for 220 s (fresh room
-    hidden-start-9118-89)."""
+    hidden-start-9118-89); 2.82 m from her, a wall 0.2 m off the front diagonal, the approach
+    turned to her, `blocked_ahead` planned 0.16 m, the path turned it back, for 235 s (fresh
+    room hidden-start-9127-117): the diagonal `blocked_ahead` goes round counts here too."""
     p, m = ctx.p, ctx.mem
     held = m.map_stop_t is not None or m.stop_t is not None
-    ahead = front_range(ctx) < p["obstacle_m"] or held
+    diagonal = diagonal_range(ctx) < p["obstacle_diag_m"]
+    ahead = front_range(ctx) < p["obstacle_m"] or held or diagonal
     if not seen_by_marker(ctx) or not ahead or view_hidden(ctx):
         return False
     near = p["follow_min_m"] + p["zone_edge_tol_m"]
