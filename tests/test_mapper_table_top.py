@@ -2,7 +2,8 @@
 
 The ring's beams (0.2 m) pass under it and the depth array's trim leaves it out once it is
 near, so the memoryless robot drives into it. The mapper remembers what the depth image saw,
-and the statemachine's swept-footprint check stops the base short of it.
+and the statemachine's swept-footprint check stops the base short of it; map mode's plan
+then goes round it.
 """
 
 from pathlib import Path
@@ -37,10 +38,12 @@ def test_without_the_map_safety_the_robot_drives_into_the_table_top(runs):
     assert "obstacle-0" in run.records[-1]["collision"]
 
 
-def test_with_the_map_safety_it_stops_short_of_it(runs):
+def test_with_the_map_safety_it_goes_round_without_touching_it(runs):
+    """The map stops the base short of the top and map mode's plan goes round it. Until the
+    side was held (addd1ac) the two sides tied, the verdict flipped between them and the
+    trial timed out at 40 s after 0.86 m; now it succeeds at 16.3 s."""
     run = runs["with map"]
-    assert run.outcome == "timeout"
+    assert run.outcome == "success"
     assert not any(r["collision"] for r in run.records)
-    # it drove toward her (more than half a metre), then the map held it
     assert run.records[-1]["robot"][0] - run.records[0]["robot"][0] > 0.5
     assert min(r["clearance_m"] for r in run.records) > 0.0
