@@ -7,6 +7,7 @@ import sys
 
 import pytest
 
+from services.referee.runner import OTHER_SIDE
 from tests.test_e2e import SCENARIOS
 
 
@@ -60,7 +61,7 @@ def test_each_alternate_names_its_side_and_an_oracle_no_shorter_than_the_trials(
             alt = t["alternate"]
             if not alt:
                 continue
-            assert alt["side"] == {"left": "right", "right": "left"}[t["first_verdict"]]
+            assert alt["side"] == OTHER_SIDE[t["first_verdict"]]
             assert alt["oracle_m"] >= t["oracle_m"] - 1e-3, sc["name"]
             within.append(alt["outcome"] == "success" and alt["distance_m"] <= 2 * alt["oracle_m"])
     assert within

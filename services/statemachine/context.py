@@ -67,6 +67,11 @@ def diagonal_range(ctx: Ctx) -> float:
     return min(side_echoes(ctx.ranges, sensing.diagonal_index))
 
 
+def diagonal_near(ctx: Ctx) -> bool:
+    """A front-diagonal echo nearer than `obstacle_diag_m`: an obstruction beside the way."""
+    return diagonal_range(ctx) < ctx.p["obstacle_diag_m"]
+
+
 def side_echoes(ranges_m, index_of) -> tuple[float, float]:
     """(left, right) echoes of the sensor pair `index_of(side, n)` names (side, diagonal)."""
     n = len(ranges_m)

@@ -5,7 +5,7 @@ It owns no memory of its own."""
 import math
 
 from .. import control, pursuit
-from ..context import Ctx, diagonal_range, front_range
+from ..context import Ctx, diagonal_near, front_range
 from .explore import arc_meets, arc_meets_any
 from .view import view_hidden
 
@@ -57,8 +57,7 @@ def in_zone_blocked(ctx: Ctx) -> bool:
     room hidden-start-9127-117): the diagonal `blocked_ahead` goes round counts here too."""
     p, m = ctx.p, ctx.mem
     held = m.map_stop_t is not None or m.stop_t is not None
-    diagonal = diagonal_range(ctx) < p["obstacle_diag_m"]
-    ahead = front_range(ctx) < p["obstacle_m"] or held or diagonal
+    ahead = front_range(ctx) < p["obstacle_m"] or held or diagonal_near(ctx)
     if not seen_by_marker(ctx) or not ahead or view_hidden(ctx):
         return False
     near = p["follow_min_m"] + p["zone_edge_tol_m"]
@@ -123,7 +122,7 @@ def blocked_ahead(ctx: Ctx) -> bool:
         return False
     if approach_target_speed(ctx) <= 0.0:
         return False
-    if diagonal_range(ctx) < p["obstacle_diag_m"] or map_held(ctx):
+    if diagonal_near(ctx) or map_held(ctx):
         return True
     near = front_range(ctx) < min(p["obstacle_m"], r - p["subject_clear_m"])
     return near and not within_creep_reach(ctx)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from .. import control, sensing
-from ..context import LEFT, RIGHT, Ctx, diagonal_range, front_range
+from ..context import LEFT, RIGHT, Ctx, diagonal_near, front_range
 
 if TYPE_CHECKING:
     from ..memory import Memory
@@ -87,7 +87,7 @@ def creep(ctx: Ctx) -> None:
     p = ctx.p
     w = control.turn_rate(ctx.head, p)
     ctx.head_target, ctx.head_rate = 0.0, max(abs(w), p["head_rate_min"])
-    if front_range(ctx) < p["obstacle_m"] or diagonal_range(ctx) < p["obstacle_diag_m"]:
+    if front_range(ctx) < p["obstacle_m"] or diagonal_near(ctx):
         sweep(ctx)  # no way ahead: scan on rather than stand before the obstruction for ever
         return
     cap = control.obstacle_speed_cap(front_range(ctx), p)

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 
 from .. import control, sensing
-from ..context import Ctx, diagonal_range, front_range
+from ..context import Ctx, diagonal_near, front_range
 from .approach import drive_approach
 
 
@@ -137,7 +137,7 @@ def phase_step(ctx: Ctx) -> None:
     done = ctx.pose is None or m.step_start is None
     if not done:
         done = math.dist(ctx.pose[:2], m.step_start) >= p["standpoint_step_m"]
-    if front_range(ctx) < p["obstacle_m"] or diagonal_range(ctx) < p["obstacle_diag_m"]:
+    if front_range(ctx) < p["obstacle_m"] or diagonal_near(ctx):
         m.phase, m.sweep = "turn", 0.0
         ctx.v, ctx.w = 0.0, ctx.mem.side * p["maneuver_w"]
         return
