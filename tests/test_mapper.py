@@ -421,20 +421,56 @@ def sampled_ranges(zmm, t):
     return z, z * t.range_per_z[None, :]
 
 
+FAR = {**P, "clear_max_m": 5.5}  # clearing a metre past marking (docs/mapper.md)
+
+
 def test_band_bounds_are_in_band_at_every_raw_depth():
-    t = M.depth_tables(P)
-    shape = (t.rows.size, t.cols.size)
-    for mm in range(0, 4700):  # 4.5 m marks at most: 4.5 m ahead, or 3.67 m at the image edge
-        zmm = np.full(shape, mm, np.uint16)
-        z, ranges = sampled_ranges(zmm, t)
-        heights = M.point_heights(z, t, P["mount_height_m"])
-        assert np.array_equal(M.band_of(zmm, t), M.in_band(z, heights, ranges, P)), mm
+    for p in (P, FAR):
+        t = M.depth_tables(p)
+        shape = (t.rows.size, t.cols.size)
+        reach = max(p["mark_max_m"], p["clear_max_m"])
+        for mm in range(0, int(reach * 1000) + 300):  # 4.5 m ahead, or 3.67 m at the edge
+            zmm = np.full(shape, mm, np.uint16)
+            z, ranges = sampled_ranges(zmm, t)
+            heights = M.point_heights(z, t, p["mount_height_m"])
+            assert np.array_equal(M.band_of(zmm, t), M.in_band(z, heights, ranges, p)), mm
+            stop = M.in_band(z, heights, ranges, p, reach)
+            assert np.array_equal(M.stop_of(zmm, t), stop), mm
+
+
+def test_clearing_past_marking_stops_at_the_band():
+    """With clear_max_m 5.5 m beyond mark_max_m 4.5 m the band between is seen through but
+    not marked: a wall 5.0 m ahead ends its columns' clearing one cell short of it (it used
+    to clear through it, to the farthest return) and marks nothing; a wall 7 m ahead clears
+    them to 5.5 m."""
+    assert FAR["mark_max_m"] == 4.5
+    t = M.depth_tables(FAR)
+    centre = int(np.argmin(np.abs(t.bearing)))
+    for z, want in ((5.0, 5.0 * t.range_per_z[centre] - 0.05), (7.0, 5.5)):
+        zmm = M.sample_mm(wall_image(z), t)
+        assert not M.band_of(zmm, t).any()
+        free = M.column_free_range(zmm, M.stop_of(zmm, t), t, FAR)
+        assert free[centre] == pytest.approx(want, abs=0.01)
+
+
+def test_clearing_past_marking_marks_as_before():
+    """A mapper clearing to 5.5 m marks the same cells from a frame as one clearing to 4.5 m
+    and clears a superset."""
+    near, far = M.Logic(), M.Logic({"clear_max_m": 5.5})
+    image = wall_image(5.0)
+    image[200:, 250:262] = 3000  # a post 3 m ahead, in the band
+    for logic in (near, far):
+        logic.step(inputs(depth=image), 0.0)
+    assert np.array_equal(near.grid.depth > 0, far.grid.depth > 0)
+    assert ((near.grid.depth < 0) <= (far.grid.depth < 0)).all()
+    assert (far.grid.depth < 0).sum() > (near.grid.depth < 0).sum()
 
 
 def free_range_by_pixel(zmm, t, p):
     """column_free_range from the range of every pixel (the definition)."""
     z, ranges = sampled_ranges(zmm, t)
-    band = M.in_band(z, M.point_heights(z, t, p["mount_height_m"]), ranges, p)
+    reach = max(p["mark_max_m"], p["clear_max_m"])
+    band = M.in_band(z, M.point_heights(z, t, p["mount_height_m"]), ranges, p, reach)
     nearest = np.where(band, ranges, np.inf).min(axis=0) - p["resolution_m"]
     farthest = np.where(z > 0, ranges, 0.0).max(axis=0)
     free = np.minimum(np.minimum(nearest, farthest), p["clear_max_m"])
@@ -443,15 +479,16 @@ def free_range_by_pixel(zmm, t, p):
 
 
 def test_column_free_range_is_the_nearest_band_point_by_pixel():
-    t = M.depth_tables(P)
     rng = np.random.default_rng(7)
-    walls = [wall_image(z) for z in (1.0, 2.2, 3.0, 4.0, 6.0)]
+    walls = [wall_image(z) for z in (1.0, 2.2, 3.0, 4.0, 5.0, 6.0)]
     for image in walls + [rng.integers(0, 6000, (H, W)).astype(np.uint16) for _ in range(5)]:
         noisy = image.copy()
         noisy[rng.random(image.shape) < 0.002] = 0  # dropouts
-        zmm = M.sample_mm(noisy, t)
-        got = M.column_free_range(zmm, M.band_of(zmm, t), t, P)
-        assert np.array_equal(got, free_range_by_pixel(zmm, t, P))
+        for p in (P, FAR):
+            tp = M.depth_tables(p)
+            zmm = M.sample_mm(noisy, tp)
+            got = M.column_free_range(zmm, M.stop_of(zmm, tp), tp, p)
+            assert np.array_equal(got, free_range_by_pixel(zmm, tp, p))
 
 
 def test_prefix_samples_are_the_samples_short_of_each_reach():

@@ -155,6 +155,8 @@ class DepthTables:
     free_d: np.ndarray  # (K,) horizontal distances sampled along a column's plane for clearing
     band_lo: np.ndarray  # (R, C) uint16 mm: a sampled pixel is in the band when its raw depth
     band_hi: np.ndarray  # (R, C) uint16 mm: lies in [band_lo, band_hi] (see band_bounds)
+    stop_lo: np.ndarray  # (R, C) uint16 mm: ... and stops its column's clearing when it lies
+    stop_hi: np.ndarray  # (R, C) uint16 mm: in [stop_lo, stop_hi] (the band to clear_max_m)
     col_of: np.ndarray  # (R * C,) the column of each sampled pixel in flat (row-major) order
 
 
@@ -189,10 +191,13 @@ def depth_tables(p: dict, min_range_m: float = 0.5) -> DepthTables:
         free_d=free_d,
         band_lo=np.zeros((0, 0), dtype=np.uint16),
         band_hi=np.zeros((0, 0), dtype=np.uint16),
+        stop_lo=np.zeros((0, 0), dtype=np.uint16),
+        stop_hi=np.zeros((0, 0), dtype=np.uint16),
         col_of=np.tile(np.arange(cols.size), rows.size),
     )
-    lo, hi = band_bounds(t, p)
-    return replace(t, band_lo=lo, band_hi=hi)
+    lo, hi = band_bounds(t, p, p["mark_max_m"])
+    stop_lo, stop_hi = band_bounds(t, p, max(p["mark_max_m"], p["clear_max_m"]))
+    return replace(t, band_lo=lo, band_hi=hi, stop_lo=stop_lo, stop_hi=stop_hi)
 
 
 def mm_to_m(depth_mm) -> np.ndarray:
@@ -200,23 +205,24 @@ def mm_to_m(depth_mm) -> np.ndarray:
     return np.asarray(depth_mm).astype(np.float32) * np.float32(0.001)
 
 
-def band_bounds(t: DepthTables, p: dict) -> tuple[np.ndarray, np.ndarray]:
-    """Per sampled pixel, the raw depths (mm, uint16) [lo, hi] that `in_band` calls obstacles.
+def band_bounds(t: DepthTables, p: dict, reach_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per sampled pixel, the raw depths (mm, uint16) [lo, hi] that `in_band` calls band
+    points within reach_m (mark_max_m: the obstacles; clear_max_m: what stops a clearing).
 
     in_band is a return (z > 0), a height in the band (a condition on the row) and a range
-    within mark_max_m (one on the column). Height and range are monotonic in depth along a
+    within reach_m (one on the column). Height and range are monotonic in depth along a
     ray, and so are their floating-point roundings, so each condition holds on one interval of
     raw depths; evaluating in_band's own arithmetic at every depth up to the farthest that can
     mark finds the intervals, and comparing the raw image with their intersection is in_band,
     bit for bit. lo > hi: the pixel never marks."""
-    top_mm = int(math.ceil(p["mark_max_m"] * 1000.0)) + 2  # range >= z: nothing farther marks
+    top_mm = int(math.ceil(reach_m * 1000.0)) + 2  # range >= z: nothing farther is in reach
     z = mm_to_m(np.arange(top_mm + 1, dtype=np.uint16))[None, :]
     heights = point_heights(z, t, p["mount_height_m"])  # (R, Z): every row at every depth
-    row_lo, row_hi = true_interval(in_band(z, heights, 0.0, p))
+    row_lo, row_hi = true_interval(in_band(z, heights, 0.0, p, reach_m))
     ranges = z * t.range_per_z[:, None]  # (C, Z): every column at every depth
-    col_lo, col_hi = true_interval(in_band(z, p["floor_margin_m"], ranges, p))
+    col_lo, col_hi = true_interval(in_band(z, p["floor_margin_m"], ranges, p, reach_m))
     if col_hi.max() >= top_mm:
-        raise ValueError("mapper: the band bounds need depths beyond mark_max_m")
+        raise ValueError("mapper: the band bounds need depths beyond reach_m")
     lo = np.maximum(row_lo[:, None], col_lo[None, :])
     hi = np.minimum(row_hi[:, None], col_hi[None, :])
     return lo.astype(np.uint16), hi.astype(np.uint16)
@@ -245,6 +251,12 @@ def band_of(zmm: np.ndarray, t: DepthTables) -> np.ndarray:
     return (zmm >= t.band_lo) & (zmm <= t.band_hi)
 
 
+def stop_of(zmm: np.ndarray, t: DepthTables) -> np.ndarray:
+    """in_band within clear_max_m of the sampled raw depths (R, C): the band points that end
+    their column's clearing."""
+    return (zmm >= t.stop_lo) & (zmm <= t.stop_hi)
+
+
 def point_heights(z: np.ndarray, t: DepthTables, mount_m: float) -> np.ndarray:
     """Height above the floor (m) of each sampled pixel at forward depth z (R, C)."""
     return mount_m + z * t.slope_up
@@ -255,25 +267,28 @@ def point_ranges(z: np.ndarray, t: DepthTables) -> np.ndarray:
     return z * t.range_per_z[None, :]
 
 
-def in_band(z, height, ranges, p: dict) -> np.ndarray:
-    """Pixels that are obstacles: a return, in the body's band, within mark_max_m."""
+def in_band(z, height, ranges, p: dict, reach_m: float | None = None) -> np.ndarray:
+    """Pixels that are obstacles: a return, in the body's band, within reach_m (by default
+    mark_max_m)."""
+    reach = p["mark_max_m"] if reach_m is None else reach_m
     return (
         (z > 0)
         & (height >= p["floor_margin_m"])
         & (height <= p["body_height_m"])
-        & (ranges <= p["mark_max_m"])
+        & (ranges <= reach)
     )
 
 
-NO_BAND_MM = np.iinfo(np.uint16).max  # above every band bound (mark_max_m < 65 m)
+NO_BAND_MM = np.iinfo(np.uint16).max  # above every band bound (clear_max_m < 65 m)
 
 
 def column_free_range(zmm, band, t: DepthTables, p: dict) -> np.ndarray:
     """Per column, the horizontal range (m) up to which it saw through the band: the nearest
-    band point less one cell, or without one the farthest return (at most clear_max_m);
-    0 for a column with a zero pixel on a row that must return. The range grows with the raw
-    depth along a column, so the nearest and farthest are those of the least and greatest
-    raw depth (the same numbers as taking the ranges of every pixel)."""
+    band point within clear_max_m (`stop_of`) less one cell, or without one the farthest
+    return (at most clear_max_m); 0 for a column with a zero pixel on a row that must
+    return. The range grows with the raw depth along a column, so the nearest and farthest
+    are those of the least and greatest raw depth (the same numbers as taking the ranges of
+    every pixel)."""
     nearest_mm = np.where(band, zmm, NO_BAND_MM).min(axis=0)
     nearest = (
         np.where(nearest_mm == NO_BAND_MM, np.inf, mm_to_m(nearest_mm) * t.range_per_z)
@@ -545,7 +560,8 @@ class Grid:
         heights = p["mount_height_m"] + z * t.slope_up[pixels // t.cols.size, 0]
         xy = along(cx, cy, z * t.range_per_z[cols], cos_a[cols], sin_a[cols])
         hits, hit_heights = self.hit_index(*xy, people, heights)
-        c, k = prefix_samples(t.free_d, column_free_range(zmm, band, t, p))
+        stop = band if p["clear_max_m"] <= p["mark_max_m"] else stop_of(zmm, t)
+        c, k = prefix_samples(t.free_d, column_free_range(zmm, stop, t, p))
         free = along(cx, cy, t.free_d[k], cos_a[c], sin_a[c])
         free = free_not_hit(self.n, self.index(*free), hits)
         add_once(self.depth, free, self.depth_change[1])
