@@ -683,6 +683,18 @@ def test_going_round_an_obstruction_waits_longer_for_her(base, side, expected):
     assert out["statemachine/state"]["head"] == expected
 
 
+@pytest.mark.parametrize("points,expected", [([(0.0, 1.0)], "locked"), ([], "scan")])
+def test_a_peek_waits_longer_for_her_only_while_it_sidesteps(points, expected):
+    # unseen 30 s in approach, no side committed: a peek with a sidestep left holds her
+    # estimate (occluded_lost_s 40 s); one whose sidesteps are all made does not (lost_s 6 s)
+    logic = prime(
+        "approach", last_seen_t=T - 30.0, subject_xy=(2.5, 0.0),
+        peek={"active": True, "points": points},
+    )  # fmt: skip
+    out = logic.step(inputs(locked=False), T)
+    assert out["statemachine/state"]["head"] == expected
+
+
 def test_head_tracks_proportionally_with_the_rate_limit():
     logic = prime("idle")
     # bearing 0.2 rad left: target = head + bearing; rate = 4 /s * 0.2 rad = 0.8 rad/s

@@ -96,7 +96,7 @@ def diverged(ctx: Ctx) -> bool:
     sidestep turns the body off her line while the head stays on her: realigning undid
     each sidestep, and the robot turned to one and back for 100 s in fresh room
     hidden-start-9116-193)."""
-    if ctx.mem.peek.active and ctx.mem.peek.points:
+    if ctx.mem.peek.on():
         return False
     return ctx.theta is not None and abs(ctx.theta) > ctx.p["reset_angle_rad"]
 

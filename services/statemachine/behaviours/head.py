@@ -27,11 +27,13 @@ def lost_too_long(ctx: Ctx) -> bool:
     round an obstruction or peeks past one: that is when she is expected to be hidden behind
     it (or beyond the head's reach on a way out of a trap), and dead reckoning still knows
     where. Otherwise longer than `lost_s`, counted from the end of the last encounter when
-    that is later than her last sighting."""
+    that is later than her last sighting. A peek whose sidesteps are all made is over: kept
+    to the longer limit, the robot stood 23 s at the third sidestep of a search, then scanned
+    and searched again (choice room hidden-start-9129-76, found at 189.1 s; 104.2 s since)."""
     m = ctx.mem
     if m.last_seen_t is None:
         return True
-    if going_round(ctx) or m.peek.active:
+    if going_round(ctx) or m.peek.on():
         return ctx.t - last_lead(m) > ctx.p["occluded_lost_s"]
     return ctx.t - hidden_since(m) > ctx.p["lost_s"]
 

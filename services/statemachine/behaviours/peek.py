@@ -12,10 +12,15 @@ from .approach import drive_toward
 @dataclass
 class PeekMemory:
     points: list = field(default_factory=list)  # odometry-frame points still to visit
-    active: bool = False  # a peek is on
+    active: bool = False  # a peek began in this encounter (none begins again until it ends)
 
     def stop(self) -> None:
         self.active, self.points = False, []
+
+    def on(self) -> bool:
+        """A peek is under way: begun, with points still to visit. One whose points are
+        all visited is over, though it stays `active` so that no other begins."""
+        return self.active and bool(self.points)
 
 
 def peek_due(ctx: Ctx) -> bool:
