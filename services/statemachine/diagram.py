@@ -127,8 +127,9 @@ BEYOND = """\
 
 - Dead reckoning of the subject: each sighting is stored as a point in the odometry frame;
   while she is unseen the head points there and the base steers by it, for up to `lost_s`
-  (or `occluded_lost_s` while going round an obstruction, where she is expected to be
-  hidden), before loop 1 falls back to `scan`.
+  (or `occluded_lost_s` while going round an obstruction or sidestepping in a peek, where
+  she is expected to be hidden; a peek whose sidesteps are all made no longer counts),
+  before loop 1 falls back to `scan`.
 - A lock the locker holds without the marker (`how = hold`) that lands more than
   `hold_jump_m` from her dead-reckoned place counts as unseen: a re-used tracking id.
 - While scanning, her marker in view without a body (beyond the depth camera's body range)
