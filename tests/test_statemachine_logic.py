@@ -448,6 +448,24 @@ BASE_CASES = [
         "reset",
     ),
     (
+        "maneuver-wall-stalled",
+        "maneuver",
+        {
+            "side": 1,
+            "maneuver": {
+                "phase": "wall",
+                "t0": T - 20.0,
+                "extended": True,
+                "travel": 0.65,
+                "stall_t": T - 10.5,
+                "stall_travel": 0.6,
+            },
+        },  # fmt: skip
+        {"head": math.radians(-130)},
+        "wall_stalled",
+        "reset",
+    ),
+    (
         "maneuver-clear",
         "maneuver",
         {"side": 1, "maneuver": {"phase": "evaluate", "t0": T}},
@@ -873,7 +891,8 @@ def test_front_stop_whatever_the_state():
 
 def test_the_escape_wall_follow_counts_its_turn_only_while_the_wall_is_lost():
     # wall kept on the right (side left); the robot turned 0.1 rad since the last tick
-    logic = prime("maneuver", side=1, maneuver={"phase": "wall", "t0": T, "extended": True})
+    wall = {"phase": "wall", "t0": T, "extended": True, "stall_t": T}
+    logic = prime("maneuver", side=1, maneuver=wall)
     logic.mem.last_pose = (0.0, 0.0, -0.1)
     logic.mem.maneuver.wall_lost_turn = 1.0
     logic.step(inputs(head=math.radians(-40)), T)  # no echo anywhere: lost

@@ -86,7 +86,8 @@ PHASES = (
         "escape only: follow the obstruction's wall, kept on the far side of the chosen side",
         "`way_clear`: after `wall_min_travel_m`, with the subject within `escape_exit_rad`"
         " ahead and the way clear to `clear_m * extended_factor`; `wall_gone` (a give-up):"
-        " turned `wall_gone_rad` with no wall in range, circling in open floor",
+        " turned `wall_gone_rad` with no wall in range, circling in open floor; `wall_stalled`"
+        " (a give-up): less than `wall_stall_m` farther in `wall_stall_s`, held by a stop",
     ),
 )
 

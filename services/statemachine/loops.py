@@ -79,6 +79,7 @@ BASE_TABLE = tuple(Transition(s, "lost", "halted", None, approach.halt) for s in
     Transition("maneuver", "sense", "reset", escape.abort_needed, escape.abort),
     Transition("maneuver", "sense", "reset", escape.extended_spent, escape.give_up),
     Transition("maneuver", "sense", "reset", escape.wall_gone, escape.give_up),
+    Transition("maneuver", "sense", "reset", escape.wall_stalled, escape.give_up),
     Transition("maneuver", "sense", "approach", maneuver.way_clear, maneuver.end_maneuver),
     Transition("maneuver", "sense", "maneuver", None, maneuver.wander),
     Transition("follow_path", "sense", "idle", approach.in_zone, approach.arrive),

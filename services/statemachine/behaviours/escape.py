@@ -49,6 +49,15 @@ def wall_gone(ctx: Ctx) -> bool:
     return m.extended and m.phase == "wall" and m.wall_lost_turn >= ctx.p["wall_gone_rad"]
 
 
+def wall_stalled(ctx: Ctx) -> bool:
+    """The escape's wall follow came less than `wall_stall_m` farther in `wall_stall_s`: a
+    stop holds it. Beside a post at the edge of a diagonal cone, turning away lost the post
+    and the lost wall's curve turned back onto it, tick by tick, for 177 s until the budget
+    ran out (choice room hidden-start-9130-99)."""
+    m = ctx.mem.maneuver
+    return m.extended and m.phase == "wall" and ctx.t - m.stall_t >= ctx.p["wall_stall_s"]
+
+
 def returning(ctx: Ctx) -> bool:
     return ctx.mem.escape.returning
 

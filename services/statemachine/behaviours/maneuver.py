@@ -20,6 +20,8 @@ class ManeuverMemory:
     sweep: float = 0.0  # rad turned with the front clear
     extended: bool = False  # the escape's maneuver: wall follow, longer budgets, no abort
     wall_lost_turn: float = 0.0  # rad turned since the escape's wall was last in range
+    stall_t: float = 0.0  # when the wall follow last came `wall_stall_m` farther
+    stall_travel: float = 0.0  # m, its travel then
 
     def stop(self) -> None:
         self.phase, self.extended = "", False
@@ -111,7 +113,7 @@ def phase_turn(ctx: Ctx) -> None:
     m.sweep = m.sweep + abs(ctx.turned) if front_clear_for_step(ctx) else 0.0
     if m.sweep >= ctx.p["clear_sweep_rad"]:
         if m.extended:
-            m.phase = "wall"
+            m.phase, m.stall_t, m.stall_travel = "wall", ctx.t, m.travel
             phase_wall(ctx)
         else:
             begin_step(ctx)
@@ -159,6 +161,8 @@ def phase_evaluate(ctx: Ctx) -> None:
 def phase_wall(ctx: Ctx) -> None:
     """Extended maneuver: follow the obstruction's wall, kept on the far side of `side`."""
     m, p = ctx.mem.maneuver, ctx.p
+    if m.travel - m.stall_travel >= p["wall_stall_m"]:
+        m.stall_t, m.stall_travel = ctx.t, m.travel
     lost = control.wall_lateral(ctx.ranges, -ctx.mem.side) > p["wall_lost_m"]
     m.wall_lost_turn = m.wall_lost_turn + abs(ctx.turned) if lost else 0.0
     ctx.v, ctx.w = control.wall_follow(ctx.ranges, -ctx.mem.side, p)
