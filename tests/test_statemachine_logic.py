@@ -460,7 +460,7 @@ BASE_CASES = [
                 "stall_t": T - 10.5,
                 "stall_travel": 0.6,
             },
-        },  # fmt: skip
+        },
         {"head": math.radians(-130)},
         "wall_stalled",
         "reset",

@@ -196,8 +196,13 @@ def depth_tables(p: dict, min_range_m: float = 0.5) -> DepthTables:
         col_of=np.tile(np.arange(cols.size), rows.size),
     )
     lo, hi = band_bounds(t, p, p["mark_max_m"])
-    stop_lo, stop_hi = band_bounds(t, p, max(p["mark_max_m"], p["clear_max_m"]))
+    stop_lo, stop_hi = band_bounds(t, p, p["clear_max_m"]) if clears_past_marking(p) else (lo, hi)
     return replace(t, band_lo=lo, band_hi=hi, stop_lo=stop_lo, stop_hi=stop_hi)
+
+
+def clears_past_marking(p: dict) -> bool:
+    """Depth clears farther than it marks: band points between end a clearing unmarked."""
+    return p["clear_max_m"] > p["mark_max_m"]
 
 
 def mm_to_m(depth_mm) -> np.ndarray:
@@ -560,7 +565,7 @@ class Grid:
         heights = p["mount_height_m"] + z * t.slope_up[pixels // t.cols.size, 0]
         xy = along(cx, cy, z * t.range_per_z[cols], cos_a[cols], sin_a[cols])
         hits, hit_heights = self.hit_index(*xy, people, heights)
-        stop = band if p["clear_max_m"] <= p["mark_max_m"] else stop_of(zmm, t)
+        stop = stop_of(zmm, t) if clears_past_marking(p) else band
         c, k = prefix_samples(t.free_d, column_free_range(zmm, stop, t, p))
         free = along(cx, cy, t.free_d[k], cos_a[c], sin_a[c])
         free = free_not_hit(self.n, self.index(*free), hits)

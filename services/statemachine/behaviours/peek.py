@@ -33,7 +33,7 @@ def peek_due(ctx: Ctx) -> bool:
     if ctx.seen or p["peek_step_m"] <= 0 or ctx.pose is None or m.subject_xy is None:
         return False
     if m.peek.active:
-        return bool(m.peek.points)
+        return m.peek.on()
     if m.last_seen_t is None or r is None:
         return False
     near = p["follow_min_m"] <= r <= p["follow_max_m"] + p["peek_reach_m"]
