@@ -16,6 +16,7 @@ STAGES = {
     "kinect.depth_array",
     "locker.subject",
     "mapper.update",
+    "mapper.update_turning",
     "ultrasonic.perimeter",
 }
 

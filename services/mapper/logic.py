@@ -50,6 +50,19 @@ import numpy as np
 from services.common.bodies import bodies_xy, camera_xy
 from services.common.optics import focal_px
 from services.common.params import ParamLogic
+from services.mapper.align import (
+    IDENTITY,
+    budget_after_turn,
+    drift_of,
+    keyframe,
+    nearest_per_column,
+    odom_view,
+    profile_costs,
+    search_angles,
+    to_map,
+    turned_about,
+    within,
+)
 
 FREE, LETHAL, UNKNOWN = 0, 254, 255
 
@@ -198,6 +211,17 @@ def depth_tables(p: dict, min_range_m: float = 0.5) -> DepthTables:
     lo, hi = band_bounds(t, p, p["mark_max_m"])
     stop_lo, stop_hi = band_bounds(t, p, p["clear_max_m"]) if clears_past_marking(p) else (lo, hi)
     return replace(t, band_lo=lo, band_hi=hi, stop_lo=stop_lo, stop_hi=stop_hi)
+
+
+def face_scan(cols: np.ndarray, rows: np.ndarray, ranges: np.ndarray, t: DepthTables):
+    """(C,) each column's nearest band point (m), where it is a face of something: inf for a
+    column without one, or whose nearest lies on the lowest sampled row, where the view's lower
+    edge cuts a table top seen from above (the point slides over the top as the robot moves)."""
+    scan = nearest_per_column(cols, ranges, t.cols.size)
+    nearest = ranges == scan[cols]
+    cut = np.zeros(t.cols.size, dtype=bool)
+    cut[cols[nearest & (rows == t.rows.size - 1)]] = True
+    return np.where(cut, np.inf, scan)
 
 
 def clears_past_marking(p: dict) -> bool:
@@ -455,6 +479,11 @@ class Grid:
         self.top = np.zeros((self.n, self.n), dtype=np.float32)
         self.tables = depth_tables(p, p["depth_min_m"])
         self.spread, self.ring_d = ring_samples(p)
+        self.align_angles = search_angles(p["align_max_rad"], p["align_step_rad"])
+        self.frame = IDENTITY  # where the map frame lies against the odometry's (align)
+        self.key = None  # the keyframe scans are laid against (align)
+        self.turn_yaw: float | None = None  # the odometry's yaw at the last frame matched
+        self.drift_budget = 0.0  # rad, how much more drift the turning so far can explain
         self.disc = disc_offsets(p["body_clear_m"], self.res)
         self.blind_disc = disc_offsets(p["depth_min_m"], self.res)
         self.cost_lut = cost_table(p)
@@ -576,6 +605,41 @@ class Grid:
         top[free] = 0.0
         np.maximum.at(top, hits, hit_heights)
 
+    def face_scan(self, pose, head: float, depth_mm: np.ndarray, people) -> np.ndarray:
+        """(C,) the frame's scan: each column's nearest band point that is a face
+        (`face_scan`), but for people's; inf where there is none."""
+        p, t = self.p, self.tables
+        zmm = sample_mm(depth_mm, t)
+        pixels = np.flatnonzero(band_of(zmm, t))
+        cols = t.col_of[pixels]
+        cx, cy, yaw = camera_xy(pose, head, p["mount_forward_m"])
+        angle = yaw + t.bearing
+        ranges = mm_to_m(zmm.reshape(-1)[pixels]) * t.range_per_z[cols]
+        x, y = along(cx, cy, ranges, np.cos(angle)[cols], np.sin(angle)[cols])
+        keep = ~near_bodies(x, y, people, p["body_clear_m"])
+        return face_scan(cols[keep], pixels[keep] // t.cols.size, ranges[keep], t)
+
+    def align(self, pose, head: float, scan: np.ndarray) -> None:
+        """Correct the map frame by the yaw the odometry drifted since the keyframe, when the
+        scan (taken at the map pose `pose`) lays on it clearly (services/mapper/align.py)."""
+        p, t, key = self.p, self.tables, self.key
+        self.drift_budget = budget_after_turn(self.drift_budget, self.turn_yaw, pose[2], p)
+        self.turn_yaw = pose[2]
+        moved = key is None or math.hypot(pose[0] - key.x, pose[1] - key.y) > p["align_key_move_m"]
+        if moved or self.drift_budget <= 0.0:  # nothing to match, or nothing it could correct
+            self.key = keyframe(pose, head, t.bearing, scan)
+            return
+        rel = math.remainder(pose[2] - key.yaw, 2.0 * math.pi) + head
+        bearing, ranges = (rel + t.bearing)[::-1], scan[::-1]
+        angles = self.align_angles
+        costs, counts = profile_costs(key, bearing, ranges, angles, p["align_clip_m"])
+        angle = within(drift_of(costs, counts, angles, p), self.drift_budget)
+        if angle != 0.0:
+            self.drift_budget -= abs(angle)
+            self.frame = turned_about(self.frame, pose[:2], angle)
+        if counts[angles.size // 2] < p["align_key_overlap"]:  # turned far from the keyframe
+            self.key = keyframe((pose[0], pose[1], pose[2] + angle), head, t.bearing, scan)
+
     def clear_people(self, people) -> None:
         if len(people) == 0:
             return
@@ -654,11 +718,13 @@ class Logic(ParamLogic):
     def snapshot(self):
         """What a step may change, to put back when it raised (see ServiceShell)."""
         g = self.grid
-        return g.depth.copy(), g.ring.copy(), g.top.copy(), g.origin, self.last_t
+        drift = g.frame, g.key, g.turn_yaw, g.drift_budget
+        return g.depth.copy(), g.ring.copy(), g.top.copy(), g.origin, self.last_t, drift
 
     def restore(self, saved) -> None:
         g = self.grid
-        g.depth, g.ring, g.top, g.origin, self.last_t = saved
+        g.depth, g.ring, g.top, g.origin, self.last_t, drift = saved
+        g.frame, g.key, g.turn_yaw, g.drift_budget = drift
 
     def refused(self, kind: str, message: dict | None, value) -> bool:
         """Count a message that was there but gave no usable value."""
@@ -682,33 +748,46 @@ class Logic(ParamLogic):
         self.refused("refused_pose", odom, pose)
         if pose is None:
             return {}  # nowhere to put what is seen
-        g = self.grid
+        odom_pose, g = pose, self.grid
+        pose = to_map(g.frame, pose)  # the map frame: the odometry's until a drift is matched
         g.follow(pose[0], pose[1])
         turntable = inputs.get("state/turntable")
         head = head_angle(turntable, p["head_max_rad"])
         self.refused("refused_head", turntable, head)
         ranges = inputs.get("ultrasonic/ranges")
+        bodies = (inputs.get("kinect/bodies") or {}).get("bodies") or []
+        depth = self.usable_depth(inputs.get("kinect/depth"))
+        framed = depth is not None and head is not None
+        if framed and p["align"]:  # before this tick's evidence, which is placed as it is
+            g.align(pose, head, g.face_scan(pose, head, depth, self.people(bodies, pose, head)))
+            pose = to_map(g.frame, odom_pose)
         blind = g.blind_cells(pose, head)
         dt = 0.0 if self.last_t is None else min(t - self.last_t, 1.0)
         g.fade(dt, hold_depth=blind, hold_ring=g.ring_unseen(blind, pose, ranges))
         self.last_t = t
-        bodies = (inputs.get("kinect/bodies") or {}).get("bodies") or []
-        # without the head angle the bodies cannot be placed (nor the depth image)
-        people = np.zeros((0, 2))
-        if head is not None:
-            people = bodies_xy(bodies, pose, head, p["mount_forward_m"], p["size_m"])
+        people = self.people(bodies, pose, head)
         if ranges is not None:
             g.add_ring(pose, ranges["ranges_m"], ranges["bearings"], people)
-        depth = self.usable_depth(inputs.get("kinect/depth"))
-        if depth is not None and head is not None:
+        if framed:
             g.add_depth(pose, head, depth, people)
         g.clear_people(people)
         g.clamp()
-        return {"mapper/grid": self.message(pose)}
+        return {"mapper/grid": self.message(odom_pose)}
+
+    def people(self, bodies, pose, head: float | None) -> np.ndarray:
+        """(M, 2) the bodies' chests in the map (none without the head angle: they cannot be
+        placed, nor the depth image)."""
+        if head is None:
+            return np.zeros((0, 2))
+        return bodies_xy(bodies, pose, head, self.p["mount_forward_m"], self.p["size_m"])
 
     def message(self, pose) -> dict:
+        """The grid in the odometry frame, robot at its odometry pose."""
         g = self.grid
         cells = g.cost_image()
+        top = g.top_cm(cells)
+        if g.frame != IDENTITY:
+            cells, top = odom_view([cells, top], g.frame, g.origin, g.res)
         return {
             "origin": [float(g.origin[0]), float(g.origin[1])],
             "resolution": float(g.res),
@@ -717,5 +796,5 @@ class Logic(ParamLogic):
             "height": g.n,
             "robot": [float(v) for v in pose],
             "cells": cells,
-            "top": g.top_cm(cells),
+            "top": top,
         }

@@ -3,9 +3,12 @@
 Prints {"stages": {"kinect.depth_array": {"median_ms", "p99_ms", "n"},
 "kinect.bodies_from_depth": ... (services/people on the same frames), "airmt.marker": ...,
 "ultrasonic.perimeter": ..., "locker.subject": ..., "decider.verdict": ...,
-"mapper.update": ..., "decider.plan": ...}}. mapper.update is one 512 x 424 depth frame, the
-ring, the head angle, odometry and three bodies into the grid, the cost image included, the
-robot creeping ahead. decider.plan is one map-mode decider step (both sides planned, the
+"mapper.update": ..., "mapper.update_turning": ..., "decider.plan": ...}}. mapper.update is
+one 512 x 424 depth frame, the ring, the head angle, odometry and three bodies into the grid,
+the cost image included, the robot creeping ahead. mapper.update_turning is the same frames
+with the robot turning in place at 0.5 rad/s and `align` on: each frame is also laid against
+the keyframe (services/mapper/align.py), and the grid, its frame corrected, is published
+turned into the odometry frame. decider.plan is one map-mode decider step (both sides planned, the
 paper's sums beside them) on a 200 x 200 grid of a furnished room (`furnished_grid`).
 
 The synthetic inputs are made here with plain numpy and OpenCV (no referee needed): a
@@ -201,6 +204,14 @@ def mapper_inputs(depth, ranges, raw, rng: np.random.Generator) -> list[dict]:
     ]
 
 
+def turning_inputs(inputs: list[dict]) -> list[dict]:
+    """The mapper's inputs, the robot turning in place at 0.5 rad/s instead (10 Hz)."""
+    return [
+        {**x, "state/odometry": {"x": 0.0, "y": 0.0, "yaw": 0.05 * k, "v": 0.0, "w": 0.5}}
+        for k, x in enumerate(inputs)
+    ]
+
+
 def furnished_grid(rng: np.random.Generator) -> dict:
     """A `mapper/grid` (200 x 200 cells of 5 cm, the robot at the origin facing +x) of a
     7 x 5 m room: walls, a block 0.8 m ahead, five boxes and a table top, unknown outside
@@ -280,6 +291,7 @@ def bench_stages(n: int = 2000, seed: int = 0) -> dict:
         "locker.subject": time_steps(Locker(), lock_inputs, n),
         "decider.verdict": time_steps(Decider(), decide_inputs, n),
         "mapper.update": time_steps(Mapper(), map_inputs, n),
+        "mapper.update_turning": time_steps(Mapper({"align": True}), turning_inputs(map_inputs), n),
         "decider.plan": time_steps(Decider({"mode": "map"}), plan_inputs(decide_inputs, rng), n),
     }
     return {"stages": stages}
