@@ -257,6 +257,10 @@ def replay_trial(source_path: Path, out_path: Path, seed: int) -> int:
         replayer = Replayer(session, "carmi", source)  # default keys: the sensors
         assert sorted(replayer.keys) == sorted(SENSORS)
         ticks = replayer.run_lockstep(stop=NeverStop(), timeout_s=10.0)
+        # the last tick's outputs may still be on their way to the recorder (a tick is
+        # answered when the replayer has what it waits for, not every output)
+        expected = sum(source.contents.counts.get(t, 0) for t in OUTPUTS)
+        wait_until(lambda: sum(recorder.stats.written.values()) >= expected, timeout=10)
         replayer.close()
         recorder.close()
     return ticks
