@@ -579,12 +579,16 @@ class Grid:
         add_once(self.ring, free_not_hit(self.n, self.index(*free), hits), self.ring_change[1])
         add_once(self.ring, hits, self.ring_change[2])
 
-    def add_depth(self, pose, head: float, depth_mm: np.ndarray, people) -> None:
-        """Band points mark their cells and raise their `top`; each column clears its plane
-        where it saw the band (and forgets those cells' heights)."""
+    def sampled(self, depth_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The frame's sampled raw depths (R, C) and its band points among them, which both
+        `frame_scan` and `add_depth` read."""
+        zmm = sample_mm(depth_mm, self.tables)
+        return zmm, band_of(zmm, self.tables)
+
+    def add_depth(self, pose, head: float, zmm: np.ndarray, band: np.ndarray, people) -> None:
+        """Band points (`sampled`) mark their cells and raise their `top`; each column clears
+        its plane where it saw the band (and forgets those cells' heights)."""
         p, t = self.p, self.tables
-        zmm = sample_mm(depth_mm, t)
-        band = band_of(zmm, t)
         cx, cy, yaw = camera_xy(pose, head, p["mount_forward_m"])
         angle = yaw + t.bearing
         cos_a, sin_a = np.cos(angle), np.sin(angle)
@@ -605,12 +609,11 @@ class Grid:
         top[free] = 0.0
         np.maximum.at(top, hits, hit_heights)
 
-    def face_scan(self, pose, head: float, depth_mm: np.ndarray, people) -> np.ndarray:
-        """(C,) the frame's scan: each column's nearest band point that is a face
+    def frame_scan(self, pose, head: float, zmm: np.ndarray, band: np.ndarray, people):
+        """(C,) the frame's scan (`sampled`): each column's nearest band point that is a face
         (`face_scan`), but for people's; inf where there is none."""
         p, t = self.p, self.tables
-        zmm = sample_mm(depth_mm, t)
-        pixels = np.flatnonzero(band_of(zmm, t))
+        pixels = np.flatnonzero(band)
         cols = t.col_of[pixels]
         cx, cy, yaw = camera_xy(pose, head, p["mount_forward_m"])
         angle = yaw + t.bearing
@@ -758,8 +761,10 @@ class Logic(ParamLogic):
         bodies = (inputs.get("kinect/bodies") or {}).get("bodies") or []
         depth = self.usable_depth(inputs.get("kinect/depth"))
         framed = depth is not None and head is not None
+        zmm, band = g.sampled(depth) if framed else (None, None)
         if framed and p["align"]:  # before this tick's evidence, which is placed as it is
-            g.align(pose, head, g.face_scan(pose, head, depth, self.people(bodies, pose, head)))
+            scan = g.frame_scan(pose, head, zmm, band, self.people(bodies, pose, head))
+            g.align(pose, head, scan)
             pose = to_map(g.frame, odom_pose)
         blind = g.blind_cells(pose, head)
         dt = 0.0 if self.last_t is None else min(t - self.last_t, 1.0)
@@ -769,7 +774,7 @@ class Logic(ParamLogic):
         if ranges is not None:
             g.add_ring(pose, ranges["ranges_m"], ranges["bearings"], people)
         if framed:
-            g.add_depth(pose, head, depth, people)
+            g.add_depth(pose, head, zmm, band, people)
         g.clear_people(people)
         g.clamp()
         return {"mapper/grid": self.message(odom_pose)}
